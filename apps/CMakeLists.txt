@@ -1,0 +1,10 @@
+add_library(tunnelsam_app_lib STATIC config_yaml.cc cmd_info.cc cmd_demo.cc)
+target_link_libraries(tunnelsam_app_lib PUBLIC tunnelsam::core tunnelsam::datasets
+  tunnelsam::solvers tunnelsam::frontends yaml-cpp CLI11::CLI11 spdlog::spdlog
+  nlohmann_json::nlohmann_json)
+target_include_directories(tunnelsam_app_lib PUBLIC ${PROJECT_SOURCE_DIR})
+
+add_executable(tunnelsam main.cc)
+target_link_libraries(tunnelsam PRIVATE tunnelsam_app_lib)
+target_compile_definitions(tunnelsam PRIVATE TUNNELSAM_VERSION="${PROJECT_VERSION}")
+install(TARGETS tunnelsam RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,22 @@
+// Subcommands of the `tunnelsam` CLI. Each Register* adds its CLI11 subcommand; the
+// callback runs the command and stores the exit code.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <string>
+
+#include "core/config/config.h"
+
+namespace tunnelsam::app {
+
+struct GlobalOptions {
+  std::string config_path;  // --config
+  bool verbose = false;     // --verbose
+  Config config;            // loaded before any command runs
+  int exit_code = 0;
+};
+
+void RegisterInfo(CLI::App& app, GlobalOptions& g);
+void RegisterDemo(CLI::App& app, GlobalOptions& g);
+
+}  // namespace tunnelsam::app

@@ -1,0 +1,211 @@
+#include "core/camera/camera_model.h"
+
+#include <ceres/jet.h>
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <sstream>
+
+namespace tunnelsam {
+
+const char* DistortionModelName(DistortionModel m) {
+  switch (m) {
+    case DistortionModel::kNone: return "none";
+    case DistortionModel::kRadtan: return "radtan";
+    case DistortionModel::kEquidistant: return "equidistant";
+  }
+  return "?";
+}
+
+Status ParseDistortionModel(const std::string& name, DistortionModel* m) {
+  if (name == "none") *m = DistortionModel::kNone;
+  else if (name == "radtan" || name == "plumb_bob") *m = DistortionModel::kRadtan;
+  else if (name == "equidistant" || name == "fisheye") *m = DistortionModel::kEquidistant;
+  else return Status::Error("unknown distortion_model '" + name +
+                            "' (expected none, radtan or equidistant)");
+  return Status::Ok();
+}
+
+Status CameraModel::Create(DistortionModel model, const Eigen::Vector4d& intrinsics,
+                           const std::vector<double>& distortion, int width, int height,
+                           CameraModel* out) {
+  CameraModel c;
+  if (!intrinsics.allFinite() || intrinsics[0] <= 0 || intrinsics[1] <= 0) {
+    return Status::Error("intrinsics [fx fy cx cy] must be finite with fx, fy > 0");
+  }
+  if (width <= 0 || height <= 0) return Status::Error("resolution must be positive");
+  const size_t n = distortion.size();
+  const bool ok_n = (model == DistortionModel::kNone && n == 0) ||
+                    (model == DistortionModel::kRadtan && (n == 4 || n == 5)) ||
+                    (model == DistortionModel::kEquidistant && n == 4);
+  if (!ok_n) {
+    return Status::Error(std::string("distortion model ") + DistortionModelName(model) +
+                         " takes " +
+                         (model == DistortionModel::kRadtan ? "4 or 5"
+                          : model == DistortionModel::kEquidistant ? "4" : "0") +
+                         " coefficients, got " + std::to_string(n));
+  }
+  for (double d : distortion) {
+    if (!std::isfinite(d)) return Status::Error("distortion coefficients must be finite");
+  }
+  c.model_ = model;
+  c.width_ = width;
+  c.height_ = height;
+  c.num_dist_ = static_cast<int>(n);
+  for (int i = 0; i < 4; ++i) c.intr_[i] = intrinsics[i];
+  for (size_t i = 0; i < n; ++i) c.dist_[i] = distortion[i];
+  // Valid field of view: where the distortion curve is still increasing (one-to-one).
+  if (model == DistortionModel::kEquidistant) {
+    const double* k = c.dist_;
+    c.max_angle_ = M_PI;
+    for (double th = 1e-3; th < M_PI; th += 1e-3) {
+      const double t2 = th * th;
+      const double d = 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])));
+      if (d <= 0) {
+        c.max_angle_ = th - 1e-3;
+        break;
+      }
+    }
+  } else if (model == DistortionModel::kRadtan) {
+    const double* k = c.dist_;
+    c.max_angle_ = M_PI / 2;
+    for (double r = 1e-3; r < 20; r += 1e-3) {
+      const double r2 = r * r;
+      const double d = 1 + r2 * (3 * k[0] + r2 * (5 * k[1] + r2 * 7 * k[4]));
+      if (d <= 0) {
+        c.max_radius_ = r - 1e-3;
+        c.max_angle_ = std::atan(c.max_radius_);
+        break;
+      }
+    }
+  }
+  *out = std::move(c);
+  return Status::Ok();
+}
+
+std::vector<double> CameraModel::DistortionCoefficients() const {
+  return std::vector<double>(dist_, dist_ + num_dist_);
+}
+
+bool CameraModel::Project(const Eigen::Vector3d& p, Eigen::Vector2d* uv,
+                          Eigen::Matrix<double, 2, 3>* J_uv_p, ParamJacobian* J_params) const {
+  if (!p.allFinite()) return false;
+  const double angle = std::atan2(p.head<2>().norm(), p.z());
+  if (angle > max_angle_) return false;
+  if (!J_uv_p && !J_params) {
+    return ProjectPoint(model_, intr_, dist_, p.data(), uv->data());
+  }
+  using Jet = ceres::Jet<double, 3 + kNumParams>;
+  Jet pj[3], ij[4], dj[5], out[2];
+  for (int i = 0; i < 3; ++i) pj[i] = Jet(p[i], i);
+  for (int i = 0; i < 4; ++i) ij[i] = Jet(intr_[i], 3 + i);
+  for (int i = 0; i < 5; ++i) dj[i] = Jet(dist_[i], 7 + i);
+  if (!ProjectPoint(model_, ij, dj, pj, out)) return false;
+  for (int r = 0; r < 2; ++r) {
+    (*uv)[r] = out[r].a;
+    if (J_uv_p) (*J_uv_p).row(r) = out[r].v.head<3>().transpose();
+    if (J_params) (*J_params).row(r) = out[r].v.tail<kNumParams>().transpose();
+  }
+  return true;
+}
+
+bool CameraModel::Unproject(const Eigen::Vector2d& uv, Eigen::Vector3d* ray,
+                            Eigen::Matrix<double, 3, 2>* J_ray_uv) const {
+  if (!uv.allFinite()) return false;
+  const double mx = (uv.x() - intr_[2]) / intr_[0];
+  const double my = (uv.y() - intr_[3]) / intr_[1];
+  Eigen::Vector3d r;
+  if (model_ == DistortionModel::kEquidistant) {
+    const double thd = std::hypot(mx, my);
+    if (thd < 1e-300) {
+      r = Eigen::Vector3d::UnitZ();
+    } else {
+      // Newton on theta (1 + k1 th^2 + ...) = theta_d, monotone on [0, max_angle].
+      const double* k = dist_;
+      double th = std::min(thd, max_angle_);
+      for (int it = 0; it < 50; ++it) {
+        const double t2 = th * th;
+        const double f = th * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3])))) - thd;
+        const double df = 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])));
+        const double step = f / df;
+        th -= step;
+        if (std::abs(step) < 1e-16) break;
+      }
+      if (!(th >= 0) || th > max_angle_ + 1e-12) return false;
+      r = Eigen::Vector3d(std::sin(th) * mx / thd, std::sin(th) * my / thd, std::cos(th));
+    }
+  } else if (model_ == DistortionModel::kRadtan) {
+    // Gauss-Newton on distort(x) = m with the autodiff Jacobian of the distortion.
+    Eigen::Vector2d x(mx, my);
+    const double unit_intr[4] = {1, 1, 0, 0};
+    for (int it = 0; it < 50; ++it) {
+      using Jet = ceres::Jet<double, 2>;
+      Jet p[3] = {Jet(x.x(), 0), Jet(x.y(), 1), Jet(1.0)};
+      Jet ij[4], dj[5], o[2];
+      for (int i = 0; i < 4; ++i) ij[i] = Jet(unit_intr[i]);
+      for (int i = 0; i < 5; ++i) dj[i] = Jet(dist_[i]);
+      ProjectPoint(model_, ij, dj, p, o);
+      Eigen::Matrix2d J;
+      J << o[0].v[0], o[0].v[1], o[1].v[0], o[1].v[1];
+      const Eigen::Vector2d e(o[0].a - mx, o[1].a - my);
+      const Eigen::Vector2d step = J.partialPivLu().solve(e);
+      x -= step;
+      if (!x.allFinite()) return false;
+      if (step.norm() < 1e-16) break;
+    }
+    if (x.norm() > max_radius_) return false;
+    r = Eigen::Vector3d(x.x(), x.y(), 1.0);
+  } else {
+    r = Eigen::Vector3d(mx, my, 1.0);
+  }
+  r.normalize();
+  if (J_ray_uv) {
+    // Implicit function: J_proj * J = I and r^T J = 0 (the ray stays unit).
+    Eigen::Vector2d uv2;
+    Eigen::Matrix<double, 2, 3> Jp;
+    if (!Project(r, &uv2, &Jp)) return false;
+    Eigen::Matrix3d A;
+    A.topRows<2>() = Jp;
+    A.row(2) = r.transpose();
+    Eigen::Matrix<double, 3, 2> rhs = Eigen::Matrix<double, 3, 2>::Zero();
+    rhs.topRows<2>() = Eigen::Matrix2d::Identity();
+    *J_ray_uv = A.fullPivLu().solve(rhs);
+  }
+  *ray = r;
+  return true;
+}
+
+bool CameraModel::InImage(const Eigen::Vector2d& uv, double border) const {
+  // Pixel centres at integer coordinates: the image spans [-0.5, size - 0.5].
+  return uv.x() >= -0.5 + border && uv.y() >= -0.5 + border && uv.x() <= width_ - 0.5 - border &&
+         uv.y() <= height_ - 0.5 - border;
+}
+
+Status CameraModel::SetMask(int width, int height, std::vector<uint8_t> mask) {
+  if (mask.empty()) {
+    mask_.clear();
+    return Status::Ok();
+  }
+  if (width != width_ || height != height_ ||
+      mask.size() != static_cast<size_t>(width) * height) {
+    std::ostringstream os;
+    os << "mask is " << width << "x" << height << " but the camera is " << width_ << "x"
+       << height_;
+    return Status::Error(os.str());
+  }
+  mask_ = std::move(mask);
+  return Status::Ok();
+}
+
+bool CameraModel::IsUsable(const Eigen::Vector2d& uv) const {
+  if (!InImage(uv)) return false;
+  Eigen::Vector3d ray;
+  if (!Unproject(uv, &ray)) return false;
+  if (mask_.empty()) return true;
+  const int x = std::clamp(static_cast<int>(std::lround(uv.x())), 0, width_ - 1);
+  const int y = std::clamp(static_cast<int>(std::lround(uv.y())), 0, height_ - 1);
+  return mask_[static_cast<size_t>(y) * width_ + x] > 127;
+}
+
+}  // namespace tunnelsam

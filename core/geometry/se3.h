@@ -1,0 +1,59 @@
+// SE(3): a pose type and the group's Exp/Log with tangent ordered [rotation phi, translation
+// rho] (GTSAM's Pose3 order), and the 6x6 left/right Jacobians and inverses (Barfoot,
+// "State Estimation for Robotics", eq. 7.83-7.86, reordered to [phi, rho]).
+#pragma once
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
+#include "core/geometry/so3.h"
+
+namespace tunnelsam {
+
+using Vector6d = Eigen::Matrix<double, 6, 1>;
+using Matrix6d = Eigen::Matrix<double, 6, 6>;
+
+// T_a_b: maps coordinates in frame b to frame a (p_a = T_a_b * p_b).
+struct Pose {
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+
+  Pose() = default;
+  Pose(const Eigen::Quaterniond& q_in, const Eigen::Vector3d& p_in) : q(q_in), p(p_in) {}
+  Pose(const Eigen::Matrix3d& R, const Eigen::Vector3d& p_in) : q(R), p(p_in) {}
+  static Pose FromMatrix(const Eigen::Matrix4d& T) {
+    return Pose(Eigen::Matrix3d(T.topLeftCorner<3, 3>()), T.topRightCorner<3, 1>());
+  }
+
+  Eigen::Matrix3d R() const { return q.toRotationMatrix(); }
+  Eigen::Matrix4d Matrix() const {
+    Eigen::Matrix4d T = Eigen::Matrix4d::Identity();
+    T.topLeftCorner<3, 3>() = R();
+    T.topRightCorner<3, 1>() = p;
+    return T;
+  }
+  Pose Inverse() const {
+    const Eigen::Quaterniond qi = q.conjugate();
+    return Pose(qi, -(qi * p));
+  }
+  Pose operator*(const Pose& o) const { return Pose(q * o.q, p + q * o.p); }
+  Eigen::Vector3d operator*(const Eigen::Vector3d& x) const { return q * x + p; }
+};
+
+namespace se3 {
+
+// Tangent xi = [phi; rho]; Exp(xi) = (Exp(phi), Jl(phi) rho).
+Pose Exp(const Vector6d& xi);
+Vector6d Log(const Pose& T);
+
+// Adjoint: T Exp(xi) T^-1 = Exp(Ad(T) xi).
+Matrix6d Adjoint(const Pose& T);
+
+// Exp(xi + d) ~= Exp(xi) Exp(Jr(xi) d) ~= Exp(Jl(xi) d) Exp(xi); Jr(xi) = Jl(-xi).
+Matrix6d LeftJacobian(const Vector6d& xi);
+Matrix6d RightJacobian(const Vector6d& xi);
+Matrix6d LeftJacobianInverse(const Vector6d& xi);
+Matrix6d RightJacobianInverse(const Vector6d& xi);
+
+}  // namespace se3
+}  // namespace tunnelsam

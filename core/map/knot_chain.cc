@@ -1,0 +1,625 @@
+#include "core/map/knot_chain.h"
+
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <sstream>
+
+#include "core/geometry/so3.h"
+
+namespace tunnelsam {
+namespace {
+
+constexpr double kGlX[4] = {0.1834346424956498, 0.5255324099163290, 0.7966664774136267,
+                            0.9602898564975363};
+constexpr double kGlW[4] = {0.3626837833783620, 0.3137066458778873, 0.2223810344533745,
+                            0.1012285362903763};
+
+// 8-point Gauss-Legendre of g over [a, b].
+template <class F>
+double Gauss8(const F& g, double a, double b) {
+  const double c = 0.5 * (a + b), h = 0.5 * (b - a);
+  double sum = 0;
+  for (int i = 0; i < 4; ++i) sum += kGlW[i] * (g(c - h * kGlX[i]) + g(c + h * kGlX[i]));
+  return sum * h;
+}
+
+// Adaptive Gauss-Legendre: bisect until the halves agree with the whole to tol.
+template <class F>
+double AdaptiveGauss(const F& g, double a, double b, double whole, double tol, int depth) {
+  const double m = 0.5 * (a + b);
+  const double left = Gauss8(g, a, m), right = Gauss8(g, m, b);
+  if (depth <= 0 || std::abs(left + right - whole) <= tol) return left + right;
+  return AdaptiveGauss(g, a, m, left, 0.5 * tol, depth - 1) +
+         AdaptiveGauss(g, m, b, right, 0.5 * tol, depth - 1);
+}
+
+bool AllFinite(const Knot& k) {
+  return k.r.allFinite() && k.t.allFinite() && std::isfinite(k.rho);
+}
+
+std::string Vec(const Eigen::Vector3d& v) {
+  std::ostringstream os;
+  os << "(" << v.x() << ", " << v.y() << ", " << v.z() << ")";
+  return os.str();
+}
+
+}  // namespace
+
+bool MapConfig::IsValid(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (!(chord > 0 && std::isfinite(chord))) return fail("map.chord must be > 0");
+  if (!(chord_tolerance > 0 && chord_tolerance < 1)) {
+    return fail("map.chord_tolerance must be in (0, 1)");
+  }
+  if (!(alpha_p >= 0 && alpha_o >= 0 && alpha_p + alpha_o > 0)) {
+    return fail("map.alpha_p, map.alpha_o must be >= 0 and not both 0");
+  }
+  if (!(ambiguity_tolerance >= 0)) return fail("map.ambiguity_tolerance must be >= 0");
+  if (samples_per_segment < 2 || samples_per_segment > 1000) {
+    return fail("map.samples_per_segment must be in [2, 1000]");
+  }
+  if (!(min_handle_cos > 0 && min_handle_cos <= 1)) {
+    return fail("map.min_handle_cos must be in (0, 1]");
+  }
+  return true;
+}
+
+// ---------------- Segment ----------------
+
+Eigen::Vector3d KnotChain::Segment::Point(double f) const {
+  const double g = 1 - f;
+  return g * g * g * P[0] + 3 * g * g * f * P[1] + 3 * g * f * f * P[2] + f * f * f * P[3];
+}
+Eigen::Vector3d KnotChain::Segment::D1(double f) const {
+  const double g = 1 - f;
+  return 3 * (g * g * (P[1] - P[0]) + 2 * g * f * (P[2] - P[1]) + f * f * (P[3] - P[2]));
+}
+Eigen::Vector3d KnotChain::Segment::D2(double f) const {
+  return 6 * ((1 - f) * (P[2] - 2 * P[1] + P[0]) + f * (P[3] - 2 * P[2] + P[1]));
+}
+double KnotChain::Segment::LengthTo(double f) const {
+  if (f <= 0) return 0;
+  const auto speed = [this](double x) { return D1(x).norm(); };
+  return AdaptiveGauss(speed, 0, f, Gauss8(speed, 0, f), 1e-13, 12);
+}
+
+KnotChain::Segment KnotChain::MakeSegment(const Knot& a, const Knot& b) const {
+  // Handles along the knot tangents with length l / (3 max(t . c, c_min)), c the chord
+  // direction: eq. 7.2-7.3's projection factor, with l/3 instead of l/2 because each
+  // segment is its own cubic (l/3 gives uniform speed on straight lines and matches a
+  // circular arc's optimal handle to second order in the bend angle).
+  Segment s;
+  const Eigen::Vector3d chord = b.r - a.r;
+  const double l = chord.norm();
+  const Eigen::Vector3d c = chord / l;
+  const double ha = l / (3 * std::max(a.t.dot(c), config_.min_handle_cos));
+  const double hb = l / (3 * std::max(b.t.dot(c), config_.min_handle_cos));
+  s.P[0] = a.r;
+  s.P[1] = a.r + ha * a.t;
+  s.P[2] = b.r - hb * b.t;
+  s.P[3] = b.r;
+  s.rho0 = a.rho;
+  s.rho1 = b.rho;
+  s.length = s.LengthTo(1.0);
+  return s;
+}
+
+// ---------------- KnotChain ----------------
+
+KnotChain::KnotChain(MapConfig config) : config_(config) {}
+
+Status KnotChain::CheckNeighbour(const Knot& from, const Knot& to, const char* what) const {
+  const Eigen::Vector3d d = to.r - from.r;
+  const double l = d.norm();
+  if (std::abs(l / config_.chord - 1) > config_.chord_tolerance) {
+    std::ostringstream os;
+    os << what << ": chord " << l << " m is not within " << config_.chord_tolerance * 100
+       << " % of the nominal " << config_.chord << " m";
+    return Status::Error(os.str());
+  }
+  const Eigen::Vector3d c = d / l;
+  if (from.t.dot(c) <= 0 || to.t.dot(c) <= 0) {
+    return Status::Error(std::string(what) + ": knot tangents " + Vec(from.t) + ", " +
+                         Vec(to.t) + " do not point along the chord " + Vec(c));
+  }
+  return Status::Ok();
+}
+
+namespace {
+Status CheckKnot(const Knot& k) {
+  if (!AllFinite(k)) return Status::Error("knot has non-finite values");
+  if (std::abs(k.t.norm() - 1) > 1e-6) {
+    return Status::Error("knot tangent " + Vec(k.t) + " is not a unit vector");
+  }
+  if (!(k.rho > 0)) return Status::Error("knot radius must be > 0");
+  return Status::Ok();
+}
+}  // namespace
+
+Status KnotChain::PushBack(const Knot& k) {
+  if (Status st = CheckKnot(k); !st.ok()) return st;
+  if (!knots_.empty()) {
+    if (Status st = CheckNeighbour(knots_.back(), k, "PushBack"); !st.ok()) return st;
+    segments_.push_back(MakeSegment(knots_.back(), k));
+    cum_s_.push_back(cum_s_.back() + segments_.back().length);
+  } else {
+    cum_s_.push_back(0.0);
+  }
+  knots_.push_back(k);
+  return Status::Ok();
+}
+
+Status KnotChain::PushFront(const Knot& k) {
+  if (Status st = CheckKnot(k); !st.ok()) return st;
+  if (knots_.empty()) return PushBack(k);
+  if (Status st = CheckNeighbour(k, knots_.front(), "PushFront"); !st.ok()) return st;
+  segments_.push_front(MakeSegment(k, knots_.front()));
+  cum_s_.push_front(cum_s_.front() - segments_.front().length);
+  knots_.push_front(k);
+  --front_id_;
+  return Status::Ok();
+}
+
+Status KnotChain::SetKnot(int id, const Knot& k) {
+  if (id < front_id() || id > back_id()) {
+    return Status::Error("SetKnot: no knot with id " + std::to_string(id));
+  }
+  if (Status st = CheckKnot(k); !st.ok()) return st;
+  const int i = id - front_id_;
+  if (i > 0) {
+    if (Status st = CheckNeighbour(knots_[i - 1], k, "SetKnot"); !st.ok()) return st;
+  }
+  if (i + 1 < static_cast<int>(knots_.size())) {
+    if (Status st = CheckNeighbour(k, knots_[i + 1], "SetKnot"); !st.ok()) return st;
+  }
+  knots_[i] = k;
+  if (i > 0) segments_[i - 1] = MakeSegment(knots_[i - 1], knots_[i]);
+  if (i < static_cast<int>(segments_.size())) segments_[i] = MakeSegment(knots_[i], knots_[i + 1]);
+  RebuildArcLengths();
+  return Status::Ok();
+}
+
+void KnotChain::RebuildArcLengths() {
+  // s = 0 at knot id 0 (or at the front knot if id 0 is not in the chain).
+  std::deque<double> s(knots_.size(), 0.0);
+  for (size_t i = 1; i < knots_.size(); ++i) s[i] = s[i - 1] + segments_[i - 1].length;
+  const int zero = std::clamp(-front_id_, 0, static_cast<int>(knots_.size()) - 1);
+  const double off = s.empty() ? 0.0 : s[zero];
+  for (double& v : s) v -= off;
+  cum_s_ = std::move(s);
+}
+
+std::pair<int, double> KnotChain::Locate(double u) const {
+  const int nseg = static_cast<int>(segments_.size());
+  const double x = std::clamp(u - front_id_, 0.0, static_cast<double>(nseg));
+  int i = std::min(static_cast<int>(std::floor(x)), nseg - 1);
+  return {i, x - i};
+}
+
+Eigen::Vector3d KnotChain::Position(double u) const {
+  if (segments_.empty()) return knots_.empty() ? Eigen::Vector3d::Zero() : knots_[0].r;
+  auto [i, f] = Locate(u);
+  return segments_[i].Point(f);
+}
+Eigen::Vector3d KnotChain::Derivative(double u) const {
+  if (segments_.empty()) return knots_.empty() ? Eigen::Vector3d::UnitX() : knots_[0].t;
+  auto [i, f] = Locate(u);
+  return segments_[i].D1(f);
+}
+Eigen::Vector3d KnotChain::SecondDerivative(double u) const {
+  if (segments_.empty()) return Eigen::Vector3d::Zero();
+  auto [i, f] = Locate(u);
+  return segments_[i].D2(f);
+}
+Eigen::Vector3d KnotChain::Tangent(double u) const { return Derivative(u).normalized(); }
+double KnotChain::Radius(double u) const {
+  if (segments_.empty()) return knots_.empty() ? 0.0 : knots_[0].rho;
+  auto [i, f] = Locate(u);
+  return (1 - f) * segments_[i].rho0 + f * segments_[i].rho1;
+}
+double KnotChain::Curvature(double u) const {
+  const Eigen::Vector3d d1 = Derivative(u), d2 = SecondDerivative(u);
+  const double n = d1.norm();
+  return d1.cross(d2).norm() / (n * n * n);
+}
+
+SpinePoint KnotChain::At(double u) const {
+  SpinePoint p;
+  p.u = std::clamp(u, static_cast<double>(front_id()), static_cast<double>(back_id()));
+  p.s = ArcLength(p.u);
+  p.position = Position(p.u);
+  p.tangent = Tangent(p.u);
+  p.radius = Radius(p.u);
+  return p;
+}
+
+double KnotChain::ArcLength(double u) const {
+  if (segments_.empty()) return 0.0;
+  auto [i, f] = Locate(u);
+  return cum_s_[i] + segments_[i].LengthTo(f);
+}
+
+double KnotChain::ParameterAtArcLength(double s) const {
+  if (segments_.empty()) return front_id_;
+  if (s <= cum_s_.front()) return front_id_;
+  if (s >= cum_s_.back()) return back_id();
+  const int i = static_cast<int>(std::upper_bound(cum_s_.begin(), cum_s_.end(), s) -
+                                 cum_s_.begin()) - 1;
+  const Segment& seg = segments_[i];
+  const double target = s - cum_s_[i];
+  double lo = 0, hi = 1, f = target / seg.length;
+  for (int it = 0; it < 50; ++it) {
+    const double err = seg.LengthTo(f) - target;
+    if (std::abs(err) < 1e-13) break;
+    (err > 0 ? hi : lo) = f;
+    double next = f - err / seg.D1(f).norm();
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    f = next;
+  }
+  return front_id_ + i + f;
+}
+
+double KnotChain::RefineOnSegment(int seg_index, const Eigen::Vector3d& q, double f0, double lo,
+                                  double hi) const {
+  const Segment& seg = segments_[seg_index];
+  auto g = [&](double f) { return (seg.Point(f) - q).dot(seg.D1(f)); };
+  const double glo = g(lo), ghi = g(hi);
+  if (glo >= 0 && ghi >= 0) return lo;  // distance increasing over the bracket
+  if (glo <= 0 && ghi <= 0) return hi;
+  if (glo > 0) return f0;  // bracket holds a maximum between the sample minima: keep seed
+  // Safeguarded Newton on the root of g (g(lo) < 0 < g(hi)).
+  double f = std::clamp(f0, lo, hi);
+  for (int it = 0; it < 60; ++it) {
+    const Eigen::Vector3d e = seg.Point(f) - q, d1 = seg.D1(f);
+    const double gv = e.dot(d1);
+    if (gv < 0) lo = f; else hi = f;
+    const double gp = d1.squaredNorm() + e.dot(seg.D2(f));
+    double next = gp > 0 ? f - gv / gp : 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (std::abs(next - f) < 1e-15 || hi - lo < 1e-15) return next;
+    f = next;
+  }
+  return f;
+}
+
+std::vector<SpinePoint> KnotChain::ClosestCandidates(const Eigen::Vector3d& q) const {
+  std::vector<SpinePoint> out;
+  if (knots_.empty()) return out;
+  if (segments_.empty()) {
+    SpinePoint p = At(front_id_);
+    p.distance = (q - p.position).norm();
+    p.beyond_end = true;
+    out.push_back(p);
+    return out;
+  }
+  const int K = config_.samples_per_segment;
+  std::vector<double> us;
+  std::vector<double> d2(K + 1);
+  for (int i = 0; i < static_cast<int>(segments_.size()); ++i) {
+    for (int k = 0; k <= K; ++k) d2[k] = (segments_[i].Point(double(k) / K) - q).squaredNorm();
+    for (int k = 0; k <= K; ++k) {
+      const bool left_ok = k == 0 || d2[k] <= d2[k - 1];
+      const bool right_ok = k == K || d2[k] <= d2[k + 1];
+      if (!left_ok || !right_ok) continue;
+      const double lo = std::max(0.0, (k - 1.0) / K), hi = std::min(1.0, (k + 1.0) / K);
+      us.push_back(front_id_ + i + RefineOnSegment(i, q, double(k) / K, lo, hi));
+    }
+  }
+  std::sort(us.begin(), us.end());
+  // Merge duplicates (the same minimum found from two neighbouring seeds or segments).
+  for (size_t i = 0; i < us.size(); ++i) {
+    if (!out.empty() && us[i] - out.back().u < 1e-7) continue;
+    SpinePoint p = At(us[i]);
+    p.distance = (q - p.position).norm();
+    const double along = (q - p.position).dot(p.tangent);
+    p.beyond_end = (p.u <= front_id_ && along < -1e-9) || (p.u >= back_id() && along > 1e-9);
+    out.push_back(p);
+  }
+  return out;
+}
+
+namespace {
+
+// Picks among candidates: bounds, then ties within tol, then the hint.
+SpinePoint Choose(std::vector<SpinePoint> c, const ClosestPointQuery& query, double tol,
+                  const std::function<SpinePoint(double)>& at_bound) {
+  std::vector<SpinePoint> kept;
+  for (const SpinePoint& p : c) {
+    if (query.u_min && p.u < *query.u_min - 1e-12) continue;
+    if (query.u_max && p.u > *query.u_max + 1e-12) continue;
+    kept.push_back(p);
+  }
+  if (kept.empty()) {
+    // No local minimum inside the bounds: the restricted minimum lies on a bound.
+    if (query.u_min) kept.push_back(at_bound(*query.u_min));
+    if (query.u_max) kept.push_back(at_bound(*query.u_max));
+    if (kept.empty()) return SpinePoint{};
+  }
+  double dmin = kept[0].distance;
+  for (const SpinePoint& p : kept) dmin = std::min(dmin, p.distance);
+  std::vector<SpinePoint> ties;
+  for (const SpinePoint& p : kept) {
+    if (p.distance <= dmin + tol) ties.push_back(p);
+  }
+  size_t best = 0;
+  for (size_t i = 0; i < ties.size(); ++i) {
+    if (query.u_hint) {
+      if (std::abs(ties[i].u - *query.u_hint) < std::abs(ties[best].u - *query.u_hint)) best = i;
+    } else if (ties[i].distance < ties[best].distance) {
+      best = i;
+    }
+  }
+  SpinePoint r = ties[best];
+  r.num_candidates = static_cast<int>(ties.size());
+  r.ambiguous = ties.size() > 1 && !query.u_hint;
+  return r;
+}
+
+}  // namespace
+
+SpinePoint KnotChain::ClosestPoint(const Eigen::Vector3d& q, const ClosestPointQuery& query) const {
+  auto at_bound = [&](double u) {
+    SpinePoint p = At(u);
+    p.distance = (q - p.position).norm();
+    return p;
+  };
+  return Choose(ClosestCandidates(q), query, config_.ambiguity_tolerance, at_bound);
+}
+
+std::vector<SpinePoint> KnotChain::ClosestPointsOrdered(
+    const std::vector<Eigen::Vector3d>& qs) const {
+  const size_t n = qs.size();
+  std::vector<std::vector<SpinePoint>> cands(n);
+  std::vector<SpinePoint> out(n);
+  std::vector<bool> fixed(n, false);
+  for (size_t i = 0; i < n; ++i) {
+    cands[i] = ClosestCandidates(qs[i]);
+    out[i] = ClosestPoint(qs[i]);
+    fixed[i] = !out[i].ambiguous;
+  }
+  // Resolve ties against the nearest resolved neighbours until nothing changes.
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (size_t i = 0; i < n; ++i) {
+      if (fixed[i]) continue;
+      ClosestPointQuery query;
+      for (size_t j = i; j-- > 0;) {
+        if (fixed[j]) {
+          query.u_min = out[j].u;
+          break;
+        }
+      }
+      for (size_t j = i + 1; j < n; ++j) {
+        if (fixed[j]) {
+          query.u_max = out[j].u;
+          break;
+        }
+      }
+      auto at_bound = [&](double u) {
+        SpinePoint p = At(u);
+        p.distance = (qs[i] - p.position).norm();
+        return p;
+      };
+      SpinePoint p = Choose(cands[i], query, config_.ambiguity_tolerance, at_bound);
+      if (!p.ambiguous) {
+        out[i] = p;
+        fixed[i] = true;
+        changed = true;
+      }
+    }
+  }
+  return out;
+}
+
+double KnotChain::ClosestParameterLocal(const Eigen::Vector3d& q, double u) const {
+  if (segments_.empty()) return front_id_;
+  const double lo = front_id_, hi = back_id();
+  u = std::clamp(u, lo, hi);
+  for (int it = 0; it < 30; ++it) {
+    auto [i, f] = Locate(u);
+    const Segment& seg = segments_[i];
+    const Eigen::Vector3d e = seg.Point(f) - q, d1 = seg.D1(f);
+    double gp = d1.squaredNorm() + e.dot(seg.D2(f));
+    if (gp <= 0) gp = d1.squaredNorm();
+    const double du = std::clamp(-e.dot(d1) / gp, -0.5, 0.5);
+    const double next = std::clamp(u + du, lo, hi);
+    if (std::abs(next - u) < 1e-13) return next;
+    u = next;
+  }
+  return u;
+}
+
+double KnotChain::KnotDistance(const Knot& a, const Knot& b, double alpha_p, double alpha_o) {
+  return alpha_p * (a.r - b.r).norm() + alpha_o * (1 - std::abs(a.t.dot(b.t)));
+}
+
+SpinePoint KnotChain::ClosestToKnot(const Knot& k, const ClosestPointQuery& query) const {
+  if (knots_.empty()) return SpinePoint{};
+  auto metric = [&](double u) {
+    Knot on;
+    on.r = Position(u);
+    on.t = Tangent(u);
+    return KnotDistance(on, k, config_.alpha_p, config_.alpha_o);
+  };
+  // Derivative-free: sample, then golden-section search around each sampled minimum.
+  const int K = config_.samples_per_segment;
+  const int n = std::max<int>(1, segments_.size()) * K;
+  const double span = std::max(1.0, double(segments_.size()));
+  std::vector<double> m(n + 1);
+  for (int i = 0; i <= n; ++i) m[i] = metric(front_id_ + span * i / n);
+  std::vector<SpinePoint> cands;
+  const double gr = (std::sqrt(5.0) - 1) / 2;
+  for (int i = 0; i <= n; ++i) {
+    if ((i > 0 && m[i] > m[i - 1]) || (i < n && m[i] > m[i + 1])) continue;
+    double a = front_id_ + span * std::max(0, i - 1) / n;
+    double b = front_id_ + span * std::min(n, i + 1) / n;
+    double x1 = b - gr * (b - a), x2 = a + gr * (b - a);
+    double f1 = metric(x1), f2 = metric(x2);
+    for (int it = 0; it < 80 && b - a > 1e-12; ++it) {
+      if (f1 < f2) {
+        b = x2; x2 = x1; f2 = f1; x1 = b - gr * (b - a); f1 = metric(x1);
+      } else {
+        a = x1; x1 = x2; f1 = f2; x2 = a + gr * (b - a); f2 = metric(x2);
+      }
+    }
+    const double u = 0.5 * (a + b);
+    if (!cands.empty() && std::abs(cands.back().u - u) < 1e-7) continue;
+    SpinePoint p = At(u);
+    p.distance = metric(u);  // the knot metric, not a Euclidean distance
+    cands.push_back(p);
+  }
+  auto at_bound = [&](double u) {
+    SpinePoint p = At(u);
+    p.distance = metric(u);
+    return p;
+  };
+  return Choose(cands, query, config_.ambiguity_tolerance, at_bound);
+}
+
+Eigen::Matrix3d KnotChain::FrameA(double u) const {
+  const Eigen::Vector3d x = Tangent(u);
+  Eigen::Vector3d y = x.cross(GravityDirection());
+  if (y.norm() < 1e-9) {
+    const Eigen::Vector3d ey = Eigen::Vector3d::UnitY();
+    y = ey - ey.dot(x) * x;
+  }
+  y.normalize();
+  Eigen::Matrix3d A;
+  A.col(0) = x;
+  A.col(1) = y;
+  A.col(2) = x.cross(y);
+  return A;
+}
+
+Eigen::Matrix3d KnotChain::FrameG(double u) const {
+  const Eigen::Matrix3d A = FrameA(u);
+  Eigen::Matrix3d G;
+  G.col(1) = A.col(1);
+  G.col(2) = -GravityDirection();
+  G.col(0) = G.col(1).cross(G.col(2));
+  return G;
+}
+
+LocalPosition KnotChain::ToLocal(const Eigen::Vector3d& p_W, const ClosestPointQuery& query) const {
+  const SpinePoint c = ClosestPoint(p_W, query);
+  const Eigen::Matrix3d A = FrameA(c.u);
+  const Eigen::Vector3d d = p_W - c.position;
+  LocalPosition l;
+  l.s = c.s;
+  l.axial_offset = d.dot(A.col(0));
+  l.y = d.dot(A.col(1));
+  l.z = d.dot(A.col(2));
+  l.ambiguous = c.ambiguous;
+  l.beyond_end = c.beyond_end;
+  return l;
+}
+
+Eigen::Vector3d KnotChain::FromLocal(double s, double y, double z) const {
+  const double u = ParameterAtArcLength(s);
+  const Eigen::Matrix3d A = FrameA(u);
+  return Position(u) + y * A.col(1) + z * A.col(2);
+}
+
+Eigen::Vector3d KnotChain::LocalAttitude(double s, const Eigen::Matrix3d& R_W_B) const {
+  const Eigen::Matrix3d G = FrameG(ParameterAtArcLength(s));
+  return so3::ToRollPitchYaw(G.transpose() * R_W_B);
+}
+
+Eigen::Matrix3d KnotChain::FromLocalAttitude(double s, const Eigen::Vector3d& rpy) const {
+  return FrameG(ParameterAtArcLength(s)) * so3::FromRollPitchYaw(rpy);
+}
+
+std::optional<RayHit> KnotChain::IntersectRay(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                                              double max_range,
+                                              std::optional<double> u_origin) const {
+  if (segments_.empty() || !o.allFinite() || !d.allFinite() || !(max_range > 0)) {
+    return std::nullopt;
+  }
+  // Signed wall function f = |q - B(u*)| - rho(u*) (< 0 inside), marched with steps of a
+  // fraction of |f| (sphere tracing; |f| is the wall distance for a straight tube and close
+  // to it while the bend radius is much larger than the tunnel's), then bisected.
+  double u = u_origin ? *u_origin : ClosestPoint(o).u;
+  bool beyond = false;
+  auto wall = [&](double lambda, double* u_io) {
+    const Eigen::Vector3d q = o + lambda * d;
+    *u_io = ClosestParameterLocal(q, *u_io);
+    const Eigen::Vector3d b = Position(*u_io);
+    const double along = (q - b).dot(Tangent(*u_io));
+    beyond = (*u_io <= front_id_ && along < -1e-9) || (*u_io >= back_id() && along > 1e-9);
+    return (q - b).norm() - Radius(*u_io);
+  };
+  double f = wall(0, &u);
+  if (beyond) return std::nullopt;
+  const double sign0 = f < 0 ? -1.0 : 1.0;
+  double lam = 0;
+  for (int it = 0; it < 100000; ++it) {
+    double next = std::min(max_range, lam + std::max(0.8 * std::abs(f), 1e-6));
+    double un = u;
+    const double fn = wall(next, &un);
+    if (beyond) return std::nullopt;
+    if (fn * sign0 <= 0) {
+      double a = lam, b = next, ua = u;
+      for (int k = 0; k < 100 && b - a > 1e-12; ++k) {
+        const double m = 0.5 * (a + b);
+        double um = ua;
+        if (wall(m, &um) * sign0 > 0) {
+          a = m;
+          ua = um;
+        } else {
+          b = m;
+        }
+      }
+      RayHit hit;
+      hit.range = 0.5 * (a + b);
+      double uh = ua;
+      wall(hit.range, &uh);
+      hit.point = o + hit.range * d;
+      hit.u = uh;
+      hit.s = ArcLength(uh);
+      // Outward normal of the wall: radial direction tilted by the radius slope d rho / ds.
+      const Eigen::Vector3d radial = (hit.point - Position(uh)).normalized();
+      const double drho_ds = (segments_[Locate(uh).first].rho1 -
+                              segments_[Locate(uh).first].rho0) / Derivative(uh).norm();
+      hit.normal = -(radial - drho_ds * Tangent(uh)).normalized();
+      return hit;
+    }
+    if (next >= max_range) return std::nullopt;
+    lam = next;
+    u = un;
+    f = fn;
+  }
+  return std::nullopt;
+}
+
+TriangleMesh KnotChain::Mesh(double ring_spacing, int around) const {
+  TriangleMesh mesh;
+  if (segments_.empty() || ring_spacing <= 0 || around < 3) return mesh;
+  const int rings = std::max(2, static_cast<int>(std::ceil(length() / ring_spacing)) + 1);
+  for (int i = 0; i < rings; ++i) {
+    const double s = s_front() + length() * i / (rings - 1);
+    const double u = ParameterAtArcLength(s);
+    const Eigen::Matrix3d A = FrameA(u);
+    const Eigen::Vector3d c = Position(u);
+    const double rho = Radius(u);
+    for (int j = 0; j < around; ++j) {
+      const double a = 2 * M_PI * j / around;
+      mesh.vertices.push_back(
+          (c + rho * (std::cos(a) * A.col(1) + std::sin(a) * A.col(2))).cast<float>());
+    }
+  }
+  for (int i = 0; i + 1 < rings; ++i) {
+    for (int j = 0; j < around; ++j) {
+      const int a = i * around + j, b = i * around + (j + 1) % around;
+      const int c = a + around, e = b + around;
+      mesh.faces.emplace_back(a, b, c);
+      mesh.faces.emplace_back(b, e, c);
+    }
+  }
+  return mesh;
+}
+
+}  // namespace tunnelsam

@@ -1,0 +1,4 @@
+# Synthetic penstock flights (scene, trajectory, sensors); depends on core only.
+tunnelsam_library(datasets
+  SOURCES analytic_spine.cc tunnel_renderer.cc
+  PUBLIC_DEPS tunnelsam::core)
