@@ -89,7 +89,7 @@ Status AnalyticSpine::ToKnotChain(const MapConfig& config,
     // grows monotonically with arc length for bends gentler than a half turn).
     double lo = s, hi = s + 2 * l;
     if (hi > total_) hi = total_;
-    if ((Position(hi) - k.r).norm() < l) break;  // less than a chord left
+    if ((Position(hi) - k.r).norm() < l * (1 - 1e-9)) break;  // less than a chord left
     for (int it = 0; it < 100; ++it) {
       const double m = 0.5 * (lo + hi);
       ((Position(m) - k.r).norm() < l ? lo : hi) = m;

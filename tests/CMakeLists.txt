@@ -1,1 +1,15 @@
+include(GoogleTest)
 
+# tunnelsam_test(<name> <sources...> [LIBS ...])
+function(tunnelsam_test name)
+  cmake_parse_arguments(ARG "" "" "LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${ARG_UNPARSED_ARGUMENTS})
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gmock GTest::gtest_main ${ARG_LIBS})
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+  target_compile_definitions(${name} PRIVATE TUNNELSAM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "unit;${ARG_LABELS}")
+endfunction()
+
+tunnelsam_test(geometry_test core/geometry_test.cc LIBS tunnelsam::core)
+tunnelsam_test(manifolds_test core/manifolds_test.cc LIBS tunnelsam::core)
+tunnelsam_test(knot_chain_test core/knot_chain_test.cc LIBS tunnelsam::core tunnelsam::datasets)

@@ -121,18 +121,29 @@ bool CameraModel::Unproject(const Eigen::Vector2d& uv, Eigen::Vector3d* ray,
     if (thd < 1e-300) {
       r = Eigen::Vector3d::UnitZ();
     } else {
-      // Newton on theta (1 + k1 th^2 + ...) = theta_d, monotone on [0, max_angle].
+      // theta_d(theta) increases on [0, max_angle]: beyond theta_d(max_angle) the pixel is
+      // outside the valid field of view; inside, safeguarded Newton on the bracket (plain
+      // Newton can jump past the fold of the polynomial onto its second branch).
       const double* k = dist_;
-      double th = std::min(thd, max_angle_);
-      for (int it = 0; it < 50; ++it) {
+      auto f = [k](double th) {
         const double t2 = th * th;
-        const double f = th * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3])))) - thd;
+        return th * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))));
+      };
+      if (thd > f(max_angle_)) return false;
+      double lo = 0, hi = max_angle_, th = std::min(thd, max_angle_);
+      for (int it = 0; it < 100; ++it) {
+        const double t2 = th * th;
+        const double e = f(th) - thd;
+        (e > 0 ? hi : lo) = th;
         const double df = 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])));
-        const double step = f / df;
-        th -= step;
-        if (std::abs(step) < 1e-16) break;
+        double next = df > 0 ? th - e / df : 0.5 * (lo + hi);
+        if (!(next >= lo && next <= hi)) next = 0.5 * (lo + hi);
+        if (std::abs(next - th) < 1e-16 || hi - lo < 1e-16) {
+          th = next;
+          break;
+        }
+        th = next;
       }
-      if (!(th >= 0) || th > max_angle_ + 1e-12) return false;
       r = Eigen::Vector3d(std::sin(th) * mx / thd, std::sin(th) * my / thd, std::cos(th));
     }
   } else if (model_ == DistortionModel::kRadtan) {

@@ -62,9 +62,6 @@ bool MapConfig::IsValid(std::string* why) const {
   if (samples_per_segment < 2 || samples_per_segment > 1000) {
     return fail("map.samples_per_segment must be in [2, 1000]");
   }
-  if (!(min_handle_cos > 0 && min_handle_cos <= 1)) {
-    return fail("map.min_handle_cos must be in (0, 1]");
-  }
   return true;
 }
 
@@ -88,16 +85,18 @@ double KnotChain::Segment::LengthTo(double f) const {
 }
 
 KnotChain::Segment KnotChain::MakeSegment(const Knot& a, const Knot& b) const {
-  // Handles along the knot tangents with length l / (3 max(t . c, c_min)), c the chord
-  // direction: eq. 7.2-7.3's projection factor, with l/3 instead of l/2 because each
-  // segment is its own cubic (l/3 gives uniform speed on straight lines and matches a
-  // circular arc's optimal handle to second order in the bend angle).
+  // Inner control points on the knot tangents, as eq. 7.2-7.3 build them, with one cubic
+  // per segment. Handle length h = 2 l / (3 (1 + t . c)), c the chord direction: for a
+  // tangent at angle a to the chord this is l / (3 cos^2(a/2)) = (4/3) R tan(theta/4), the
+  // standard handle that makes a cubic follow a circular arc (error ~1e-11 m for a 0.5 m
+  // chord on a 6 m bend), and l/3 on straight lines (uniform speed). The thesis' factor
+  // (t . r)^-1 agrees to first order but overshoots on bends.
   Segment s;
   const Eigen::Vector3d chord = b.r - a.r;
   const double l = chord.norm();
   const Eigen::Vector3d c = chord / l;
-  const double ha = l / (3 * std::max(a.t.dot(c), config_.min_handle_cos));
-  const double hb = l / (3 * std::max(b.t.dot(c), config_.min_handle_cos));
+  const double ha = 2 * l / (3 * (1 + a.t.dot(c)));
+  const double hb = 2 * l / (3 * (1 + b.t.dot(c)));
   s.P[0] = a.r;
   s.P[1] = a.r + ha * a.t;
   s.P[2] = b.r - hb * b.t;
@@ -263,27 +262,25 @@ double KnotChain::ParameterAtArcLength(double s) const {
   return front_id_ + i + f;
 }
 
-double KnotChain::RefineOnSegment(int seg_index, const Eigen::Vector3d& q, double f0, double lo,
-                                  double hi) const {
-  const Segment& seg = segments_[seg_index];
-  auto g = [&](double f) { return (seg.Point(f) - q).dot(seg.D1(f)); };
+double KnotChain::RefineClosest(const Eigen::Vector3d& q, double lo, double hi) const {
+  // g(u) = (B(u) - q) . B'(u) changes sign at a local minimum of |B(u) - q|. B' jumps in
+  // length (not direction) at knots, so the sign of g is continuous and bisection is safe.
+  auto g = [&](double u) { return (Position(u) - q).dot(Derivative(u)); };
   const double glo = g(lo), ghi = g(hi);
-  if (glo >= 0 && ghi >= 0) return lo;  // distance increasing over the bracket
-  if (glo <= 0 && ghi <= 0) return hi;
-  if (glo > 0) return f0;  // bracket holds a maximum between the sample minima: keep seed
-  // Safeguarded Newton on the root of g (g(lo) < 0 < g(hi)).
-  double f = std::clamp(f0, lo, hi);
-  for (int it = 0; it < 60; ++it) {
-    const Eigen::Vector3d e = seg.Point(f) - q, d1 = seg.D1(f);
+  if (glo >= 0) return lo;  // increasing over the bracket: minimum at its left end
+  if (ghi <= 0) return hi;
+  double u = 0.5 * (lo + hi);
+  for (int it = 0; it < 100; ++it) {
+    const Eigen::Vector3d e = Position(u) - q, d1 = Derivative(u);
     const double gv = e.dot(d1);
-    if (gv < 0) lo = f; else hi = f;
-    const double gp = d1.squaredNorm() + e.dot(seg.D2(f));
-    double next = gp > 0 ? f - gv / gp : 0.5 * (lo + hi);
+    (gv < 0 ? lo : hi) = u;
+    const double gp = d1.squaredNorm() + e.dot(SecondDerivative(u));
+    double next = gp > 0 ? u - gv / gp : 0.5 * (lo + hi);
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
-    if (std::abs(next - f) < 1e-15 || hi - lo < 1e-15) return next;
-    f = next;
+    if (std::abs(next - u) < 1e-15 || hi - lo < 1e-15) return next;
+    u = next;
   }
-  return f;
+  return u;
 }
 
 std::vector<SpinePoint> KnotChain::ClosestCandidates(const Eigen::Vector3d& q) const {
@@ -296,24 +293,23 @@ std::vector<SpinePoint> KnotChain::ClosestCandidates(const Eigen::Vector3d& q) c
     out.push_back(p);
     return out;
   }
+  // Seeds on one global grid (K per segment), local minima of the sampled distance, each
+  // refined inside its bracket of neighbouring samples (which may span two segments).
   const int K = config_.samples_per_segment;
+  const int n = static_cast<int>(segments_.size()) * K;
+  std::vector<double> d2(n + 1);
+  for (int j = 0; j <= n; ++j) d2[j] = (Position(front_id_ + double(j) / K) - q).squaredNorm();
   std::vector<double> us;
-  std::vector<double> d2(K + 1);
-  for (int i = 0; i < static_cast<int>(segments_.size()); ++i) {
-    for (int k = 0; k <= K; ++k) d2[k] = (segments_[i].Point(double(k) / K) - q).squaredNorm();
-    for (int k = 0; k <= K; ++k) {
-      const bool left_ok = k == 0 || d2[k] <= d2[k - 1];
-      const bool right_ok = k == K || d2[k] <= d2[k + 1];
-      if (!left_ok || !right_ok) continue;
-      const double lo = std::max(0.0, (k - 1.0) / K), hi = std::min(1.0, (k + 1.0) / K);
-      us.push_back(front_id_ + i + RefineOnSegment(i, q, double(k) / K, lo, hi));
-    }
+  for (int j = 0; j <= n; ++j) {
+    if ((j > 0 && d2[j] > d2[j - 1]) || (j < n && d2[j] > d2[j + 1])) continue;
+    const double lo = front_id_ + std::max(0, j - 1) / double(K);
+    const double hi = front_id_ + std::min(n, j + 1) / double(K);
+    us.push_back(RefineClosest(q, lo, hi));
   }
   std::sort(us.begin(), us.end());
-  // Merge duplicates (the same minimum found from two neighbouring seeds or segments).
-  for (size_t i = 0; i < us.size(); ++i) {
-    if (!out.empty() && us[i] - out.back().u < 1e-7) continue;
-    SpinePoint p = At(us[i]);
+  for (double u : us) {
+    if (!out.empty() && u - out.back().u < 1e-7) continue;  // same minimum, two seeds
+    SpinePoint p = At(u);
     p.distance = (q - p.position).norm();
     const double along = (q - p.position).dot(p.tangent);
     p.beyond_end = (p.u <= front_id_ && along < -1e-9) || (p.u >= back_id() && along > 1e-9);

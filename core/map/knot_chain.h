@@ -36,7 +36,6 @@ struct MapConfig {
   double alpha_o = 1.0;           // knot metric weight on orientation (eq. 7.9)
   double ambiguity_tolerance = 1e-4;  // closest points within this of the best are ties [m]
   int samples_per_segment = 8;    // seeds per segment for the closest-point search
-  double min_handle_cos = 0.5;    // floor on t . chord_dir in the handle length (eq. 7.2)
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -47,7 +46,6 @@ struct MapConfig {
     v("alpha_o", alpha_o, "knot metric weight on orientation (thesis eq. 7.9)");
     v("ambiguity_tolerance", ambiguity_tolerance, "closest-point ties within this [m]");
     v("samples_per_segment", samples_per_segment, "seeds per segment for closest point");
-    v("min_handle_cos", min_handle_cos, "floor on t.chord in Bezier handle length");
   }
 };
 
@@ -185,8 +183,7 @@ class KnotChain {
   void RebuildArcLengths();
   // segment index (0-based into segments_) and local fraction for a global u.
   std::pair<int, double> Locate(double u) const;
-  double RefineOnSegment(int seg, const Eigen::Vector3d& q, double f0, double lo,
-                         double hi) const;
+  double RefineClosest(const Eigen::Vector3d& q, double lo, double hi) const;
 
   MapConfig config_;
   std::deque<Knot> knots_;
