@@ -147,25 +147,37 @@ bool CameraModel::Unproject(const Eigen::Vector2d& uv, Eigen::Vector3d* ray,
       r = Eigen::Vector3d(std::sin(th) * mx / thd, std::sin(th) * my / thd, std::cos(th));
     }
   } else if (model_ == DistortionModel::kRadtan) {
-    // Gauss-Newton on distort(x) = m with the autodiff Jacobian of the distortion.
-    Eigen::Vector2d x(mx, my);
+    // Damped Newton on distort(x) = m with the autodiff Jacobian of the distortion. Past
+    // the fold of the radial polynomial there is no valid solution: unconverged or
+    // out-of-range results are reported as invalid rather than returned.
     const double unit_intr[4] = {1, 1, 0, 0};
-    for (int it = 0; it < 50; ++it) {
+    auto eval = [&](const Eigen::Vector2d& x, Eigen::Matrix2d* J) {
       using Jet = ceres::Jet<double, 2>;
       Jet p[3] = {Jet(x.x(), 0), Jet(x.y(), 1), Jet(1.0)};
       Jet ij[4], dj[5], o[2];
       for (int i = 0; i < 4; ++i) ij[i] = Jet(unit_intr[i]);
       for (int i = 0; i < 5; ++i) dj[i] = Jet(dist_[i]);
       ProjectPoint(model_, ij, dj, p, o);
-      Eigen::Matrix2d J;
-      J << o[0].v[0], o[0].v[1], o[1].v[0], o[1].v[1];
-      const Eigen::Vector2d e(o[0].a - mx, o[1].a - my);
+      if (J) *J << o[0].v[0], o[0].v[1], o[1].v[0], o[1].v[1];
+      return Eigen::Vector2d(o[0].a - mx, o[1].a - my);
+    };
+    Eigen::Vector2d x(mx, my);
+    Eigen::Matrix2d J;
+    Eigen::Vector2d e = eval(x, &J);
+    for (int it = 0; it < 100 && e.norm() > 1e-15; ++it) {
       const Eigen::Vector2d step = J.partialPivLu().solve(e);
-      x -= step;
-      if (!x.allFinite()) return false;
-      if (step.norm() < 1e-16) break;
+      double a = 1.0;
+      Eigen::Vector2d xn = x - step, en = eval(xn, nullptr);
+      while (!(en.norm() < e.norm()) && a > 1e-6) {
+        a *= 0.5;
+        xn = x - a * step;
+        en = eval(xn, nullptr);
+      }
+      if (!(en.norm() < e.norm())) break;
+      x = xn;
+      e = eval(x, &J);
     }
-    if (x.norm() > max_radius_) return false;
+    if (!x.allFinite() || e.norm() > 1e-12 || x.norm() > max_radius_) return false;
     r = Eigen::Vector3d(x.x(), x.y(), 1.0);
   } else {
     r = Eigen::Vector3d(mx, my, 1.0);
