@@ -141,7 +141,11 @@ Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* 
                                         dist, static_cast<int>(res[0]), static_cast<int>(res[1]),
                                         &c.model);
         !st.ok()) {
-      return Status::Error(Where(path, Line(n), name + ": " + st.message()));
+      const std::string& m = st.message();
+      const char* key = m.find("coefficient") != std::string::npos ? "distortion_coeffs"
+                        : m.find("resolution") != std::string::npos ? "resolution"
+                                                                    : "intrinsics";
+      return Status::Error(Where(path, Line(n[key]), name + ": " + m));
     }
     TS_RETURN_IF_ERROR(ReadTransform(path, n, "T_cam_imu", &c.T_cam_imu));
     TS_RETURN_IF_ERROR(GetDouble(path, n, "timeshift_cam_imu", &c.timeshift_cam_imu, false));

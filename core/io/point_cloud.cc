@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 namespace tunnelsam {
 namespace {
@@ -34,12 +35,92 @@ double ReadValue(const uint8_t* data, const pcl::PCLPointField& f) {
   }
 }
 
+// PCL's PCDReader dereferences invalid memory on some malformed headers (a plain text
+// file segfaults it, PCL 1.13), so the header is checked here before PCL reads the file.
+Status ValidatePcdHeader(const std::string& path, long long* num_points) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) return Status::Error(path + ": cannot open PCD file");
+  std::string line;
+  size_t nfields = 0;
+  long long width = -1, height = 1, points = -1;
+  size_t point_step = 0;
+  std::vector<int> sizes, counts;
+  std::string data;
+  int n = 0;
+  auto err = [&](const std::string& m) { return Status::Error(Where(path, n, m)); };
+  while (data.empty() && std::getline(f, line)) {
+    ++n;
+    if (n > 64) return err("no DATA line in the first 64 lines (not a PCD file?)");
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string key;
+    ls >> key;
+    std::vector<std::string> v;
+    for (std::string t; ls >> t;) v.push_back(t);
+    if (key == "VERSION" || key == "VIEWPOINT") continue;
+    if (key == "FIELDS") {
+      nfields = v.size();
+    } else if (key == "SIZE" || key == "COUNT") {
+      std::vector<int>& dst = key == "SIZE" ? sizes : counts;
+      for (const auto& t : v) {
+        char* e = nullptr;
+        const long x = std::strtol(t.c_str(), &e, 10);
+        if (*e || x <= 0 || (key == "SIZE" && x != 1 && x != 2 && x != 4 && x != 8)) {
+          return err("bad " + key + " entry '" + t + "'");
+        }
+        dst.push_back(static_cast<int>(x));
+      }
+    } else if (key == "TYPE") {
+      for (const auto& t : v) {
+        if (t != "F" && t != "I" && t != "U") return err("bad TYPE entry '" + t + "'");
+      }
+    } else if (key == "WIDTH" || key == "HEIGHT" || key == "POINTS") {
+      char* e = nullptr;
+      const long long x = v.size() == 1 ? std::strtoll(v[0].c_str(), &e, 10) : -1;
+      if (v.size() != 1 || *e || x < 0) return err("bad " + key + " value");
+      (key == "WIDTH" ? width : key == "HEIGHT" ? height : points) = x;
+    } else if (key == "DATA") {
+      if (v.size() != 1 || (v[0] != "ascii" && v[0] != "binary" && v[0] != "binary_compressed")) {
+        return err("DATA must be ascii, binary or binary_compressed");
+      }
+      data = v[0];
+    } else {
+      return err("unexpected '" + key.substr(0, 40) + "' in PCD header (not a PCD file?)");
+    }
+  }
+  if (data.empty()) return err("no DATA line (not a PCD file?)");
+  if (nfields == 0 || sizes.size() != nfields || (!counts.empty() && counts.size() != nfields)) {
+    return err("FIELDS, SIZE, TYPE and COUNT disagree in number of entries");
+  }
+  if (width < 0) return err("missing WIDTH");
+  if (points < 0) points = width * height;
+  if (width * height != points) return err("WIDTH x HEIGHT != POINTS");
+  for (size_t i = 0; i < nfields; ++i) point_step += sizes[i] * (counts.empty() ? 1 : counts[i]);
+  if (data == "binary") {
+    const std::streampos start = f.tellg();
+    f.seekg(0, std::ios::end);
+    const long long avail = static_cast<long long>(f.tellg() - start);
+    if (avail < points * static_cast<long long>(point_step)) {
+      return Status::Error(path + ": binary PCD data is shorter than POINTS x point size (truncated)");
+    }
+  }
+  *num_points = points;
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status ReadLidarPcd(const std::string& path, LidarScan* scan, PcdReadReport* report) {
   scan->points.clear();
   if (!std::filesystem::is_regular_file(path)) {
     return Status::Error(path + ": PCD file does not exist");
+  }
+  long long num_points = 0;
+  TS_RETURN_IF_ERROR(ValidatePcdHeader(path, &num_points));
+  if (num_points == 0) {  // an empty scan (PCL refuses to read or write those)
+    if (report) *report = PcdReadReport{};
+    return Status::Ok();
   }
   pcl::PCLPointCloud2 cloud;
   pcl::PCDReader reader;
@@ -87,6 +168,14 @@ Status ReadLidarPcd(const std::string& path, LidarScan* scan, PcdReadReport* rep
 }
 
 Status WriteLidarPcd(const std::string& path, const LidarScan& scan) {
+  if (scan.points.empty()) {
+    // PCL will not write an empty cloud; an empty scan (sensor dropout) is still a scan.
+    std::ofstream o(path);
+    o << "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z intensity ring t\n"
+         "SIZE 4 4 4 4 2 4\nTYPE F F F F U F\nCOUNT 1 1 1 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+         "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n";
+    return o ? Status::Ok() : Status::Error(path + ": cannot write PCD");
+  }
   pcl::PCLPointCloud2 cloud;
   const char* names[6] = {"x", "y", "z", "intensity", "ring", "t"};
   const uint8_t types[6] = {pcl::PCLPointField::FLOAT32, pcl::PCLPointField::FLOAT32,
