@@ -40,6 +40,7 @@ add_subdirectory(frontends)
 add_subdirectory(solvers)
 add_subdirectory(datasets)
 add_subdirectory(apps)
+add_subdirectory(bench)
 
 if(TUNNELSAM_BUILD_TESTS)
   enable_testing()

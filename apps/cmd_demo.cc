@@ -47,13 +47,15 @@ int RunDemo(const DemoOptions& o, const GlobalOptions& g) {
   spine.AddArc(30.0 * M_PI / 180, 8.0, -Eigen::Vector3d::UnitY());
   spine.AddStraight(12.0);
   KnotChain chain(g.config.map);
-  if (Status st = spine.ToKnotChain(g.config.map, [&](double) { return o.radius; }, &chain);
+  if (Status st = spine.ToKnotChain(
+          g.config.map, [&](double) { return o.radius; }, &chain);
       !st.ok()) {
     spdlog::error("{}", st.message());
     return 2;
   }
   const MapFile map = MapFromChain(chain);
-  if (Status st = WriteMapYaml(o.out + "/map.yaml", map); !st.ok()) return spdlog::error("{}", st.message()), 2;
+  if (Status st = WriteMapYaml(o.out + "/map.yaml", map); !st.ok())
+    return spdlog::error("{}", st.message()), 2;
   if (Status st = WriteMeshPly(o.out + "/map.ply", chain.Mesh(0.1, 48)); !st.ok()) {
     return spdlog::error("{}", st.message()), 2;
   }
@@ -66,11 +68,10 @@ int RunDemo(const DemoOptions& o, const GlobalOptions& g) {
   const double k = w / 1280.0;
   CameraCalibration cam;
   cam.name = "cam0";
-  if (Status st = CameraModel::Create(DistortionModel::kEquidistant,
-                                      Eigen::Vector4d(470.338 * k, 470.521 * k, 639.698 * k,
-                                                      524.42 * k * h / (1024 * k)),
-                                      {-0.013211, -0.00988947, 0.0121051, -0.00452971}, w, h,
-                                      &cam.model);
+  if (Status st = CameraModel::Create(
+          DistortionModel::kEquidistant,
+          Eigen::Vector4d(470.338 * k, 470.521 * k, 639.698 * k, 524.42 * k * h / (1024 * k)),
+          {-0.013211, -0.00988947, 0.0121051, -0.00452971}, w, h, &cam.model);
       !st.ok()) {
     return spdlog::error("{}", st.message()), 2;
   }
@@ -95,7 +96,10 @@ int RunDemo(const DemoOptions& o, const GlobalOptions& g) {
   writer->WriteCameraChain({cam});
   writer->WriteGroundTruthMap(map);
   TunnelRenderConfig render;
-  struct Truth { double s, y, z; Eigen::Vector3d rpy; };
+  struct Truth {
+    double s, y, z;
+    Eigen::Vector3d rpy;
+  };
   std::vector<Truth> truth;
   ProgressBar bar("rendering", o.frames);
   const double s0 = 2.0, s1 = chain.length() - 4.0;
@@ -145,8 +149,8 @@ int RunDemo(const DemoOptions& o, const GlobalOptions& g) {
                         std::abs(l.z - truth[i].z)});
     max_att = std::max(max_att, (rpy - truth[i].rpy).cwiseAbs().maxCoeff());
   }
-  std::printf("\n  %zu knots, tunnel length %.2f m, radius %.2f m\n", chain2.size(), chain2.length(),
-              o.radius);
+  std::printf("\n  %zu knots, tunnel length %.2f m, radius %.2f m\n", chain2.size(),
+              chain2.length(), o.radius);
   std::printf("  Bezier spine vs analytic spine: max distance %.2e m\n", max_spine);
   std::printf("  local-frame round trip over %zu poses: position %.2e m, attitude %.2e rad\n",
               d.groundtruth.size(), max_pos, max_att);
@@ -164,11 +168,15 @@ void RegisterDemo(CLI::App& app, GlobalOptions& g) {
       "demo", "Embedded default scene: map, rendered fisheye frames, dataset round trip");
   auto o = std::make_shared<DemoOptions>();
   cmd->add_option("--out", o->out, "output folder")->capture_default_str();
-  cmd->add_option("--frames", o->frames, "frames to render")->capture_default_str()->check(CLI::Range(1, 10000));
+  cmd->add_option("--frames", o->frames, "frames to render")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 10000));
   cmd->add_option("--scale", o->scale, "camera resolution scale (1 = 1280x1024)")
       ->capture_default_str()
       ->check(CLI::Range(0.01, 2.0));
-  cmd->add_option("--radius", o->radius, "tunnel radius [m]")->capture_default_str()->check(CLI::Range(0.2, 20.0));
+  cmd->add_option("--radius", o->radius, "tunnel radius [m]")
+      ->capture_default_str()
+      ->check(CLI::Range(0.2, 20.0));
   cmd->callback([&g, o] { g.exit_code = RunDemo(*o, g); });
 }
 

@@ -38,7 +38,8 @@ std::vector<std::string> CheckCalibration(const Dataset& d, const StreamStats* i
   if (d.imu_calibration) {
     const ImuCalibration& c = *d.imu_calibration;
     if (c.accelerometer_noise_density > 1 || c.accelerometer_noise_density < 1e-5) {
-      w.push_back("imu: accelerometer_noise_density " + std::to_string(c.accelerometer_noise_density) +
+      w.push_back("imu: accelerometer_noise_density " +
+                  std::to_string(c.accelerometer_noise_density) +
                   " m/s^2/sqrt(Hz) is outside the plausible 1e-5..1");
     }
     if (c.gyroscope_noise_density > 0.1 || c.gyroscope_noise_density < 1e-6) {
@@ -120,8 +121,8 @@ int RunInfo(const std::string& path, bool json_out, const GlobalOptions& g) {
     j["groundtruth_map"] = {{"knots", d.groundtruth_map->knots.size()},
                             {"spacing", d.groundtruth_map->spacing}};
   }
-  const auto checks = CheckCalibration(d, imu_stats ? &*imu_stats : nullptr,
-                                       lidar_stats ? &*lidar_stats : nullptr);
+  const auto checks =
+      CheckCalibration(d, imu_stats ? &*imu_stats : nullptr, lidar_stats ? &*lidar_stats : nullptr);
   j["calibration_warnings"] = checks;
   j["warnings"] = d.warnings;
   if (json_out) {
@@ -132,8 +133,8 @@ int RunInfo(const std::string& path, bool json_out, const GlobalOptions& g) {
   if (j["sensors"].empty()) std::cout << "  no sensor data found\n";
   for (auto& [name, s] : j["sensors"].items()) {
     std::printf("  %-8s %7zu msgs  %8.2f s  %8.2f Hz  max dt %.4f s  gaps %zu", name.c_str(),
-                s["count"].get<size_t>(), s["duration_s"].get<double>(),
-                s["rate_hz"].get<double>(), s["max_dt_s"].get<double>(), s["gaps"].get<size_t>());
+                s["count"].get<size_t>(), s["duration_s"].get<double>(), s["rate_hz"].get<double>(),
+                s["max_dt_s"].get<double>(), s["gaps"].get<size_t>());
     if (s.contains("model")) std::printf("  [%s]", s["model"].get<std::string>().c_str());
     std::printf("\n");
     for (auto& gap : s["largest_gaps"]) {
@@ -158,7 +159,8 @@ int RunInfo(const std::string& path, bool json_out, const GlobalOptions& g) {
 }  // namespace
 
 void RegisterInfo(CLI::App& app, GlobalOptions& g) {
-  auto* cmd = app.add_subcommand("info", "Sensors, durations, rates, gaps and calibration sanity of a dataset");
+  auto* cmd = app.add_subcommand(
+      "info", "Sensors, durations, rates, gaps and calibration sanity of a dataset");
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
   cmd->add_option("dataset", *path, "dataset folder (DATASET_FORMAT.md layout)")->required();

@@ -33,10 +33,10 @@ class YamlConfigReader {
         field = v.as<T>();
       }
     } catch (const YAML::Exception&) {
-      status_ = Status::Error(Where(path_, v.Mark().line + 1,
-                                    "'" + prefix_ + key + "': expected " + TypeName<T>() +
-                                        ", got '" + (v.IsScalar() ? v.Scalar() : "a non-scalar") +
-                                        "'"));
+      status_ =
+          Status::Error(Where(path_, v.Mark().line + 1,
+                              "'" + prefix_ + key + "': expected " + TypeName<T>() + ", got '" +
+                                  (v.IsScalar() ? v.Scalar() : "a non-scalar") + "'"));
     }
   }
 
@@ -46,8 +46,8 @@ class YamlConfigReader {
     if (!status_.ok() || !node_ || !node_[key]) return;
     const YAML::Node sub = node_[key];
     if (!sub.IsMap()) {
-      status_ = Status::Error(Where(path_, sub.Mark().line + 1,
-                                    "'" + prefix_ + key + "' must be a mapping"));
+      status_ = Status::Error(
+          Where(path_, sub.Mark().line + 1, "'" + prefix_ + key + "' must be a mapping"));
       return;
     }
     YamlConfigReader r(path_, sub, prefix_ + key + ".");
@@ -63,9 +63,9 @@ class YamlConfigReader {
       if (!seen_.count(k)) {
         std::ostringstream known;
         for (const auto& s : seen_) known << (known.tellp() ? ", " : "") << s;
-        status_ = Status::Error(Where(path_, kv.first.Mark().line + 1,
-                                      "unknown key '" + prefix_ + k + "' (known: " +
-                                          known.str() + ")"));
+        status_ =
+            Status::Error(Where(path_, kv.first.Mark().line + 1,
+                                "unknown key '" + prefix_ + k + "' (known: " + known.str() + ")"));
         return;
       }
     }
@@ -75,10 +75,14 @@ class YamlConfigReader {
  private:
   template <class T>
   static const char* TypeName() {
-    if constexpr (std::is_same_v<T, bool>) return "true/false";
-    else if constexpr (std::is_integral_v<T>) return "an integer";
-    else if constexpr (std::is_floating_point_v<T>) return "a number";
-    else return "a string";
+    if constexpr (std::is_same_v<T, bool>)
+      return "true/false";
+    else if constexpr (std::is_integral_v<T>)
+      return "an integer";
+    else if constexpr (std::is_floating_point_v<T>)
+      return "a number";
+    else
+      return "a string";
   }
   std::string path_;
   YAML::Node node_;
@@ -93,9 +97,12 @@ class YamlConfigWriter {
   template <class T>
   void operator()(const char* key, T& field, const char* doc) {
     os_ << std::string(indent_, ' ') << key << ": ";
-    if constexpr (std::is_same_v<T, bool>) os_ << (field ? "true" : "false");
-    else if constexpr (std::is_same_v<T, std::string>) os_ << '"' << field << '"';
-    else os_ << field;
+    if constexpr (std::is_same_v<T, bool>)
+      os_ << (field ? "true" : "false");
+    else if constexpr (std::is_same_v<T, std::string>)
+      os_ << '"' << field << '"';
+    else
+      os_ << field;
     os_ << "  # " << doc << "\n";
   }
   template <class S>

@@ -13,17 +13,17 @@
 namespace tunnelsam {
 
 struct TunnelRenderConfig {
-  double max_range = 30.0;        // rays longer than this see black [m]
-  double seam_spacing = 1.5;      // ring seams along the axis [m]
-  double seam_width = 0.02;       // [m]
-  double base_albedo = 0.35;      // steel reflectance
+  double max_range = 30.0;    // rays longer than this see black [m]
+  double seam_spacing = 1.5;  // ring seams along the axis [m]
+  double seam_width = 0.02;   // [m]
+  double base_albedo = 0.35;  // steel reflectance
   double seam_albedo = 0.12;
-  double rust_density = 0.15;     // fraction of wall cells with rust
+  double rust_density = 0.15;  // fraction of wall cells with rust
   double rust_albedo = 0.22;
-  double led_power = 1.5;         // intensity scale: albedo * cos(incidence) * power / r^2
-  double gamma = 0.6;             // display gamma
-  double noise_sigma = 2.0;       // additive pixel noise [grey levels]
-  uint64_t seed = 1;              // noise and texture seed
+  double led_power = 1.5;    // intensity scale: albedo * cos(incidence) * power / r^2
+  double gamma = 0.6;        // display gamma
+  double noise_sigma = 2.0;  // additive pixel noise [grey levels]
+  uint64_t seed = 1;         // noise and texture seed
 };
 
 // Albedo of the wall at arc length s and angle theta around the axis (theta = 0 along

@@ -15,3 +15,11 @@ tunnelsam_test(manifolds_test core/manifolds_test.cc LIBS tunnelsam::core)
 tunnelsam_test(knot_chain_test core/knot_chain_test.cc LIBS tunnelsam::core tunnelsam::datasets)
 tunnelsam_test(camera_test core/camera_test.cc LIBS tunnelsam::core opencv_core opencv_calib3d)
 tunnelsam_test(io_test core/io_test.cc LIBS tunnelsam::core)
+tunnelsam_test(config_test apps/config_test.cc LIBS tunnelsam_app_lib)
+tunnelsam_test(cli_test apps/cli_test.cc LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)
+target_compile_definitions(cli_test PRIVATE TUNNELSAM_BIN="$<TARGET_FILE:tunnelsam>")
+add_dependencies(cli_test tunnelsam)
+add_test(NAME install.find_package_consumer
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.sh ${PROJECT_BINARY_DIR}
+                 ${PROJECT_SOURCE_DIR})
+set_tests_properties(install.find_package_consumer PROPERTIES LABELS "install" TIMEOUT 300)

@@ -1,6 +1,8 @@
 // Shared helpers for tests: seeded random rotations and central differences.
 #pragma once
 
+#include <unistd.h>
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <cstdlib>
@@ -8,7 +10,6 @@
 #include <functional>
 #include <random>
 #include <string>
-#include <unistd.h>
 
 namespace tunnelsam::test {
 
@@ -24,8 +25,9 @@ inline Eigen::Vector3d RandomUnit(std::mt19937_64& rng) {
 }
 
 // Central-difference Jacobian of f: R^n -> R^m at x.
-inline Eigen::MatrixXd NumericJacobian(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
-                                       const Eigen::VectorXd& x, double h = 1e-6) {
+inline Eigen::MatrixXd NumericJacobian(
+    const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f, const Eigen::VectorXd& x,
+    double h = 1e-6) {
   const Eigen::VectorXd f0 = f(x);
   Eigen::MatrixXd J(f0.size(), x.size());
   for (int i = 0; i < x.size(); ++i) {
@@ -41,7 +43,8 @@ inline Eigen::MatrixXd NumericJacobian(const std::function<Eigen::VectorXd(const
 // $TUNNELSAM_SHARED_DATA. Empty if absent.
 inline std::string SharedDataDir() {
   if (const char* env = std::getenv("TUNNELSAM_SHARED_DATA")) return env;
-  const std::filesystem::path p = std::filesystem::path(TUNNELSAM_SOURCE_DIR) / ".." / "shared" / "data";
+  const std::filesystem::path p =
+      std::filesystem::path(TUNNELSAM_SOURCE_DIR) / ".." / "shared" / "data";
   return std::filesystem::exists(p) ? p.lexically_normal().string() : std::string();
 }
 

@@ -3,7 +3,6 @@
 #include <ceres/jet.h>
 
 #include <Eigen/LU>
-
 #include <algorithm>
 #include <sstream>
 
@@ -11,19 +10,26 @@ namespace tunnelsam {
 
 const char* DistortionModelName(DistortionModel m) {
   switch (m) {
-    case DistortionModel::kNone: return "none";
-    case DistortionModel::kRadtan: return "radtan";
-    case DistortionModel::kEquidistant: return "equidistant";
+    case DistortionModel::kNone:
+      return "none";
+    case DistortionModel::kRadtan:
+      return "radtan";
+    case DistortionModel::kEquidistant:
+      return "equidistant";
   }
   return "?";
 }
 
 Status ParseDistortionModel(const std::string& name, DistortionModel* m) {
-  if (name == "none") *m = DistortionModel::kNone;
-  else if (name == "radtan" || name == "plumb_bob") *m = DistortionModel::kRadtan;
-  else if (name == "equidistant" || name == "fisheye") *m = DistortionModel::kEquidistant;
-  else return Status::Error("unknown distortion_model '" + name +
-                            "' (expected none, radtan or equidistant)");
+  if (name == "none")
+    *m = DistortionModel::kNone;
+  else if (name == "radtan" || name == "plumb_bob")
+    *m = DistortionModel::kRadtan;
+  else if (name == "equidistant" || name == "fisheye")
+    *m = DistortionModel::kEquidistant;
+  else
+    return Status::Error("unknown distortion_model '" + name +
+                         "' (expected none, radtan or equidistant)");
   return Status::Ok();
 }
 
@@ -40,10 +46,10 @@ Status CameraModel::Create(DistortionModel model, const Eigen::Vector4d& intrins
                     (model == DistortionModel::kRadtan && (n == 4 || n == 5)) ||
                     (model == DistortionModel::kEquidistant && n == 4);
   if (!ok_n) {
-    return Status::Error(std::string("distortion model ") + DistortionModelName(model) +
-                         " takes " +
-                         (model == DistortionModel::kRadtan ? "4 or 5"
-                          : model == DistortionModel::kEquidistant ? "4" : "0") +
+    return Status::Error(std::string("distortion model ") + DistortionModelName(model) + " takes " +
+                         (model == DistortionModel::kRadtan        ? "4 or 5"
+                          : model == DistortionModel::kEquidistant ? "4"
+                                                                   : "0") +
                          " coefficients, got " + std::to_string(n));
   }
   for (double d : distortion) {
@@ -210,11 +216,9 @@ Status CameraModel::SetMask(int width, int height, std::vector<uint8_t> mask) {
     mask_.clear();
     return Status::Ok();
   }
-  if (width != width_ || height != height_ ||
-      mask.size() != static_cast<size_t>(width) * height) {
+  if (width != width_ || height != height_ || mask.size() != static_cast<size_t>(width) * height) {
     std::ostringstream os;
-    os << "mask is " << width << "x" << height << " but the camera is " << width_ << "x"
-       << height_;
+    os << "mask is " << width << "x" << height << " but the camera is " << width_ << "x" << height_;
     return Status::Error(os.str());
   }
   mask_ = std::move(mask);

@@ -30,11 +30,9 @@ class Status {
 };
 
 // Returns the Status of expr from the calling function if it is an error.
-#define TS_RETURN_IF_ERROR(expr)                \
-  do {                                          \
-    if (::tunnelsam::Status ts_status_ = (expr); \
-        !ts_status_.ok())                       \
-      return ts_status_;                        \
+#define TS_RETURN_IF_ERROR(expr)                                                      \
+  do {                                                                                \
+    if (::tunnelsam::Status ts_status_ = (expr); !ts_status_.ok()) return ts_status_; \
   } while (0)
 
 // Formats "path:line: message" (line 0 omits the line).

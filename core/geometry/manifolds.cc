@@ -123,8 +123,7 @@ bool UnitVectorManifold::MinusJacobian(const double* x, double* jacobian) const 
   const double n = v.norm();
   // Minus is invariant to the scale of y; at y = x this is B^T (I - u u^T) / |x| = B^T / |x|.
   Eigen::Map<Eigen::Matrix<double, 2, 3, Eigen::RowMajor>> m9(jacobian);
-  m9 =
-      s2::TangentBasis(v).transpose() / n;
+  m9 = s2::TangentBasis(v).transpose() / n;
   return true;
 }
 

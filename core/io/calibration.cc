@@ -16,8 +16,8 @@ Status CheckRigidTransform(const Eigen::Matrix4d& T, double tol) {
   const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
   const double orth = (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
   if (orth > tol) {
-    return Status::Error("rotation part is not orthonormal (max |R^T R - I| = " +
-                         std::to_string(orth) + ")");
+    return Status::Error(
+        "rotation part is not orthonormal (max |R^T R - I| = " + std::to_string(orth) + ")");
   }
   if (R.determinant() < 0) return Status::Error("rotation part has determinant -1 (a reflection)");
   if ((T.row(3) - Eigen::RowVector4d(0, 0, 0, 1)).cwiseAbs().maxCoeff() > 1e-9) {
@@ -52,9 +52,9 @@ Status ReadTransform(const std::string& path, const YAML::Node& n, const std::st
 Status Positive(const std::string& path, const YAML::Node& n, const std::string& key, double v,
                 bool allow_zero = false) {
   if (v > 0 || (allow_zero && v == 0)) return Status::Ok();
-  return Status::Error(Where(path, Line(n[key] ? n[key] : n),
-                             "'" + key + "' must be " + (allow_zero ? ">= 0" : "> 0") +
-                                 ", got " + std::to_string(v)));
+  return Status::Error(Where(
+      path, Line(n[key] ? n[key] : n),
+      "'" + key + "' must be " + (allow_zero ? ">= 0" : "> 0") + ", got " + std::to_string(v)));
 }
 
 void WriteMatrix(std::ostream& o, const std::string& indent, const Eigen::Matrix4d& T) {
@@ -74,22 +74,25 @@ Status ReadImuCalibration(const std::string& path, ImuCalibration* out,
   // Kalibr's imu.yaml is either flat or nested under imu0.
   YAML::Node n = root["imu0"] ? root["imu0"] : root;
   ImuCalibration c;
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "accelerometer_noise_density", &c.accelerometer_noise_density));
+  TS_RETURN_IF_ERROR(
+      GetDouble(path, n, "accelerometer_noise_density", &c.accelerometer_noise_density));
   TS_RETURN_IF_ERROR(GetDouble(path, n, "accelerometer_random_walk", &c.accelerometer_random_walk));
   TS_RETURN_IF_ERROR(GetDouble(path, n, "gyroscope_noise_density", &c.gyroscope_noise_density));
   TS_RETURN_IF_ERROR(GetDouble(path, n, "gyroscope_random_walk", &c.gyroscope_random_walk));
   TS_RETURN_IF_ERROR(GetDouble(path, n, "update_rate", &c.update_rate));
   TS_RETURN_IF_ERROR(GetString(path, n, "rostopic", &c.rostopic, false));
-  TS_RETURN_IF_ERROR(Positive(path, n, "accelerometer_noise_density", c.accelerometer_noise_density));
+  TS_RETURN_IF_ERROR(
+      Positive(path, n, "accelerometer_noise_density", c.accelerometer_noise_density));
   TS_RETURN_IF_ERROR(Positive(path, n, "gyroscope_noise_density", c.gyroscope_noise_density));
-  TS_RETURN_IF_ERROR(Positive(path, n, "accelerometer_random_walk", c.accelerometer_random_walk, true));
+  TS_RETURN_IF_ERROR(
+      Positive(path, n, "accelerometer_random_walk", c.accelerometer_random_walk, true));
   TS_RETURN_IF_ERROR(Positive(path, n, "gyroscope_random_walk", c.gyroscope_random_walk, true));
   TS_RETURN_IF_ERROR(Positive(path, n, "update_rate", c.update_rate));
-  WarnUnknownKeys(path, n,
-                  {"accelerometer_noise_density", "accelerometer_random_walk",
-                   "gyroscope_noise_density", "gyroscope_random_walk", "update_rate", "rostopic",
-                   "model", "time_offset", "T_i_b"},
-                  warnings);
+  WarnUnknownKeys(
+      path, n,
+      {"accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
+       "gyroscope_random_walk", "update_rate", "rostopic", "model", "time_offset", "T_i_b"},
+      warnings);
   *out = c;
   return Status::Ok();
 }
@@ -108,7 +111,8 @@ Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* 
   for (const std::string& name : names) {
     const YAML::Node n = root[name];
     if (name.rfind("cam", 0) != 0 || !n.IsMap()) {
-      if (warnings) warnings->push_back(Where(path, Line(n), "ignoring top-level key '" + name + "'"));
+      if (warnings)
+        warnings->push_back(Where(path, Line(n), "ignoring top-level key '" + name + "'"));
       continue;
     }
     CameraCalibration c;
@@ -126,23 +130,23 @@ Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* 
     TS_RETURN_IF_ERROR(GetDoubles(path, n, "distortion_coeffs", &dist));
     TS_RETURN_IF_ERROR(GetDoubles(path, n, "resolution", &res));
     if (intr.size() != 4) {
-      return Status::Error(Where(path, Line(n["intrinsics"]),
-                                 name + ": intrinsics must be [fx, fy, cx, cy]"));
+      return Status::Error(
+          Where(path, Line(n["intrinsics"]), name + ": intrinsics must be [fx, fy, cx, cy]"));
     }
     if (res.size() != 2) {
-      return Status::Error(Where(path, Line(n["resolution"]),
-                                 name + ": resolution must be [width, height]"));
+      return Status::Error(
+          Where(path, Line(n["resolution"]), name + ": resolution must be [width, height]"));
     }
     DistortionModel dm;
     if (Status st = ParseDistortionModel(dist_name, &dm); !st.ok()) {
       return Status::Error(Where(path, Line(n["distortion_model"]), name + ": " + st.message()));
     }
-    if (Status st = CameraModel::Create(dm, Eigen::Vector4d(intr[0], intr[1], intr[2], intr[3]),
-                                        dist, static_cast<int>(res[0]), static_cast<int>(res[1]),
-                                        &c.model);
+    if (Status st =
+            CameraModel::Create(dm, Eigen::Vector4d(intr[0], intr[1], intr[2], intr[3]), dist,
+                                static_cast<int>(res[0]), static_cast<int>(res[1]), &c.model);
         !st.ok()) {
       const std::string& m = st.message();
-      const char* key = m.find("coefficient") != std::string::npos ? "distortion_coeffs"
+      const char* key = m.find("coefficient") != std::string::npos  ? "distortion_coeffs"
                         : m.find("resolution") != std::string::npos ? "resolution"
                                                                     : "intrinsics";
       return Status::Error(Where(path, Line(n[key]), name + ": " + m));
@@ -154,17 +158,17 @@ Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* 
     if (!mask.empty()) {
       const fs::path mp = fs::path(mask).is_absolute() ? fs::path(mask) : dir / mask;
       if (!fs::exists(mp)) {
-        return Status::Error(Where(path, Line(n["mask"]),
-                                   name + ": mask file " + mp.string() + " does not exist"));
+        return Status::Error(
+            Where(path, Line(n["mask"]), name + ": mask file " + mp.string() + " does not exist"));
       }
       c.mask_path = mp.string();
     }
-    WarnUnknownKeys(path, n,
-                    {"camera_model", "intrinsics", "distortion_model", "distortion_coeffs",
-                     "resolution", "T_cam_imu", "T_cn_cnm1", "timeshift_cam_imu", "rostopic",
-                     "cam_overlaps", "mask", "tagtopic", "rig_body", "wiggle_rotation",
-                     "wiggle_translation"},
-                    warnings);
+    WarnUnknownKeys(
+        path, n,
+        {"camera_model", "intrinsics", "distortion_model", "distortion_coeffs", "resolution",
+         "T_cam_imu", "T_cn_cnm1", "timeshift_cam_imu", "rostopic", "cam_overlaps", "mask",
+         "tagtopic", "rig_body", "wiggle_rotation", "wiggle_translation"},
+        warnings);
     out->push_back(std::move(c));
   }
   if (out->empty()) return Status::Error(path + ": no camera entries (cam0, cam1, ...)");
@@ -209,8 +213,8 @@ Status ReadLidarCalibration(const std::string& path, LidarCalibration* out,
   }
   if (c.rings <= 0) return Status::Error(Where(path, Line(n), "lidar0: rings must be > 0"));
   WarnUnknownKeys(path, n,
-                  {"model", "T_lidar_imu", "range_noise_sigma", "angular_noise_sigmas",
-                   "min_range", "max_range", "rings", "rate", "rostopic"},
+                  {"model", "T_lidar_imu", "range_noise_sigma", "angular_noise_sigmas", "min_range",
+                   "max_range", "rings", "rate", "rostopic"},
                   warnings);
   *out = c;
   return Status::Ok();
@@ -237,9 +241,9 @@ Status WriteCameraChain(const std::string& path, const std::vector<CameraCalibra
   const fs::path dir = fs::path(path).parent_path();
   for (const CameraCalibration& c : cams) {
     const double* in = c.model.intrinsics();
-    o << c.name << ":\n  camera_model: pinhole\n  intrinsics: [" << in[0] << ", " << in[1]
-      << ", " << in[2] << ", " << in[3] << "]\n  distortion_model: "
-      << DistortionModelName(c.model.model()) << "\n  distortion_coeffs: [";
+    o << c.name << ":\n  camera_model: pinhole\n  intrinsics: [" << in[0] << ", " << in[1] << ", "
+      << in[2] << ", " << in[3] << "]\n  distortion_model: " << DistortionModelName(c.model.model())
+      << "\n  distortion_coeffs: [";
     const std::vector<double> d = c.model.DistortionCoefficients();
     for (size_t i = 0; i < d.size(); ++i) o << (i ? ", " : "") << d[i];
     o << "]\n  resolution: [" << c.model.width() << ", " << c.model.height() << "]\n";

@@ -14,11 +14,11 @@
 namespace tunnelsam {
 
 struct ImuCalibration {
-  double accelerometer_noise_density = 0;   // sigma_a [m/s^2/sqrt(Hz)]
-  double accelerometer_random_walk = 0;     // sigma_ba [m/s^3/sqrt(Hz)]
-  double gyroscope_noise_density = 0;       // sigma_g [rad/s/sqrt(Hz)]
-  double gyroscope_random_walk = 0;         // sigma_bg [rad/s^2/sqrt(Hz)]
-  double update_rate = 200;                 // [Hz]
+  double accelerometer_noise_density = 0;  // sigma_a [m/s^2/sqrt(Hz)]
+  double accelerometer_random_walk = 0;    // sigma_ba [m/s^3/sqrt(Hz)]
+  double gyroscope_noise_density = 0;      // sigma_g [rad/s/sqrt(Hz)]
+  double gyroscope_random_walk = 0;        // sigma_bg [rad/s^2/sqrt(Hz)]
+  double update_rate = 200;                // [Hz]
   std::string rostopic;
 };
 
@@ -34,11 +34,11 @@ struct LidarCalibration {
   std::string name = "lidar0";
   std::string model = "VLP-16";
   Pose T_lidar_imu;
-  double range_noise_sigma = 0.03;               // [m]
-  Eigen::Vector2d angular_noise_sigmas{0, 0};    // azimuth, elevation [rad]
-  double min_range = 0.5, max_range = 100;       // [m]
+  double range_noise_sigma = 0.03;             // [m]
+  Eigen::Vector2d angular_noise_sigmas{0, 0};  // azimuth, elevation [rad]
+  double min_range = 0.5, max_range = 100;     // [m]
   int rings = 16;
-  double rate = 10;                              // [Hz]
+  double rate = 10;  // [Hz]
 };
 
 // `warnings` (optional) receives "file:line: unknown key 'k'" messages.

@@ -1,11 +1,12 @@
 #include "core/io/csv.h"
 
+#include <sys/stat.h>
+
 #include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
-#include <sys/stat.h>
 
 namespace tunnelsam {
 namespace {
@@ -68,11 +69,10 @@ Status ReadCsv(const std::string& path, int expected_fields, std::vector<CsvRow>
     if (expected_fields > 0 && static_cast<int>(row.fields.size()) != expected_fields) {
       const bool last = in.peek() == EOF;
       const bool truncated = last && !content.empty() && content.back() != '\n';
-      return Status::Error(Where(path, n,
-                                 "expected " + std::to_string(expected_fields) +
-                                     " comma-separated fields, got " +
-                                     std::to_string(row.fields.size()) +
-                                     (truncated ? " (file truncated?)" : "")));
+      return Status::Error(
+          Where(path, n,
+                "expected " + std::to_string(expected_fields) + " comma-separated fields, got " +
+                    std::to_string(row.fields.size()) + (truncated ? " (file truncated?)" : "")));
     }
     rows->push_back(std::move(row));
   }
@@ -84,8 +84,9 @@ Status ParseInt64(const std::string& path, const CsvRow& row, int col, int64_t* 
   const char* end = s.data() + s.size();
   auto [ptr, ec] = std::from_chars(s.data(), end, *out);
   if (ec != std::errc() || ptr != end) {
-    return Status::Error(Where(path, row.line, "field " + std::to_string(col + 1) +
-                                                   ": expected an integer, got '" + s + "'"));
+    return Status::Error(
+        Where(path, row.line,
+              "field " + std::to_string(col + 1) + ": expected an integer, got '" + s + "'"));
   }
   return Status::Ok();
 }
@@ -96,13 +97,14 @@ Status ParseDouble(const std::string& path, const CsvRow& row, int col, double* 
   errno = 0;
   *out = std::strtod(s.c_str(), &end);
   if (s.empty() || end != s.c_str() + s.size() || errno == ERANGE) {
-    return Status::Error(Where(path, row.line, "field " + std::to_string(col + 1) +
-                                                   ": expected a number, got '" + s + "'"));
+    return Status::Error(
+        Where(path, row.line,
+              "field " + std::to_string(col + 1) + ": expected a number, got '" + s + "'"));
   }
   if (!std::isfinite(*out)) {
-    return Status::Error(Where(path, row.line,
-                               "field " + std::to_string(col + 1) + ": value is " + s +
-                                   " (NaN/inf not allowed)"));
+    return Status::Error(
+        Where(path, row.line,
+              "field " + std::to_string(col + 1) + ": value is " + s + " (NaN/inf not allowed)"));
   }
   return Status::Ok();
 }
@@ -128,15 +130,16 @@ Status ReadImuCsv(const std::string& path, std::vector<ImuSample>* out) {
   return Status::Ok();
 }
 
+void WriteImuRow(std::ostream& o, const ImuSample& s) {
+  o << s.t_ns << ',' << s.gyro.x() << ',' << s.gyro.y() << ',' << s.gyro.z() << ',' << s.acc.x()
+    << ',' << s.acc.y() << ',' << s.acc.z() << '\n';
+}
+
 Status WriteImuCsv(const std::string& path, const std::vector<ImuSample>& samples) {
   std::ofstream f;
-  if (Status st = OpenForWrite(path, &f); !st.ok()) return st;
-  f << "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"
-       "a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\n";
-  for (const ImuSample& s : samples) {
-    f << s.t_ns << ',' << s.gyro.x() << ',' << s.gyro.y() << ',' << s.gyro.z() << ','
-      << s.acc.x() << ',' << s.acc.y() << ',' << s.acc.z() << '\n';
-  }
+  TS_RETURN_IF_ERROR(OpenForWrite(path, &f));
+  f << kImuCsvHeader << '\n';
+  for (const ImuSample& s : samples) WriteImuRow(f, s);
   return f ? Status::Ok() : Status::Error(path + ": write failed");
 }
 
@@ -156,8 +159,8 @@ Status ReadStampedFilesCsv(const std::string& path, const std::string& data_dir,
       return st;
     }
     if (!data_dir.empty() && !FileExists(data_dir + "/" + s.filename)) {
-      return Status::Error(Where(path, r.line, "listed file " + data_dir + "/" + s.filename +
-                                                   " does not exist"));
+      return Status::Error(
+          Where(path, r.line, "listed file " + data_dir + "/" + s.filename + " does not exist"));
     }
     out->push_back(s);
   }
@@ -186,8 +189,8 @@ Status ReadGroundTruthCsv(const std::string& path, std::vector<GroundTruthState>
     Eigen::Quaterniond q(v[3], v[4], v[5], v[6]);  // EuRoC: w x y z
     const double n = q.norm();
     if (std::abs(n - 1) > 1e-3) {
-      return Status::Error(Where(path, r.line,
-                                 "quaternion norm " + std::to_string(n) + " is not 1"));
+      return Status::Error(
+          Where(path, r.line, "quaternion norm " + std::to_string(n) + " is not 1"));
     }
     g.T_W_B = Pose(q.normalized(), Eigen::Vector3d(v[0], v[1], v[2]));
     g.v_W = Eigen::Vector3d(v[7], v[8], v[9]);
@@ -203,20 +206,19 @@ Status ReadGroundTruthCsv(const std::string& path, std::vector<GroundTruthState>
   return Status::Ok();
 }
 
+void WriteGroundTruthRow(std::ostream& o, const GroundTruthState& g) {
+  const Eigen::Quaterniond& q = g.T_W_B.q;
+  o << g.t_ns << ',' << g.T_W_B.p.x() << ',' << g.T_W_B.p.y() << ',' << g.T_W_B.p.z() << ','
+    << q.w() << ',' << q.x() << ',' << q.y() << ',' << q.z() << ',' << g.v_W.x() << ',' << g.v_W.y()
+    << ',' << g.v_W.z() << ',' << g.bg.x() << ',' << g.bg.y() << ',' << g.bg.z() << ',' << g.ba.x()
+    << ',' << g.ba.y() << ',' << g.ba.z() << '\n';
+}
+
 Status WriteGroundTruthCsv(const std::string& path, const std::vector<GroundTruthState>& states) {
   std::ofstream f;
-  if (Status st = OpenForWrite(path, &f); !st.ok()) return st;
-  f << "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], "
-       "q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], "
-       "b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], b_w_RS_S_z [rad s^-1], "
-       "b_a_RS_S_x [m s^-2], b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]\n";
-  for (const GroundTruthState& g : states) {
-    const Eigen::Quaterniond& q = g.T_W_B.q;
-    f << g.t_ns << ',' << g.T_W_B.p.x() << ',' << g.T_W_B.p.y() << ',' << g.T_W_B.p.z() << ','
-      << q.w() << ',' << q.x() << ',' << q.y() << ',' << q.z() << ',' << g.v_W.x() << ','
-      << g.v_W.y() << ',' << g.v_W.z() << ',' << g.bg.x() << ',' << g.bg.y() << ','
-      << g.bg.z() << ',' << g.ba.x() << ',' << g.ba.y() << ',' << g.ba.z() << '\n';
-  }
+  TS_RETURN_IF_ERROR(OpenForWrite(path, &f));
+  f << kGroundTruthCsvHeader << '\n';
+  for (const GroundTruthState& g : states) WriteGroundTruthRow(f, g);
   return f ? Status::Ok() : Status::Error(path + ": write failed");
 }
 
@@ -260,8 +262,8 @@ Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses) 
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.9f", p.t);
     const Eigen::Quaterniond& q = p.T_W_B.q;
-    f << buf << ' ' << p.T_W_B.p.x() << ' ' << p.T_W_B.p.y() << ' ' << p.T_W_B.p.z() << ' '
-      << q.x() << ' ' << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
+    f << buf << ' ' << p.T_W_B.p.x() << ' ' << p.T_W_B.p.y() << ' ' << p.T_W_B.p.z() << ' ' << q.x()
+      << ' ' << q.y() << ' ' << q.z() << ' ' << q.w() << '\n';
   }
   return f ? Status::Ok() : Status::Error(path + ": write failed");
 }

@@ -38,13 +38,14 @@ Status OpenDataset(const std::string& root_in, Dataset* out) {
     TS_RETURN_IF_ERROR(yaml_util::GetString(yaml, n, "description", &d.description, false));
     if (n["sensors"]) {
       if (!n["sensors"].IsSequence()) {
-        return Status::Error(Where(yaml, yaml_util::Line(n["sensors"]), "'sensors' must be a list"));
+        return Status::Error(
+            Where(yaml, yaml_util::Line(n["sensors"]), "'sensors' must be a list"));
       }
       for (const auto& s : n["sensors"]) d.declared_sensors.push_back(s.as<std::string>());
     }
-    yaml_util::WarnUnknownKeys(yaml, n, {"name", "description", "sensors", "units", "seed",
-                                         "generator", "preset"},
-                               &d.warnings);
+    yaml_util::WarnUnknownKeys(
+        yaml, n, {"name", "description", "sensors", "units", "seed", "generator", "preset"},
+        &d.warnings);
   } else {
     d.warnings.push_back(yaml + ": missing (plain EuRoC layout assumed)");
     d.name = fs::path(d.root).filename().string();
@@ -167,8 +168,7 @@ Status DatasetWriter::WriteGroundTruthMap(const MapFile& map) {
   return WriteMapYaml(root_ + "/groundtruth/map.yaml", map);
 }
 
-Status DatasetWriter::OpenStream(const std::string& rel_csv, const std::string& header,
-                                 Stream* s) {
+Status DatasetWriter::OpenStream(const std::string& rel_csv, const std::string& header, Stream* s) {
   if (s->file.is_open()) return Status::Ok();
   const fs::path p = fs::path(root_) / rel_csv;
   std::error_code ec;
@@ -191,14 +191,9 @@ Status DatasetWriter::CheckOrder(const std::string& what, Stream* s, int64_t t) 
 }
 
 Status DatasetWriter::AddImu(const ImuSample& s) {
-  TS_RETURN_IF_ERROR(OpenStream("mav0/imu0/data.csv",
-                                "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],"
-                                "w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],"
-                                "a_RS_S_z [m s^-2]",
-                                &imu_));
+  TS_RETURN_IF_ERROR(OpenStream("mav0/imu0/data.csv", kImuCsvHeader, &imu_));
   TS_RETURN_IF_ERROR(CheckOrder("imu0", &imu_, s.t_ns));
-  imu_.file << s.t_ns << ',' << s.gyro.x() << ',' << s.gyro.y() << ',' << s.gyro.z() << ','
-            << s.acc.x() << ',' << s.acc.y() << ',' << s.acc.z() << '\n';
+  WriteImuRow(imu_.file, s);
   return Status::Ok();
 }
 
@@ -217,8 +212,8 @@ Status DatasetWriter::AddImage(int cam, int64_t t_ns, const GrayImage& img) {
   if (cam < 0) return Status::Error("AddImage: negative camera index");
   if (cams_.size() <= static_cast<size_t>(cam)) cams_.resize(cam + 1);
   const std::string name = "cam" + std::to_string(cam);
-  TS_RETURN_IF_ERROR(OpenStream("mav0/" + name + "/data.csv", "#timestamp [ns],filename",
-                                &cams_[cam]));
+  TS_RETURN_IF_ERROR(
+      OpenStream("mav0/" + name + "/data.csv", "#timestamp [ns],filename", &cams_[cam]));
   TS_RETURN_IF_ERROR(CheckOrder(name, &cams_[cam], t_ns));
   const std::string fname = std::to_string(t_ns) + ".png";
   std::error_code ec;
@@ -229,19 +224,10 @@ Status DatasetWriter::AddImage(int cam, int64_t t_ns, const GrayImage& img) {
 }
 
 Status DatasetWriter::AddGroundTruth(const GroundTruthState& g) {
-  TS_RETURN_IF_ERROR(OpenStream(
-      "mav0/state_groundtruth_estimate0/data.csv",
-      "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], q_RS_y [], "
-      "q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], "
-      "b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], b_w_RS_S_z [rad s^-1], "
-      "b_a_RS_S_x [m s^-2], b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]",
-      &gt_));
+  TS_RETURN_IF_ERROR(
+      OpenStream("mav0/state_groundtruth_estimate0/data.csv", kGroundTruthCsvHeader, &gt_));
   TS_RETURN_IF_ERROR(CheckOrder("ground truth", &gt_, g.t_ns));
-  const Eigen::Quaterniond& q = g.T_W_B.q;
-  gt_.file << g.t_ns << ',' << g.T_W_B.p.x() << ',' << g.T_W_B.p.y() << ',' << g.T_W_B.p.z()
-           << ',' << q.w() << ',' << q.x() << ',' << q.y() << ',' << q.z() << ',' << g.v_W.x()
-           << ',' << g.v_W.y() << ',' << g.v_W.z() << ',' << g.bg.x() << ',' << g.bg.y() << ','
-           << g.bg.z() << ',' << g.ba.x() << ',' << g.ba.y() << ',' << g.ba.z() << '\n';
+  WriteGroundTruthRow(gt_.file, g);
   return Status::Ok();
 }
 

@@ -17,8 +17,10 @@ Status ReadGrayImage(const std::string& path, GrayImage* out) {
     return Status::Error(path + ": cannot decode image (" + e.what() + ")");
   }
   if (m.empty()) return Status::Error(path + ": cannot decode image (corrupt or unsupported)");
-  if (m.channels() == 3) cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
-  else if (m.channels() == 4) cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
+  if (m.channels() == 3)
+    cv::cvtColor(m, m, cv::COLOR_BGR2GRAY);
+  else if (m.channels() == 4)
+    cv::cvtColor(m, m, cv::COLOR_BGRA2GRAY);
   if (m.depth() != CV_8U) m.convertTo(m, CV_8U, m.depth() == CV_16U ? 1.0 / 256.0 : 1.0);
   out->width = m.cols;
   out->height = m.rows;

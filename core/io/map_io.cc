@@ -14,7 +14,8 @@ Status ReadMapYaml(const std::string& path, MapFile* out) {
   MapFile m;
   TS_RETURN_IF_ERROR(GetString(path, root, "frame", &m.frame, false));
   TS_RETURN_IF_ERROR(GetDouble(path, root, "spacing", &m.spacing));
-  if (!(m.spacing > 0)) return Status::Error(Where(path, Line(root["spacing"]), "spacing must be > 0"));
+  if (!(m.spacing > 0))
+    return Status::Error(Where(path, Line(root["spacing"]), "spacing must be > 0"));
   const YAML::Node ks = root["knots"];
   if (!ks || !ks.IsSequence()) {
     return Status::Error(Where(path, Line(root), "missing 'knots' list"));
@@ -37,10 +38,12 @@ Status ReadMapYaml(const std::string& path, MapFile* out) {
       return Status::Error(Where(path, Line(k["tangent"]), "tangent is not a unit vector"));
     }
     r.knot.t /= n;
-    if (!(r.knot.rho > 0)) return Status::Error(Where(path, Line(k["radius"]), "radius must be > 0"));
+    if (!(r.knot.rho > 0))
+      return Status::Error(Where(path, Line(k["radius"]), "radius must be > 0"));
     if (!cov.empty()) {
       if (cov.size() != 49) {
-        return Status::Error(Where(path, Line(k["covariance"]), "covariance needs 49 values (7x7)"));
+        return Status::Error(
+            Where(path, Line(k["covariance"]), "covariance needs 49 values (7x7)"));
       }
       r.covariance = cov;
     }
@@ -115,8 +118,8 @@ Status WriteMeshPly(const std::string& path, const TriangleMesh& mesh) {
   std::ofstream o(path);
   if (!o) return Status::Error(path + ": cannot open for writing");
   o << "ply\nformat ascii 1.0\nelement vertex " << mesh.vertices.size()
-    << "\nproperty float x\nproperty float y\nproperty float z\nelement face "
-    << mesh.faces.size() << "\nproperty list uchar int vertex_indices\nend_header\n";
+    << "\nproperty float x\nproperty float y\nproperty float z\nelement face " << mesh.faces.size()
+    << "\nproperty list uchar int vertex_indices\nend_header\n";
   for (const auto& v : mesh.vertices) o << v.x() << ' ' << v.y() << ' ' << v.z() << '\n';
   for (const auto& f : mesh.faces) o << "3 " << f.x() << ' ' << f.y() << ' ' << f.z() << '\n';
   return o ? Status::Ok() : Status::Error(path + ": write failed");

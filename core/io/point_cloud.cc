@@ -23,15 +23,48 @@ const pcl::PCLPointField* FindField(const pcl::PCLPointCloud2& c, const std::str
 // Reads one value of any PCL numeric type as double.
 double ReadValue(const uint8_t* data, const pcl::PCLPointField& f) {
   switch (f.datatype) {
-    case pcl::PCLPointField::INT8: { int8_t v; std::memcpy(&v, data, 1); return v; }
-    case pcl::PCLPointField::UINT8: { uint8_t v; std::memcpy(&v, data, 1); return v; }
-    case pcl::PCLPointField::INT16: { int16_t v; std::memcpy(&v, data, 2); return v; }
-    case pcl::PCLPointField::UINT16: { uint16_t v; std::memcpy(&v, data, 2); return v; }
-    case pcl::PCLPointField::INT32: { int32_t v; std::memcpy(&v, data, 4); return v; }
-    case pcl::PCLPointField::UINT32: { uint32_t v; std::memcpy(&v, data, 4); return v; }
-    case pcl::PCLPointField::FLOAT32: { float v; std::memcpy(&v, data, 4); return v; }
-    case pcl::PCLPointField::FLOAT64: { double v; std::memcpy(&v, data, 8); return v; }
-    default: return std::nan("");
+    case pcl::PCLPointField::INT8: {
+      int8_t v;
+      std::memcpy(&v, data, 1);
+      return v;
+    }
+    case pcl::PCLPointField::UINT8: {
+      uint8_t v;
+      std::memcpy(&v, data, 1);
+      return v;
+    }
+    case pcl::PCLPointField::INT16: {
+      int16_t v;
+      std::memcpy(&v, data, 2);
+      return v;
+    }
+    case pcl::PCLPointField::UINT16: {
+      uint16_t v;
+      std::memcpy(&v, data, 2);
+      return v;
+    }
+    case pcl::PCLPointField::INT32: {
+      int32_t v;
+      std::memcpy(&v, data, 4);
+      return v;
+    }
+    case pcl::PCLPointField::UINT32: {
+      uint32_t v;
+      std::memcpy(&v, data, 4);
+      return v;
+    }
+    case pcl::PCLPointField::FLOAT32: {
+      float v;
+      std::memcpy(&v, data, 4);
+      return v;
+    }
+    case pcl::PCLPointField::FLOAT64: {
+      double v;
+      std::memcpy(&v, data, 8);
+      return v;
+    }
+    default:
+      return std::nan("");
   }
 }
 
@@ -102,7 +135,8 @@ Status ValidatePcdHeader(const std::string& path, long long* num_points) {
     f.seekg(0, std::ios::end);
     const long long avail = static_cast<long long>(f.tellg() - start);
     if (avail < points * static_cast<long long>(point_step)) {
-      return Status::Error(path + ": binary PCD data is shorter than POINTS x point size (truncated)");
+      return Status::Error(path +
+                           ": binary PCD data is shorter than POINTS x point size (truncated)");
     }
   }
   *num_points = points;

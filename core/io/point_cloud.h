@@ -24,8 +24,8 @@ struct LidarScan {
 };
 
 struct PcdReadReport {
-  size_t total = 0;      // points in the file
-  size_t non_finite = 0; // dropped: NaN/inf coordinates
+  size_t total = 0;       // points in the file
+  size_t non_finite = 0;  // dropped: NaN/inf coordinates
   bool has_ring = false, has_time = false, has_intensity = false;
 };
 

@@ -23,8 +23,8 @@ Status Missing(const std::string& path, const YAML::Node& n, const std::string& 
 }
 }  // namespace
 
-Status GetDouble(const std::string& path, const YAML::Node& n, const std::string& key,
-                 double* out, bool required) {
+Status GetDouble(const std::string& path, const YAML::Node& n, const std::string& key, double* out,
+                 bool required) {
   const YAML::Node v = n[key];
   if (!v) return required ? Missing(path, n, key) : Status::Ok();
   try {

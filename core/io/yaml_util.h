@@ -18,8 +18,8 @@ Status Load(const std::string& path, YAML::Node* root);
 inline int Line(const YAML::Node& n) { return n.Mark().line + 1; }
 
 // Reads scalar/sequence values with type checks.
-Status GetDouble(const std::string& path, const YAML::Node& n, const std::string& key,
-                 double* out, bool required = true);
+Status GetDouble(const std::string& path, const YAML::Node& n, const std::string& key, double* out,
+                 bool required = true);
 Status GetInt(const std::string& path, const YAML::Node& n, const std::string& key, int* out,
               bool required = true);
 Status GetString(const std::string& path, const YAML::Node& n, const std::string& key,

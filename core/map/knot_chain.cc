@@ -34,9 +34,7 @@ double AdaptiveGauss(const F& g, double a, double b, double whole, double tol, i
          AdaptiveGauss(g, m, b, right, 0.5 * tol, depth - 1);
 }
 
-bool AllFinite(const Knot& k) {
-  return k.r.allFinite() && k.t.allFinite() && std::isfinite(k.rho);
-}
+bool AllFinite(const Knot& k) { return k.r.allFinite() && k.t.allFinite() && std::isfinite(k.rho); }
 
 std::string Vec(const Eigen::Vector3d& v) {
   std::ostringstream os;
@@ -103,6 +101,9 @@ KnotChain::Segment KnotChain::MakeSegment(const Knot& a, const Knot& b) const {
   s.P[3] = b.r;
   s.rho0 = a.rho;
   s.rho1 = b.rho;
+  s.centre = 0.25 * (s.P[0] + s.P[1] + s.P[2] + s.P[3]);
+  for (const Eigen::Vector3d& P : s.P)
+    s.bound_radius = std::max(s.bound_radius, (P - s.centre).norm());
   s.length = s.LengthTo(1.0);
   return s;
 }
@@ -122,8 +123,8 @@ Status KnotChain::CheckNeighbour(const Knot& from, const Knot& to, const char* w
   }
   const Eigen::Vector3d c = d / l;
   if (from.t.dot(c) <= 0 || to.t.dot(c) <= 0) {
-    return Status::Error(std::string(what) + ": knot tangents " + Vec(from.t) + ", " +
-                         Vec(to.t) + " do not point along the chord " + Vec(c));
+    return Status::Error(std::string(what) + ": knot tangents " + Vec(from.t) + ", " + Vec(to.t) +
+                         " do not point along the chord " + Vec(c));
   }
   return Status::Ok();
 }
@@ -246,8 +247,8 @@ double KnotChain::ParameterAtArcLength(double s) const {
   if (segments_.empty()) return front_id_;
   if (s <= cum_s_.front()) return front_id_;
   if (s >= cum_s_.back()) return back_id();
-  const int i = static_cast<int>(std::upper_bound(cum_s_.begin(), cum_s_.end(), s) -
-                                 cum_s_.begin()) - 1;
+  const int i =
+      static_cast<int>(std::upper_bound(cum_s_.begin(), cum_s_.end(), s) - cum_s_.begin()) - 1;
   const Segment& seg = segments_[i];
   const double target = s - cum_s_[i];
   double lo = 0, hi = 1, f = target / seg.length;
@@ -283,29 +284,27 @@ double KnotChain::RefineClosest(const Eigen::Vector3d& q, double lo, double hi) 
   return u;
 }
 
-std::vector<SpinePoint> KnotChain::ClosestCandidates(const Eigen::Vector3d& q) const {
-  std::vector<SpinePoint> out;
-  if (knots_.empty()) return out;
-  if (segments_.empty()) {
-    SpinePoint p = At(front_id_);
-    p.distance = (q - p.position).norm();
-    p.beyond_end = true;
-    out.push_back(p);
-    return out;
-  }
-  // Seeds on one global grid (K per segment), local minima of the sampled distance, each
-  // refined inside its bracket of neighbouring samples (which may span two segments).
+void KnotChain::CollectMinima(const Eigen::Vector3d& q, int seg_lo, int seg_hi,
+                              std::vector<double>* us) const {
+  // Seeds on one grid over segments [seg_lo, seg_hi) (K per segment), local minima of the
+  // sampled distance, each refined inside its bracket of neighbouring samples (which may
+  // span two segments).
   const int K = config_.samples_per_segment;
-  const int n = static_cast<int>(segments_.size()) * K;
+  const int n = (seg_hi - seg_lo) * K;
+  const double u0 = front_id_ + seg_lo;
   std::vector<double> d2(n + 1);
-  for (int j = 0; j <= n; ++j) d2[j] = (Position(front_id_ + double(j) / K) - q).squaredNorm();
-  std::vector<double> us;
+  for (int j = 0; j <= n; ++j) d2[j] = (Position(u0 + double(j) / K) - q).squaredNorm();
   for (int j = 0; j <= n; ++j) {
     if ((j > 0 && d2[j] > d2[j - 1]) || (j < n && d2[j] > d2[j + 1])) continue;
-    const double lo = front_id_ + std::max(0, j - 1) / double(K);
-    const double hi = front_id_ + std::min(n, j + 1) / double(K);
-    us.push_back(RefineClosest(q, lo, hi));
+    const double lo = u0 + std::max(0, j - 1) / double(K);
+    const double hi = u0 + std::min(n, j + 1) / double(K);
+    us->push_back(RefineClosest(q, lo, hi));
   }
+}
+
+std::vector<SpinePoint> KnotChain::CandidatesFromParameters(const Eigen::Vector3d& q,
+                                                            std::vector<double> us) const {
+  std::vector<SpinePoint> out;
   std::sort(us.begin(), us.end());
   for (double u : us) {
     if (!out.empty() && u - out.back().u < 1e-7) continue;  // same minimum, two seeds
@@ -316,6 +315,41 @@ std::vector<SpinePoint> KnotChain::ClosestCandidates(const Eigen::Vector3d& q) c
     out.push_back(p);
   }
   return out;
+}
+
+std::vector<SpinePoint> KnotChain::ClosestCandidates(const Eigen::Vector3d& q) const {
+  if (knots_.empty()) return {};
+  if (segments_.empty()) {
+    SpinePoint p = At(front_id_);
+    p.distance = (q - p.position).norm();
+    p.beyond_end = true;
+    return {p};
+  }
+  std::vector<double> us;
+  CollectMinima(q, 0, static_cast<int>(segments_.size()), &us);
+  return CandidatesFromParameters(q, std::move(us));
+}
+
+std::vector<SpinePoint> KnotChain::NearCandidates(const Eigen::Vector3d& q) const {
+  if (segments_.size() < 8) return ClosestCandidates(q);
+  // A segment lies inside the bounding sphere of its control points; segments whose sphere
+  // is farther than the nearest knot (plus the tie tolerance) cannot hold a closest point.
+  double ub = 1e300;
+  for (const Knot& k : knots_) ub = std::min(ub, (k.r - q).norm());
+  ub += config_.ambiguity_tolerance + 1e-9;
+  std::vector<double> us;
+  const int nseg = static_cast<int>(segments_.size());
+  for (int i = 0; i < nseg;) {
+    if ((segments_[i].centre - q).norm() - segments_[i].bound_radius > ub) {
+      ++i;
+      continue;
+    }
+    int j = i;
+    while (j < nseg && (segments_[j].centre - q).norm() - segments_[j].bound_radius <= ub) ++j;
+    CollectMinima(q, i, j, &us);
+    i = j;
+  }
+  return CandidatesFromParameters(q, std::move(us));
 }
 
 namespace {
@@ -363,7 +397,10 @@ SpinePoint KnotChain::ClosestPoint(const Eigen::Vector3d& q, const ClosestPointQ
     p.distance = (q - p.position).norm();
     return p;
   };
-  return Choose(ClosestCandidates(q), query, config_.ambiguity_tolerance, at_bound);
+  // Bounds may exclude the nearest region, so they need every local minimum.
+  const bool bounded = query.u_min || query.u_max;
+  return Choose(bounded ? ClosestCandidates(q) : NearCandidates(q), query,
+                config_.ambiguity_tolerance, at_bound);
 }
 
 std::vector<SpinePoint> KnotChain::ClosestPointsOrdered(
@@ -457,9 +494,17 @@ SpinePoint KnotChain::ClosestToKnot(const Knot& k, const ClosestPointQuery& quer
     double f1 = metric(x1), f2 = metric(x2);
     for (int it = 0; it < 80 && b - a > 1e-12; ++it) {
       if (f1 < f2) {
-        b = x2; x2 = x1; f2 = f1; x1 = b - gr * (b - a); f1 = metric(x1);
+        b = x2;
+        x2 = x1;
+        f2 = f1;
+        x1 = b - gr * (b - a);
+        f1 = metric(x1);
       } else {
-        a = x1; x1 = x2; f1 = f2; x2 = a + gr * (b - a); f2 = metric(x2);
+        a = x1;
+        x1 = x2;
+        f1 = f2;
+        x2 = a + gr * (b - a);
+        f2 = metric(x2);
       }
     }
     const double u = 0.5 * (a + b);
@@ -578,8 +623,8 @@ std::optional<RayHit> KnotChain::IntersectRay(const Eigen::Vector3d& o, const Ei
       hit.s = ArcLength(uh);
       // Outward normal of the wall: radial direction tilted by the radius slope d rho / ds.
       const Eigen::Vector3d radial = (hit.point - Position(uh)).normalized();
-      const double drho_ds = (segments_[Locate(uh).first].rho1 -
-                              segments_[Locate(uh).first].rho0) / Derivative(uh).norm();
+      const double drho_ds = (segments_[Locate(uh).first].rho1 - segments_[Locate(uh).first].rho0) /
+                             Derivative(uh).norm();
       hit.normal = -(radial - drho_ds * Tangent(uh)).normalized();
       return hit;
     }

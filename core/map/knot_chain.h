@@ -23,19 +23,19 @@
 namespace tunnelsam {
 
 struct Knot {
-  Eigen::Vector3d r = Eigen::Vector3d::Zero();  // spine point [m]
-  Eigen::Vector3d t = Eigen::Vector3d::UnitX(); // unit spine tangent, along increasing s
-  double rho = 1.0;                             // tunnel radius [m]
+  Eigen::Vector3d r = Eigen::Vector3d::Zero();   // spine point [m]
+  Eigen::Vector3d t = Eigen::Vector3d::UnitX();  // unit spine tangent, along increasing s
+  double rho = 1.0;                              // tunnel radius [m]
 };
 
 // Configuration of the map geometry. Defaults suit a 3 m penstock.
 struct MapConfig {
-  double chord = 0.5;             // nominal knot spacing l [m]
-  double chord_tolerance = 0.5;   // accepted |r_new - r_last| / l - 1 when growing
-  double alpha_p = 1.0;           // knot metric weight on position [1/m] (eq. 7.9)
-  double alpha_o = 1.0;           // knot metric weight on orientation (eq. 7.9)
+  double chord = 0.5;                 // nominal knot spacing l [m]
+  double chord_tolerance = 0.5;       // accepted |r_new - r_last| / l - 1 when growing
+  double alpha_p = 1.0;               // knot metric weight on position [1/m] (eq. 7.9)
+  double alpha_o = 1.0;               // knot metric weight on orientation (eq. 7.9)
   double ambiguity_tolerance = 1e-4;  // closest points within this of the best are ties [m]
-  int samples_per_segment = 8;    // seeds per segment for the closest-point search
+  int samples_per_segment = 8;        // seeds per segment for the closest-point search
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -51,15 +51,15 @@ struct MapConfig {
 
 // A point of the spine with everything a caller usually needs there.
 struct SpinePoint {
-  double u = 0;                     // global spine parameter
-  double s = 0;                     // arc length from knot id 0 [m]
+  double u = 0;  // global spine parameter
+  double s = 0;  // arc length from knot id 0 [m]
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
   Eigen::Vector3d tangent = Eigen::Vector3d::UnitX();  // unit
   double radius = 0;
-  double distance = 0;              // |query - position| (closest-point queries)
-  bool ambiguous = false;           // several equally close spine points remained
-  bool beyond_end = false;          // query projects past the first or last knot
-  int num_candidates = 1;           // equally close candidates before disambiguation
+  double distance = 0;      // |query - position| (closest-point queries)
+  bool ambiguous = false;   // several equally close spine points remained
+  bool beyond_end = false;  // query projects past the first or last knot
+  int num_candidates = 1;   // equally close candidates before disambiguation
 };
 
 // Restrictions for closest-point queries (the ordering rule of thesis §7.2.2).
@@ -173,6 +173,8 @@ class KnotChain {
     Eigen::Vector3d P[4];
     double rho0 = 1, rho1 = 1;
     double length = 0;
+    Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // bounding sphere of the control points
+    double bound_radius = 0;
     Eigen::Vector3d Point(double f) const;
     Eigen::Vector3d D1(double f) const;
     Eigen::Vector3d D2(double f) const;
@@ -184,6 +186,12 @@ class KnotChain {
   // segment index (0-based into segments_) and local fraction for a global u.
   std::pair<int, double> Locate(double u) const;
   double RefineClosest(const Eigen::Vector3d& q, double lo, double hi) const;
+  void CollectMinima(const Eigen::Vector3d& q, int seg_lo, int seg_hi,
+                     std::vector<double>* us) const;
+  std::vector<SpinePoint> CandidatesFromParameters(const Eigen::Vector3d& q,
+                                                   std::vector<double> us) const;
+  // Local minima that can be within the tie tolerance of the global one (pruned search).
+  std::vector<SpinePoint> NearCandidates(const Eigen::Vector3d& q) const;
 
   MapConfig config_;
   std::deque<Knot> knots_;

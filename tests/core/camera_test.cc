@@ -116,8 +116,8 @@ TEST(CameraModel, ProjectJacobiansAgainstCentralDifferences) {
 
 TEST(CameraModel, UnprojectJacobian) {
   for (const CameraModel& c : {Fisheye(), Radtan()}) {
-    for (const Eigen::Vector2d& uv : {Eigen::Vector2d(640, 512), Eigen::Vector2d(300, 200),
-                                     Eigen::Vector2d(900, 700)}) {
+    for (const Eigen::Vector2d& uv :
+         {Eigen::Vector2d(640, 512), Eigen::Vector2d(300, 200), Eigen::Vector2d(900, 700)}) {
       Eigen::Vector3d ray;
       Eigen::Matrix<double, 3, 2> J;
       ASSERT_TRUE(c.Unproject(uv, &ray, &J));
@@ -134,7 +134,7 @@ TEST(CameraModel, UnprojectJacobian) {
 TEST(CameraModel, ValidityAndMask) {
   CameraModel c = Fisheye();
   Eigen::Vector2d uv;
-  EXPECT_FALSE(c.Project(Eigen::Vector3d(0, 0, -1), &uv));  // behind, beyond max angle
+  EXPECT_FALSE(c.Project(Eigen::Vector3d(0, 0, -1), &uv));   // behind, beyond max angle
   EXPECT_TRUE(c.Project(Eigen::Vector3d(1, 0, 0.05), &uv));  // 87° off axis: fisheye sees it
   EXPECT_FALSE(c.Project(Eigen::Vector3d(std::nan(""), 0, 1), &uv));
   EXPECT_TRUE(c.IsUsable(Eigen::Vector2d(640, 512)));
@@ -150,11 +150,14 @@ TEST(CameraModel, ValidityAndMask) {
   EXPECT_FALSE(Radtan().Project(Eigen::Vector3d(1, 0, -0.1), &uv));
   // Bad parameters.
   EXPECT_FALSE(CameraModel::Create(DistortionModel::kEquidistant, Eigen::Vector4d(-1, 1, 0, 0),
-                                   {0, 0, 0, 0}, 10, 10, &radtan).ok());
+                                   {0, 0, 0, 0}, 10, 10, &radtan)
+                   .ok());
   EXPECT_FALSE(CameraModel::Create(DistortionModel::kEquidistant, Eigen::Vector4d(1, 1, 0, 0),
-                                   {0, 0, 0}, 10, 10, &radtan).ok());
+                                   {0, 0, 0}, 10, 10, &radtan)
+                   .ok());
   EXPECT_FALSE(CameraModel::Create(DistortionModel::kRadtan, Eigen::Vector4d(1, 1, 0, 0),
-                                   {0, 0, std::nan(""), 0}, 10, 10, &radtan).ok());
+                                   {0, 0, std::nan(""), 0}, 10, 10, &radtan)
+                   .ok());
   DistortionModel m;
   EXPECT_FALSE(ParseDistortionModel("omni", &m).ok());
   EXPECT_TRUE(ParseDistortionModel("fisheye", &m).ok());
@@ -206,7 +209,8 @@ TEST(CameraCalibration, OpenCvFisheyeGolden) {
   std::vector<std::array<double, 3>> t(kViews);
   CameraModel guess;
   ASSERT_TRUE(CameraModel::Create(DistortionModel::kEquidistant, Eigen::Vector4d(intr),
-                                  {0, 0, 0, 0}, 1280, 800, &guess).ok());
+                                  {0, 0, 0, 0}, 1280, 800, &guess)
+                  .ok());
   for (int i = 0; i < kViews; ++i) {
     std::vector<cv::Point2d> norm;
     for (const auto& p : image[i]) {

@@ -12,11 +12,12 @@ using test::NumericJacobian;
 
 // Rotation vectors to test at: zero, tiny, moderate, near pi, and seeded random ones.
 std::vector<Eigen::Vector3d> TestRotationVectors() {
-  std::vector<Eigen::Vector3d> v = {
-      Eigen::Vector3d::Zero(), Eigen::Vector3d(1e-8, -2e-8, 5e-9), Eigen::Vector3d(1e-5, 0, 0),
-      Eigen::Vector3d(0.3, -0.2, 0.9),
-      (M_PI - 1e-6) * Eigen::Vector3d(1, 2, 3).normalized(),
-      (M_PI - 1e-3) * Eigen::Vector3d(-1, 0.5, 0.2).normalized()};
+  std::vector<Eigen::Vector3d> v = {Eigen::Vector3d::Zero(),
+                                    Eigen::Vector3d(1e-8, -2e-8, 5e-9),
+                                    Eigen::Vector3d(1e-5, 0, 0),
+                                    Eigen::Vector3d(0.3, -0.2, 0.9),
+                                    (M_PI - 1e-6) * Eigen::Vector3d(1, 2, 3).normalized(),
+                                    (M_PI - 1e-3) * Eigen::Vector3d(-1, 0.5, 0.2).normalized()};
   std::mt19937_64 rng(42);
   std::uniform_real_distribution<double> a(0, M_PI - 1e-3);
   for (int i = 0; i < 20; ++i) v.push_back(a(rng) * test::RandomUnit(rng));
@@ -66,12 +67,16 @@ TEST(So3, JacobiansAgainstCentralDifferences) {
       return so3::Log<double>(so3::Exp<double>(phi + d) * so3::Exp<double>(phi).transpose());
     };
     const Eigen::VectorXd zero = Eigen::VectorXd::Zero(3);
-    EXPECT_LT((NumericJacobian(fr, zero) - so3::RightJacobian(phi)).norm(), 1e-8) << phi.transpose();
+    EXPECT_LT((NumericJacobian(fr, zero) - so3::RightJacobian(phi)).norm(), 1e-8)
+        << phi.transpose();
     EXPECT_LT((NumericJacobian(fl, zero) - so3::LeftJacobian(phi)).norm(), 1e-8) << phi.transpose();
-    EXPECT_LT((so3::RightJacobianInverse(phi) * so3::RightJacobian(phi) -
-               Eigen::Matrix3d::Identity()).norm(), 1e-10);
-    EXPECT_LT((so3::LeftJacobianInverse(phi) * so3::LeftJacobian(phi) -
-               Eigen::Matrix3d::Identity()).norm(), 1e-10);
+    EXPECT_LT(
+        (so3::RightJacobianInverse(phi) * so3::RightJacobian(phi) - Eigen::Matrix3d::Identity())
+            .norm(),
+        1e-10);
+    EXPECT_LT((so3::LeftJacobianInverse(phi) * so3::LeftJacobian(phi) - Eigen::Matrix3d::Identity())
+                  .norm(),
+              1e-10);
   }
 }
 
@@ -91,7 +96,9 @@ TEST(So3, RollPitchYawRoundTrip) {
   }
   // Yaw about +z: x axis turns towards +y.
   EXPECT_LT((so3::FromRollPitchYaw({0, 0, M_PI / 2}) * Eigen::Vector3d::UnitX() -
-             Eigen::Vector3d::UnitY()).norm(), 1e-15);
+             Eigen::Vector3d::UnitY())
+                .norm(),
+            1e-15);
 }
 
 std::vector<Vector6d> TestTwists() {
@@ -144,8 +151,9 @@ TEST(Se3, JacobiansAgainstCentralDifferences) {
     EXPECT_LT((NumericJacobian(fl, zero) - se3::LeftJacobian(xi)).norm(), 1e-7) << xi.transpose();
     EXPECT_LT((se3::LeftJacobianInverse(xi) * se3::LeftJacobian(xi) - Matrix6d::Identity()).norm(),
               1e-9);
-    EXPECT_LT((se3::RightJacobianInverse(xi) * se3::RightJacobian(xi) - Matrix6d::Identity()).norm(),
-              1e-9);
+    EXPECT_LT(
+        (se3::RightJacobianInverse(xi) * se3::RightJacobian(xi) - Matrix6d::Identity()).norm(),
+        1e-9);
   }
 }
 

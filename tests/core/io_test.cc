@@ -17,7 +17,9 @@ namespace fs = std::filesystem;
 
 class IoTest : public ::testing::Test {
  protected:
-  void SetUp() override { dir_ = test::TempDir(::testing::UnitTest::GetInstance()->current_test_info()->name()); }
+  void SetUp() override {
+    dir_ = test::TempDir(::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
   void TearDown() override { fs::remove_all(dir_); }
   std::string Write(const std::string& name, const std::string& content) {
     const std::string p = dir_ + "/" + name;
@@ -63,8 +65,9 @@ TEST_F(IoTest, ImuCsvBadInput) {
   const std::string ok = "1000,0,0,0,0,0,9.81\n";
   ExpectError(ReadImuCsv(Write("trunc.csv", std::string(kImuHeader) + ok + "2000,0,0,0,0"), &r),
               "trunc.csv:3", "truncated");
-  ExpectError(ReadImuCsv(Write("order.csv", std::string(kImuHeader) + ok + "900,0,0,0,0,0,9.81\n"), &r),
-              "order.csv:3", "earlier than the previous");
+  ExpectError(
+      ReadImuCsv(Write("order.csv", std::string(kImuHeader) + ok + "900,0,0,0,0,0,9.81\n"), &r),
+      "order.csv:3", "earlier than the previous");
   ExpectError(ReadImuCsv(Write("dup.csv", std::string(kImuHeader) + ok + ok), &r), "dup.csv:3",
               "duplicate timestamp");
   ExpectError(ReadImuCsv(Write("nan.csv", std::string(kImuHeader) + "1000,0,nan,0,0,0,9.81\n"), &r),
@@ -74,7 +77,9 @@ TEST_F(IoTest, ImuCsvBadInput) {
   ExpectError(ReadImuCsv(Write("ts.csv", std::string(kImuHeader) + "1e3,0,0,0,0,0,9.81\n"), &r),
               "ts.csv:2", "expected an integer");
   // CRLF line endings and blank lines are fine.
-  ASSERT_TRUE(ReadImuCsv(Write("crlf.csv", "#h\r\n1000,0,0,0,0,0,9.81\r\n\r\n2000,0,0,0,0,0,9.81\r\n"), &r).ok());
+  ASSERT_TRUE(
+      ReadImuCsv(Write("crlf.csv", "#h\r\n1000,0,0,0,0,0,9.81\r\n\r\n2000,0,0,0,0,0,9.81\r\n"), &r)
+          .ok());
   EXPECT_EQ(r.size(), 2u);
 }
 
@@ -92,8 +97,9 @@ TEST_F(IoTest, StampedFilesChecksListedFiles) {
 TEST_F(IoTest, GroundTruthAndTumRoundTrip) {
   std::vector<GroundTruthState> g(2);
   g[0].t_ns = 5;
-  g[0].T_W_B = Pose(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized())),
-                    Eigen::Vector3d(1, 2, 3));
+  g[0].T_W_B =
+      Pose(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized())),
+           Eigen::Vector3d(1, 2, 3));
   g[0].v_W = Eigen::Vector3d(0.1, 0.2, 0.3);
   g[1] = g[0];
   g[1].t_ns = 10;
@@ -116,16 +122,19 @@ TEST_F(IoTest, GroundTruthAndTumRoundTrip) {
   ExpectError(ReadTum(Write("short.tum", "1 0 0 0 0 0 0\n"), &tr), "short.tum:1", "expected 8");
   ExpectError(ReadTum(Write("order.tum", "2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n"), &tr), "order.tum:2",
               "increase");
-  ExpectError(ReadGroundTruthCsv(Write("gq.csv", "1,0,0,0,2,0,0,0,0,0,0,0,0,0,0,0,0\n"), &r), "gq.csv:1",
-              "quaternion norm");
+  ExpectError(ReadGroundTruthCsv(Write("gq.csv", "1,0,0,0,2,0,0,0,0,0,0,0,0,0,0,0,0\n"), &r),
+              "gq.csv:1", "quaternion norm");
 }
 
 TEST_F(IoTest, CameraChainRoundTripAndErrors) {
   std::vector<CameraCalibration> cams(2);
-  ASSERT_TRUE(CameraModel::Create(DistortionModel::kEquidistant, Eigen::Vector4d(470, 471, 640, 512),
-                                  {-0.01, -0.009, 0.012, -0.004}, 1280, 1024, &cams[0].model).ok());
+  ASSERT_TRUE(CameraModel::Create(DistortionModel::kEquidistant,
+                                  Eigen::Vector4d(470, 471, 640, 512),
+                                  {-0.01, -0.009, 0.012, -0.004}, 1280, 1024, &cams[0].model)
+                  .ok());
   ASSERT_TRUE(CameraModel::Create(DistortionModel::kRadtan, Eigen::Vector4d(400, 401, 320, 240),
-                                  {-0.2, 0.05, 0.001, -0.001}, 640, 480, &cams[1].model).ok());
+                                  {-0.2, 0.05, 0.001, -0.001}, 640, 480, &cams[1].model)
+                  .ok());
   cams[0].name = "cam0";
   cams[1].name = "cam1";
   cams[0].T_cam_imu = Pose(Eigen::Quaterniond(Eigen::AngleAxisd(1.0, Eigen::Vector3d::UnitY())),
@@ -154,12 +163,15 @@ TEST_F(IoTest, CameraChainRoundTripAndErrors) {
   EXPECT_NE(warn[0].find("color"), std::string::npos);
   std::string bad = base;
   bad.replace(bad.find("equidistant"), 11, "omni");
-  ExpectError(ReadCameraChain(Write("model.yaml", bad), &r), "model.yaml:4", "unknown distortion_model");
-  ExpectError(ReadCameraChain(Write("T.yaml", base + "  T_cam_imu:\n  - [1, 0, 0, 0]\n  - [0, 2, 0, 0]\n"
-                                                      "  - [0, 0, 1, 0]\n  - [0, 0, 0, 1]\n"),
-                              &r),
-              "T.yaml:8", "not orthonormal");
-  ExpectError(ReadCameraChain(Write("parse.yaml", "cam0: [1, 2\n"), &r), "parse.yaml:", "YAML parse error");
+  ExpectError(ReadCameraChain(Write("model.yaml", bad), &r), "model.yaml:4",
+              "unknown distortion_model");
+  ExpectError(
+      ReadCameraChain(Write("T.yaml", base + "  T_cam_imu:\n  - [1, 0, 0, 0]\n  - [0, 2, 0, 0]\n"
+                                             "  - [0, 0, 1, 0]\n  - [0, 0, 0, 1]\n"),
+                      &r),
+      "T.yaml:8", "not orthonormal");
+  ExpectError(ReadCameraChain(Write("parse.yaml", "cam0: [1, 2\n"), &r),
+              "parse.yaml:", "YAML parse error");
   std::string missing = base;
   missing.erase(missing.find("  resolution"));
   ExpectError(ReadCameraChain(Write("miss.yaml", missing), &r), "miss.yaml:", "resolution");
@@ -182,10 +194,11 @@ TEST_F(IoTest, ImuAndLidarCalibration) {
   ImuCalibration r;
   ASSERT_TRUE(ReadImuCalibration(dir_ + "/imu.yaml", &r).ok());
   EXPECT_DOUBLE_EQ(r.gyroscope_noise_density, 1.7e-4);
-  ExpectError(ReadImuCalibration(Write("neg.yaml", "accelerometer_noise_density: -1\n"
-                                                  "accelerometer_random_walk: 1\n"
-                                                  "gyroscope_noise_density: 1\n"
-                                                  "gyroscope_random_walk: 1\nupdate_rate: 200\n"),
+  ExpectError(ReadImuCalibration(Write("neg.yaml",
+                                       "accelerometer_noise_density: -1\n"
+                                       "accelerometer_random_walk: 1\n"
+                                       "gyroscope_noise_density: 1\n"
+                                       "gyroscope_random_walk: 1\nupdate_rate: 200\n"),
                                  &r),
               "neg.yaml:1", "must be > 0");
   ExpectError(ReadImuCalibration(Write("nan.yaml", "accelerometer_noise_density: .nan\n"), &r),
@@ -225,10 +238,12 @@ TEST_F(IoTest, PcdRoundTripAndBadFiles) {
   EXPECT_FLOAT_EQ(r.points[10].t, s.points[11].t);
   EXPECT_EQ(r.points[10].p, s.points[11].p);
   // An ASCII PCD with only x y z (real clouds often lack ring and t).
-  ASSERT_TRUE(ReadLidarPcd(Write("xyz.pcd", "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
-                                            "COUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
-                                            "POINTS 2\nDATA ascii\n1 2 3\n4 5 6\n"),
-                           &r, &rep).ok());
+  ASSERT_TRUE(ReadLidarPcd(Write("xyz.pcd",
+                                 "VERSION .7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+                                 "COUNT 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
+                                 "POINTS 2\nDATA ascii\n1 2 3\n4 5 6\n"),
+                           &r, &rep)
+                  .ok());
   EXPECT_EQ(r.points.size(), 2u);
   EXPECT_FALSE(rep.has_ring);
   ExpectError(ReadLidarPcd(dir_ + "/none.pcd", &r), "none.pcd", "does not exist");
@@ -244,12 +259,14 @@ TEST_F(IoTest, PcdRoundTripAndBadFiles) {
     fs::resize_file(dir_ + "/full.pcd", data + 99 * 22 / 2);
   }
   ExpectError(ReadLidarPcd(dir_ + "/full.pcd", &r), "full.pcd", "truncated");
-  ExpectError(ReadLidarPcd(Write("pts.pcd", "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\n"
-                                            "HEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3\n"),
+  ExpectError(ReadLidarPcd(Write("pts.pcd",
+                                 "FIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\n"
+                                 "HEIGHT 1\nPOINTS 2\nDATA ascii\n1 2 3\n"),
                            &r),
               "pts.pcd", "WIDTH x HEIGHT != POINTS");
-  ExpectError(ReadLidarPcd(Write("noz.pcd", "VERSION .7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nCOUNT 1 1\n"
-                                            "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2\n"),
+  ExpectError(ReadLidarPcd(Write("noz.pcd",
+                                 "VERSION .7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nCOUNT 1 1\n"
+                                 "WIDTH 1\nHEIGHT 1\nPOINTS 1\nDATA ascii\n1 2\n"),
                            &r),
               "noz.pcd", "x y z");
   // Empty scan: reads as empty, not an error.
@@ -282,8 +299,9 @@ TEST_F(IoTest, MapYamlRoundTrip) {
   MapConfig cfg;
   KnotChain c(cfg);
   for (int i = 0; i < 5; ++i) {
-    ASSERT_TRUE(c.PushBack({Eigen::Vector3d(0.5 * i, 0, 0.01 * i * i), Eigen::Vector3d(1, 0, 0.02 * i).normalized(),
-                            1.5 + 0.01 * i}).ok());
+    ASSERT_TRUE(c.PushBack({Eigen::Vector3d(0.5 * i, 0, 0.01 * i * i),
+                            Eigen::Vector3d(1, 0, 0.02 * i).normalized(), 1.5 + 0.01 * i})
+                    .ok());
   }
   MapFile m = MapFromChain(c);
   m.knots[2].covariance = std::vector<double>(49, 0.0);
@@ -296,10 +314,12 @@ TEST_F(IoTest, MapYamlRoundTrip) {
   ASSERT_TRUE(ChainFromMap(r, cfg, &c2).ok());
   EXPECT_NEAR(c2.length(), c.length(), 1e-9);
   EXPECT_NE(MapToJson(r).find("\"radius\""), std::string::npos);
-  ExpectError(ReadMapYaml(Write("m.yaml", "spacing: 0.5\nknots:\n  - position: [0, 0]\n    tangent: [1, 0, 0]\n"
-                                          "    radius: 1\n"),
-                          &r),
-              "m.yaml:3", "position and tangent need 3 values");
+  ExpectError(
+      ReadMapYaml(Write("m.yaml",
+                        "spacing: 0.5\nknots:\n  - position: [0, 0]\n    tangent: [1, 0, 0]\n"
+                        "    radius: 1\n"),
+                  &r),
+      "m.yaml:3", "position and tangent need 3 values");
 }
 
 TEST_F(IoTest, DatasetWriteOpenAndMissingParts) {
@@ -311,8 +331,9 @@ TEST_F(IoTest, DatasetWriteOpenAndMissingParts) {
   ASSERT_TRUE(w->WriteLidarCalibration(LidarCalibration{}).ok());
   CameraCalibration cam;
   cam.name = "cam0";
-  ASSERT_TRUE(CameraModel::Create(DistortionModel::kNone, Eigen::Vector4d(100, 100, 16, 8), {}, 32, 16,
-                                  &cam.model).ok());
+  ASSERT_TRUE(CameraModel::Create(DistortionModel::kNone, Eigen::Vector4d(100, 100, 16, 8), {}, 32,
+                                  16, &cam.model)
+                  .ok());
   ASSERT_TRUE(w->WriteCameraChain({cam}).ok());
   for (int i = 0; i < 400; ++i) {
     if (i == 200) continue;  // an IMU dropout

@@ -1,7 +1,8 @@
+#include "core/map/knot_chain.h"
+
 #include <gtest/gtest.h>
 
 #include "core/geometry/so3.h"
-#include "core/map/knot_chain.h"
 #include "datasets/analytic_spine.h"
 #include "tests/test_util.h"
 
@@ -10,8 +11,9 @@ namespace {
 
 constexpr double kRho = 1.5;
 
-KnotChain Build(const AnalyticSpine& spine, double chord = 0.5,
-                std::function<double(double)> radius = [](double) { return kRho; }) {
+KnotChain Build(
+    const AnalyticSpine& spine, double chord = 0.5,
+    std::function<double(double)> radius = [](double) { return kRho; }) {
   MapConfig c;
   c.chord = chord;
   KnotChain chain(c);
@@ -51,11 +53,15 @@ double BruteForceClosest(const KnotChain& c, const Eigen::Vector3d& q, double* u
     const double d = (c.Position(u) - q).norm();
     if (d < best) best = d, ub = u;
   }
-  double a = std::max<double>(c.front_id(), ub - span / n), b = std::min<double>(c.back_id(), ub + span / n);
+  double a = std::max<double>(c.front_id(), ub - span / n),
+         b = std::min<double>(c.back_id(), ub + span / n);
   const double g = (std::sqrt(5.0) - 1) / 2;
   for (int it = 0; it < 200; ++it) {
     const double x1 = b - g * (b - a), x2 = a + g * (b - a);
-    if ((c.Position(x1) - q).norm() < (c.Position(x2) - q).norm()) b = x2; else a = x1;
+    if ((c.Position(x1) - q).norm() < (c.Position(x2) - q).norm())
+      b = x2;
+    else
+      a = x1;
   }
   *u_best = 0.5 * (a + b);
   return (c.Position(*u_best) - q).norm();
@@ -81,6 +87,21 @@ void ExpectClosestMatchesBruteForce(const KnotChain& c, uint64_t seed) {
     EXPECT_LT(std::abs(p.distance - d_bf), 1e-9) << q.transpose();
     EXPECT_LT((p.position - c.Position(ub)).norm(), 1e-6) << q.transpose();
     EXPECT_FALSE(p.ambiguous);
+  }
+}
+
+TEST(KnotChain, PrunedClosestPointEqualsFullSearchFarFromTheSpine) {
+  const KnotChain c = Build(HorizontalBend());
+  std::mt19937_64 rng(21);
+  std::uniform_real_distribution<double> u(-12, 12);
+  for (int i = 0; i < 60; ++i) {
+    const Eigen::Vector3d q(u(rng), u(rng), 0.5 * u(rng));
+    double ub;
+    const double d_bf = BruteForceClosest(c, q, &ub);
+    EXPECT_LT(std::abs(c.ClosestPoint(q).distance - d_bf), 1e-9) << q.transpose();
+    double best = 1e300;
+    for (const SpinePoint& p : c.ClosestCandidates(q)) best = std::min(best, p.distance);
+    EXPECT_LT(std::abs(best - d_bf), 1e-9);
   }
 }
 
@@ -205,8 +226,8 @@ TEST(KnotChain, InclineFramesAndLocalCoordinates) {
     EXPECT_LT((G.col(2) - up).norm(), 1e-12);
     EXPECT_LT((G.col(1) - A.col(1)).norm(), 1e-15);  // rotation about the common y axis
     if (s > c.s_front()) {
-      max_jump = std::max({max_jump, (A - prevA).cwiseAbs().maxCoeff(),
-                           (G - prevG).cwiseAbs().maxCoeff()});
+      max_jump = std::max(
+          {max_jump, (A - prevA).cwiseAbs().maxCoeff(), (G - prevG).cwiseAbs().maxCoeff()});
     }
     prevA = A;
     prevG = G;
@@ -256,7 +277,10 @@ TEST(KnotChain, AmbiguityAtArcCentreAndHint) {
   cfg.chord = 0.5;
   cfg.ambiguity_tolerance = 1e-6;
   KnotChain c(cfg);
-  ASSERT_TRUE(spine.ToKnotChain(cfg, [](double) { return 0.5; }, &c).ok());
+  ASSERT_TRUE(spine
+                  .ToKnotChain(
+                      cfg, [](double) { return 0.5; }, &c)
+                  .ok());
   const Eigen::Vector3d centre(0, 2, 0);
   const SpinePoint p = c.ClosestPoint(centre);
   EXPECT_TRUE(p.ambiguous);
@@ -280,7 +304,10 @@ TEST(KnotChain, OrderingRuleResolvesTwoArms) {
   spine.AddStraight(3.9);
   cfg.chord = 0.2;
   KnotChain c(cfg);
-  ASSERT_TRUE(spine.ToKnotChain(cfg, [](double) { return 0.3; }, &c).ok());
+  ASSERT_TRUE(spine
+                  .ToKnotChain(
+                      cfg, [](double) { return 0.3; }, &c)
+                  .ok());
   const Eigen::Vector3d corner = spine.Position(3.9 + 0.05 * M_PI);
   // Inside the L on its bisector: 1.5 m from both arms (y = 0 and x = 0).
   const Eigen::Vector3d amb(-1.5, 1.5, 0);

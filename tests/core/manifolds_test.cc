@@ -1,7 +1,8 @@
+#include "core/geometry/manifolds.h"
+
 #include <ceres/manifold_test_utils.h>
 #include <gtest/gtest.h>
 
-#include "core/geometry/manifolds.h"
 #include "core/geometry/s2.h"
 #include "core/geometry/so3.h"
 #include "tests/test_util.h"
@@ -13,8 +14,7 @@ namespace {
 // pi, and seeded random ones.
 std::vector<Eigen::Quaterniond> TestRotations() {
   std::vector<Eigen::Quaterniond> q = {
-      Eigen::Quaterniond::Identity(),
-      so3::ExpQuat(Eigen::Vector3d(1e-8, -1e-8, 0.5e-8)),
+      Eigen::Quaterniond::Identity(), so3::ExpQuat(Eigen::Vector3d(1e-8, -1e-8, 0.5e-8)),
       so3::ExpQuat<double>((M_PI - 1e-6) * Eigen::Vector3d(0.2, -0.9, 0.4).normalized())};
   std::mt19937_64 rng(1234);
   for (int i = 0; i < 10; ++i) q.push_back(test::RandomQuaternion(rng));
