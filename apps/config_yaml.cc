@@ -16,10 +16,14 @@ Status LoadConfig(const std::string& path, Config* config) {
   if (root.IsNull()) return Status::Ok();  // empty file: defaults
   if (!root.IsMap()) return Status::Error(path + ": config must be a YAML mapping");
   Config c = *config;
-  YamlConfigReader r(path, root);
-  c.Visit(r);
-  r.CheckUnknown();
-  TS_RETURN_IF_ERROR(r.status());
+  try {
+    YamlConfigReader r(path, root);
+    c.Visit(r);
+    r.CheckUnknown();
+    TS_RETURN_IF_ERROR(r.status());
+  } catch (const YAML::Exception& e) {
+    return Status::Error(Where(path, e.mark.line + 1, "malformed YAML: " + e.msg));
+  }
   std::string why;
   if (!c.IsValid(&why)) return Status::Error(path + ": invalid configuration: " + why);
   *config = c;

@@ -1,4 +1,5 @@
 // tunnelsam: one binary, subcommands (CLI11).
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -18,6 +19,8 @@ int main(int argc, char** argv) {
   app::GlobalOptions g;
   app.add_option("--config", g.config_path, "YAML configuration (unknown keys are errors)");
   app.add_flag("-v,--verbose", g.verbose, "debug logging");
+  // Logs go to stderr so that stdout carries only results (e.g. `info --json`).
+  spdlog::set_default_logger(spdlog::stderr_color_mt("tunnelsam"));
   app.parse_complete_callback([&] {
     spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
     spdlog::set_level(g.verbose ? spdlog::level::debug : spdlog::level::info);
@@ -26,6 +29,7 @@ int main(int argc, char** argv) {
         throw CLI::ValidationError("--config", st.message());
       }
     }
+    spdlog::debug("effective configuration:\n{}", app::ConfigToYaml(g.config));
   });
   app::RegisterInfo(app, g);
   app::RegisterDemo(app, g);
@@ -33,6 +37,10 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const std::exception& e) {
+    // Last line of defence: report, never abort with a core dump.
+    spdlog::error("unexpected error: {}", e.what());
+    return 3;
   }
   return g.exit_code;
 }

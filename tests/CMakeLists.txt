@@ -23,3 +23,4 @@ add_test(NAME install.find_package_consumer
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.sh ${PROJECT_BINARY_DIR}
                  ${PROJECT_SOURCE_DIR})
 set_tests_properties(install.find_package_consumer PROPERTIES LABELS "install" TIMEOUT 300)
+tunnelsam_test(fuzz_test core/fuzz_test.cc LIBS tunnelsam::core)

@@ -69,155 +69,164 @@ void WriteMatrix(std::ostream& o, const std::string& indent, const Eigen::Matrix
 
 Status ReadImuCalibration(const std::string& path, ImuCalibration* out,
                           std::vector<std::string>* warnings) {
-  YAML::Node root;
-  TS_RETURN_IF_ERROR(Load(path, &root));
-  // Kalibr's imu.yaml is either flat or nested under imu0.
-  YAML::Node n = root["imu0"] ? root["imu0"] : root;
-  ImuCalibration c;
-  TS_RETURN_IF_ERROR(
-      GetDouble(path, n, "accelerometer_noise_density", &c.accelerometer_noise_density));
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "accelerometer_random_walk", &c.accelerometer_random_walk));
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "gyroscope_noise_density", &c.gyroscope_noise_density));
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "gyroscope_random_walk", &c.gyroscope_random_walk));
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "update_rate", &c.update_rate));
-  TS_RETURN_IF_ERROR(GetString(path, n, "rostopic", &c.rostopic, false));
-  TS_RETURN_IF_ERROR(
-      Positive(path, n, "accelerometer_noise_density", c.accelerometer_noise_density));
-  TS_RETURN_IF_ERROR(Positive(path, n, "gyroscope_noise_density", c.gyroscope_noise_density));
-  TS_RETURN_IF_ERROR(
-      Positive(path, n, "accelerometer_random_walk", c.accelerometer_random_walk, true));
-  TS_RETURN_IF_ERROR(Positive(path, n, "gyroscope_random_walk", c.gyroscope_random_walk, true));
-  TS_RETURN_IF_ERROR(Positive(path, n, "update_rate", c.update_rate));
-  WarnUnknownKeys(
-      path, n,
-      {"accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
-       "gyroscope_random_walk", "update_rate", "rostopic", "model", "time_offset", "T_i_b"},
-      warnings);
-  *out = c;
-  return Status::Ok();
+  return yaml_util::Guard(path, [&]() -> Status {
+    YAML::Node root;
+    TS_RETURN_IF_ERROR(Load(path, &root));
+    // Kalibr's imu.yaml is either flat or nested under imu0.
+    YAML::Node n = root["imu0"] ? root["imu0"] : root;
+    ImuCalibration c;
+    TS_RETURN_IF_ERROR(
+        GetDouble(path, n, "accelerometer_noise_density", &c.accelerometer_noise_density));
+    TS_RETURN_IF_ERROR(
+        GetDouble(path, n, "accelerometer_random_walk", &c.accelerometer_random_walk));
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "gyroscope_noise_density", &c.gyroscope_noise_density));
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "gyroscope_random_walk", &c.gyroscope_random_walk));
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "update_rate", &c.update_rate));
+    TS_RETURN_IF_ERROR(GetString(path, n, "rostopic", &c.rostopic, false));
+    TS_RETURN_IF_ERROR(
+        Positive(path, n, "accelerometer_noise_density", c.accelerometer_noise_density));
+    TS_RETURN_IF_ERROR(Positive(path, n, "gyroscope_noise_density", c.gyroscope_noise_density));
+    TS_RETURN_IF_ERROR(
+        Positive(path, n, "accelerometer_random_walk", c.accelerometer_random_walk, true));
+    TS_RETURN_IF_ERROR(Positive(path, n, "gyroscope_random_walk", c.gyroscope_random_walk, true));
+    TS_RETURN_IF_ERROR(Positive(path, n, "update_rate", c.update_rate));
+    WarnUnknownKeys(
+        path, n,
+        {"accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
+         "gyroscope_random_walk", "update_rate", "rostopic", "model", "time_offset", "T_i_b"},
+        warnings);
+    *out = c;
+    return Status::Ok();
+  });
 }
 
 Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* out,
                        std::vector<std::string>* warnings) {
-  out->clear();
-  YAML::Node root;
-  TS_RETURN_IF_ERROR(Load(path, &root));
-  const fs::path dir = fs::path(path).parent_path();
-  std::vector<std::string> names;
-  for (const auto& kv : root) names.push_back(kv.first.as<std::string>());
-  std::sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) {
-    return a.size() != b.size() ? a.size() < b.size() : a < b;
-  });
-  for (const std::string& name : names) {
-    const YAML::Node n = root[name];
-    if (name.rfind("cam", 0) != 0 || !n.IsMap()) {
-      if (warnings)
-        warnings->push_back(Where(path, Line(n), "ignoring top-level key '" + name + "'"));
-      continue;
-    }
-    CameraCalibration c;
-    c.name = name;
-    std::string cam_model = "pinhole", dist_name;
-    TS_RETURN_IF_ERROR(GetString(path, n, "camera_model", &cam_model, false));
-    if (cam_model != "pinhole") {
-      return Status::Error(Where(path, Line(n["camera_model"]),
-                                 name + ": camera_model '" + cam_model +
-                                     "' is not supported (only pinhole with radtan/equidistant)"));
-    }
-    std::vector<double> intr, dist, res;
-    TS_RETURN_IF_ERROR(GetDoubles(path, n, "intrinsics", &intr));
-    TS_RETURN_IF_ERROR(GetString(path, n, "distortion_model", &dist_name));
-    TS_RETURN_IF_ERROR(GetDoubles(path, n, "distortion_coeffs", &dist));
-    TS_RETURN_IF_ERROR(GetDoubles(path, n, "resolution", &res));
-    if (intr.size() != 4) {
-      return Status::Error(
-          Where(path, Line(n["intrinsics"]), name + ": intrinsics must be [fx, fy, cx, cy]"));
-    }
-    if (res.size() != 2) {
-      return Status::Error(
-          Where(path, Line(n["resolution"]), name + ": resolution must be [width, height]"));
-    }
-    DistortionModel dm;
-    if (Status st = ParseDistortionModel(dist_name, &dm); !st.ok()) {
-      return Status::Error(Where(path, Line(n["distortion_model"]), name + ": " + st.message()));
-    }
-    if (Status st =
-            CameraModel::Create(dm, Eigen::Vector4d(intr[0], intr[1], intr[2], intr[3]), dist,
-                                static_cast<int>(res[0]), static_cast<int>(res[1]), &c.model);
-        !st.ok()) {
-      const std::string& m = st.message();
-      const char* key = m.find("coefficient") != std::string::npos  ? "distortion_coeffs"
-                        : m.find("resolution") != std::string::npos ? "resolution"
-                                                                    : "intrinsics";
-      return Status::Error(Where(path, Line(n[key]), name + ": " + m));
-    }
-    TS_RETURN_IF_ERROR(ReadTransform(path, n, "T_cam_imu", &c.T_cam_imu));
-    TS_RETURN_IF_ERROR(GetDouble(path, n, "timeshift_cam_imu", &c.timeshift_cam_imu, false));
-    std::string mask;
-    TS_RETURN_IF_ERROR(GetString(path, n, "mask", &mask, false));
-    if (!mask.empty()) {
-      const fs::path mp = fs::path(mask).is_absolute() ? fs::path(mask) : dir / mask;
-      if (!fs::exists(mp)) {
-        return Status::Error(
-            Where(path, Line(n["mask"]), name + ": mask file " + mp.string() + " does not exist"));
+  return yaml_util::Guard(path, [&]() -> Status {
+    out->clear();
+    YAML::Node root;
+    TS_RETURN_IF_ERROR(Load(path, &root));
+    const fs::path dir = fs::path(path).parent_path();
+    std::vector<std::string> names;
+    for (const auto& kv : root) names.push_back(kv.first.as<std::string>());
+    std::sort(names.begin(), names.end(), [](const std::string& a, const std::string& b) {
+      return a.size() != b.size() ? a.size() < b.size() : a < b;
+    });
+    for (const std::string& name : names) {
+      const YAML::Node n = root[name];
+      if (name.rfind("cam", 0) != 0 || !n.IsMap()) {
+        if (warnings)
+          warnings->push_back(Where(path, Line(n), "ignoring top-level key '" + name + "'"));
+        continue;
       }
-      c.mask_path = mp.string();
+      CameraCalibration c;
+      c.name = name;
+      std::string cam_model = "pinhole", dist_name;
+      TS_RETURN_IF_ERROR(GetString(path, n, "camera_model", &cam_model, false));
+      if (cam_model != "pinhole") {
+        return Status::Error(
+            Where(path, Line(n["camera_model"]),
+                  name + ": camera_model '" + cam_model +
+                      "' is not supported (only pinhole with radtan/equidistant)"));
+      }
+      std::vector<double> intr, dist, res;
+      TS_RETURN_IF_ERROR(GetDoubles(path, n, "intrinsics", &intr));
+      TS_RETURN_IF_ERROR(GetString(path, n, "distortion_model", &dist_name));
+      TS_RETURN_IF_ERROR(GetDoubles(path, n, "distortion_coeffs", &dist));
+      TS_RETURN_IF_ERROR(GetDoubles(path, n, "resolution", &res));
+      if (intr.size() != 4) {
+        return Status::Error(
+            Where(path, Line(n["intrinsics"]), name + ": intrinsics must be [fx, fy, cx, cy]"));
+      }
+      if (res.size() != 2) {
+        return Status::Error(
+            Where(path, Line(n["resolution"]), name + ": resolution must be [width, height]"));
+      }
+      DistortionModel dm;
+      if (Status st = ParseDistortionModel(dist_name, &dm); !st.ok()) {
+        return Status::Error(Where(path, Line(n["distortion_model"]), name + ": " + st.message()));
+      }
+      if (Status st =
+              CameraModel::Create(dm, Eigen::Vector4d(intr[0], intr[1], intr[2], intr[3]), dist,
+                                  static_cast<int>(res[0]), static_cast<int>(res[1]), &c.model);
+          !st.ok()) {
+        const std::string& m = st.message();
+        const char* key = m.find("coefficient") != std::string::npos  ? "distortion_coeffs"
+                          : m.find("resolution") != std::string::npos ? "resolution"
+                                                                      : "intrinsics";
+        return Status::Error(Where(path, Line(n[key]), name + ": " + m));
+      }
+      TS_RETURN_IF_ERROR(ReadTransform(path, n, "T_cam_imu", &c.T_cam_imu));
+      TS_RETURN_IF_ERROR(GetDouble(path, n, "timeshift_cam_imu", &c.timeshift_cam_imu, false));
+      std::string mask;
+      TS_RETURN_IF_ERROR(GetString(path, n, "mask", &mask, false));
+      if (!mask.empty()) {
+        const fs::path mp = fs::path(mask).is_absolute() ? fs::path(mask) : dir / mask;
+        if (!fs::exists(mp)) {
+          return Status::Error(Where(path, Line(n["mask"]),
+                                     name + ": mask file " + mp.string() + " does not exist"));
+        }
+        c.mask_path = mp.string();
+      }
+      WarnUnknownKeys(
+          path, n,
+          {"camera_model", "intrinsics", "distortion_model", "distortion_coeffs", "resolution",
+           "T_cam_imu", "T_cn_cnm1", "timeshift_cam_imu", "rostopic", "cam_overlaps", "mask",
+           "tagtopic", "rig_body", "wiggle_rotation", "wiggle_translation"},
+          warnings);
+      out->push_back(std::move(c));
     }
-    WarnUnknownKeys(
-        path, n,
-        {"camera_model", "intrinsics", "distortion_model", "distortion_coeffs", "resolution",
-         "T_cam_imu", "T_cn_cnm1", "timeshift_cam_imu", "rostopic", "cam_overlaps", "mask",
-         "tagtopic", "rig_body", "wiggle_rotation", "wiggle_translation"},
-        warnings);
-    out->push_back(std::move(c));
-  }
-  if (out->empty()) return Status::Error(path + ": no camera entries (cam0, cam1, ...)");
-  return Status::Ok();
+    if (out->empty()) return Status::Error(path + ": no camera entries (cam0, cam1, ...)");
+    return Status::Ok();
+  });
 }
 
 Status ReadLidarCalibration(const std::string& path, LidarCalibration* out,
                             std::vector<std::string>* warnings) {
-  YAML::Node root;
-  TS_RETURN_IF_ERROR(Load(path, &root));
-  std::string name = "lidar0";
-  if (!root["lidar0"]) {
-    return Status::Error(Where(path, Line(root), "missing required key 'lidar0'"));
-  }
-  const YAML::Node n = root[name];
-  LidarCalibration c;
-  c.name = name;
-  TS_RETURN_IF_ERROR(GetString(path, n, "model", &c.model, false));
-  std::optional<Pose> T;
-  TS_RETURN_IF_ERROR(ReadTransform(path, n, "T_lidar_imu", &T));
-  if (!T) return Status::Error(Where(path, Line(n), "lidar0: missing required key 'T_lidar_imu'"));
-  c.T_lidar_imu = *T;
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "range_noise_sigma", &c.range_noise_sigma, false));
-  std::vector<double> ang;
-  TS_RETURN_IF_ERROR(GetDoubles(path, n, "angular_noise_sigmas", &ang, false));
-  if (!ang.empty()) {
-    if (ang.size() != 2) {
-      return Status::Error(Where(path, Line(n["angular_noise_sigmas"]),
-                                 "angular_noise_sigmas must be [azimuth, elevation]"));
+  return yaml_util::Guard(path, [&]() -> Status {
+    YAML::Node root;
+    TS_RETURN_IF_ERROR(Load(path, &root));
+    std::string name = "lidar0";
+    if (!root["lidar0"]) {
+      return Status::Error(Where(path, Line(root), "missing required key 'lidar0'"));
     }
-    c.angular_noise_sigmas = Eigen::Vector2d(ang[0], ang[1]);
-  }
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "min_range", &c.min_range, false));
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "max_range", &c.max_range, false));
-  TS_RETURN_IF_ERROR(GetInt(path, n, "rings", &c.rings, false));
-  TS_RETURN_IF_ERROR(GetDouble(path, n, "rate", &c.rate, false));
-  TS_RETURN_IF_ERROR(Positive(path, n, "range_noise_sigma", c.range_noise_sigma, true));
-  TS_RETURN_IF_ERROR(Positive(path, n, "max_range", c.max_range));
-  TS_RETURN_IF_ERROR(Positive(path, n, "rate", c.rate));
-  if (!(c.min_range >= 0 && c.min_range < c.max_range)) {
-    return Status::Error(Where(path, Line(n), "lidar0: need 0 <= min_range < max_range"));
-  }
-  if (c.rings <= 0) return Status::Error(Where(path, Line(n), "lidar0: rings must be > 0"));
-  WarnUnknownKeys(path, n,
-                  {"model", "T_lidar_imu", "range_noise_sigma", "angular_noise_sigmas", "min_range",
-                   "max_range", "rings", "rate", "rostopic"},
-                  warnings);
-  *out = c;
-  return Status::Ok();
+    const YAML::Node n = root[name];
+    LidarCalibration c;
+    c.name = name;
+    TS_RETURN_IF_ERROR(GetString(path, n, "model", &c.model, false));
+    std::optional<Pose> T;
+    TS_RETURN_IF_ERROR(ReadTransform(path, n, "T_lidar_imu", &T));
+    if (!T)
+      return Status::Error(Where(path, Line(n), "lidar0: missing required key 'T_lidar_imu'"));
+    c.T_lidar_imu = *T;
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "range_noise_sigma", &c.range_noise_sigma, false));
+    std::vector<double> ang;
+    TS_RETURN_IF_ERROR(GetDoubles(path, n, "angular_noise_sigmas", &ang, false));
+    if (!ang.empty()) {
+      if (ang.size() != 2) {
+        return Status::Error(Where(path, Line(n["angular_noise_sigmas"]),
+                                   "angular_noise_sigmas must be [azimuth, elevation]"));
+      }
+      c.angular_noise_sigmas = Eigen::Vector2d(ang[0], ang[1]);
+    }
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "min_range", &c.min_range, false));
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "max_range", &c.max_range, false));
+    TS_RETURN_IF_ERROR(GetInt(path, n, "rings", &c.rings, false));
+    TS_RETURN_IF_ERROR(GetDouble(path, n, "rate", &c.rate, false));
+    TS_RETURN_IF_ERROR(Positive(path, n, "range_noise_sigma", c.range_noise_sigma, true));
+    TS_RETURN_IF_ERROR(Positive(path, n, "max_range", c.max_range));
+    TS_RETURN_IF_ERROR(Positive(path, n, "rate", c.rate));
+    if (!(c.min_range >= 0 && c.min_range < c.max_range)) {
+      return Status::Error(Where(path, Line(n), "lidar0: need 0 <= min_range < max_range"));
+    }
+    if (c.rings <= 0) return Status::Error(Where(path, Line(n), "lidar0: rings must be > 0"));
+    WarnUnknownKeys(path, n,
+                    {"model", "T_lidar_imu", "range_noise_sigma", "angular_noise_sigmas",
+                     "min_range", "max_range", "rings", "rate", "rostopic"},
+                    warnings);
+    *out = c;
+    return Status::Ok();
+  });
 }
 
 Status WriteImuCalibration(const std::string& path, const ImuCalibration& c) {

@@ -32,20 +32,24 @@ Status OpenDataset(const std::string& root_in, Dataset* out) {
   }
   const std::string yaml = d.root + "/dataset.yaml";
   if (fs::exists(yaml)) {
-    YAML::Node n;
-    TS_RETURN_IF_ERROR(yaml_util::Load(yaml, &n));
-    TS_RETURN_IF_ERROR(yaml_util::GetString(yaml, n, "name", &d.name, false));
-    TS_RETURN_IF_ERROR(yaml_util::GetString(yaml, n, "description", &d.description, false));
-    if (n["sensors"]) {
-      if (!n["sensors"].IsSequence()) {
-        return Status::Error(
-            Where(yaml, yaml_util::Line(n["sensors"]), "'sensors' must be a list"));
+    const Status st = yaml_util::Guard(yaml, [&]() -> Status {
+      YAML::Node n;
+      TS_RETURN_IF_ERROR(yaml_util::Load(yaml, &n));
+      TS_RETURN_IF_ERROR(yaml_util::GetString(yaml, n, "name", &d.name, false));
+      TS_RETURN_IF_ERROR(yaml_util::GetString(yaml, n, "description", &d.description, false));
+      if (n["sensors"]) {
+        if (!n["sensors"].IsSequence()) {
+          return Status::Error(
+              Where(yaml, yaml_util::Line(n["sensors"]), "'sensors' must be a list"));
+        }
+        for (const auto& s : n["sensors"]) d.declared_sensors.push_back(s.as<std::string>());
       }
-      for (const auto& s : n["sensors"]) d.declared_sensors.push_back(s.as<std::string>());
-    }
-    yaml_util::WarnUnknownKeys(
-        yaml, n, {"name", "description", "sensors", "units", "seed", "generator", "preset"},
-        &d.warnings);
+      yaml_util::WarnUnknownKeys(
+          yaml, n, {"name", "description", "sensors", "units", "seed", "generator", "preset"},
+          &d.warnings);
+      return Status::Ok();
+    });
+    TS_RETURN_IF_ERROR(st);
   } else {
     d.warnings.push_back(yaml + ": missing (plain EuRoC layout assumed)");
     d.name = fs::path(d.root).filename().string();

@@ -9,48 +9,50 @@ namespace tunnelsam {
 using namespace yaml_util;
 
 Status ReadMapYaml(const std::string& path, MapFile* out) {
-  YAML::Node root;
-  TS_RETURN_IF_ERROR(Load(path, &root));
-  MapFile m;
-  TS_RETURN_IF_ERROR(GetString(path, root, "frame", &m.frame, false));
-  TS_RETURN_IF_ERROR(GetDouble(path, root, "spacing", &m.spacing));
-  if (!(m.spacing > 0))
-    return Status::Error(Where(path, Line(root["spacing"]), "spacing must be > 0"));
-  const YAML::Node ks = root["knots"];
-  if (!ks || !ks.IsSequence()) {
-    return Status::Error(Where(path, Line(root), "missing 'knots' list"));
-  }
-  for (const YAML::Node& k : ks) {
-    MapKnotRecord r;
-    std::vector<double> pos, tan, cov;
-    TS_RETURN_IF_ERROR(GetDouble(path, k, "s", &r.s, false));
-    TS_RETURN_IF_ERROR(GetDoubles(path, k, "position", &pos));
-    TS_RETURN_IF_ERROR(GetDoubles(path, k, "tangent", &tan));
-    TS_RETURN_IF_ERROR(GetDouble(path, k, "radius", &r.knot.rho));
-    TS_RETURN_IF_ERROR(GetDoubles(path, k, "covariance", &cov, false));
-    if (pos.size() != 3 || tan.size() != 3) {
-      return Status::Error(Where(path, Line(k), "position and tangent need 3 values"));
+  return yaml_util::Guard(path, [&]() -> Status {
+    YAML::Node root;
+    TS_RETURN_IF_ERROR(Load(path, &root));
+    MapFile m;
+    TS_RETURN_IF_ERROR(GetString(path, root, "frame", &m.frame, false));
+    TS_RETURN_IF_ERROR(GetDouble(path, root, "spacing", &m.spacing));
+    if (!(m.spacing > 0))
+      return Status::Error(Where(path, Line(root["spacing"]), "spacing must be > 0"));
+    const YAML::Node ks = root["knots"];
+    if (!ks || !ks.IsSequence()) {
+      return Status::Error(Where(path, Line(root), "missing 'knots' list"));
     }
-    r.knot.r = Eigen::Vector3d(pos[0], pos[1], pos[2]);
-    r.knot.t = Eigen::Vector3d(tan[0], tan[1], tan[2]);
-    const double n = r.knot.t.norm();
-    if (std::abs(n - 1) > 1e-3) {
-      return Status::Error(Where(path, Line(k["tangent"]), "tangent is not a unit vector"));
-    }
-    r.knot.t /= n;
-    if (!(r.knot.rho > 0))
-      return Status::Error(Where(path, Line(k["radius"]), "radius must be > 0"));
-    if (!cov.empty()) {
-      if (cov.size() != 49) {
-        return Status::Error(
-            Where(path, Line(k["covariance"]), "covariance needs 49 values (7x7)"));
+    for (const YAML::Node& k : ks) {
+      MapKnotRecord r;
+      std::vector<double> pos, tan, cov;
+      TS_RETURN_IF_ERROR(GetDouble(path, k, "s", &r.s, false));
+      TS_RETURN_IF_ERROR(GetDoubles(path, k, "position", &pos));
+      TS_RETURN_IF_ERROR(GetDoubles(path, k, "tangent", &tan));
+      TS_RETURN_IF_ERROR(GetDouble(path, k, "radius", &r.knot.rho));
+      TS_RETURN_IF_ERROR(GetDoubles(path, k, "covariance", &cov, false));
+      if (pos.size() != 3 || tan.size() != 3) {
+        return Status::Error(Where(path, Line(k), "position and tangent need 3 values"));
       }
-      r.covariance = cov;
+      r.knot.r = Eigen::Vector3d(pos[0], pos[1], pos[2]);
+      r.knot.t = Eigen::Vector3d(tan[0], tan[1], tan[2]);
+      const double n = r.knot.t.norm();
+      if (std::abs(n - 1) > 1e-3) {
+        return Status::Error(Where(path, Line(k["tangent"]), "tangent is not a unit vector"));
+      }
+      r.knot.t /= n;
+      if (!(r.knot.rho > 0))
+        return Status::Error(Where(path, Line(k["radius"]), "radius must be > 0"));
+      if (!cov.empty()) {
+        if (cov.size() != 49) {
+          return Status::Error(
+              Where(path, Line(k["covariance"]), "covariance needs 49 values (7x7)"));
+        }
+        r.covariance = cov;
+      }
+      m.knots.push_back(r);
     }
-    m.knots.push_back(r);
-  }
-  *out = std::move(m);
-  return Status::Ok();
+    *out = std::move(m);
+    return Status::Ok();
+  });
 }
 
 Status WriteMapYaml(const std::string& path, const MapFile& m) {

@@ -30,6 +30,18 @@ Status GetDoubles(const std::string& path, const YAML::Node& n, const std::strin
 Status GetMatrix4(const std::string& path, const YAML::Node& n, const std::string& key,
                   double out[16], bool* present);
 
+// Runs body(); a yaml-cpp exception escaping it (a structure the explicit checks did not
+// anticipate, e.g. a mapping where a list of names was expected) becomes an error naming
+// the file and line instead of an abort.
+template <class F>
+Status Guard(const std::string& path, F&& body) {
+  try {
+    return body();
+  } catch (const YAML::Exception& e) {
+    return Status::Error(Where(path, e.mark.line + 1, "malformed YAML: " + e.msg));
+  }
+}
+
 void WarnUnknownKeys(const std::string& path, const YAML::Node& map,
                      const std::set<std::string>& known, std::vector<std::string>* warnings);
 
