@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "core/geometry/so3.h"
+#include "core/map/bezier_segment.h"
 
 namespace tunnelsam {
 namespace {
@@ -65,17 +66,9 @@ bool MapConfig::IsValid(std::string* why) const {
 
 // ---------------- Segment ----------------
 
-Eigen::Vector3d KnotChain::Segment::Point(double f) const {
-  const double g = 1 - f;
-  return g * g * g * P[0] + 3 * g * g * f * P[1] + 3 * g * f * f * P[2] + f * f * f * P[3];
-}
-Eigen::Vector3d KnotChain::Segment::D1(double f) const {
-  const double g = 1 - f;
-  return 3 * (g * g * (P[1] - P[0]) + 2 * g * f * (P[2] - P[1]) + f * f * (P[3] - P[2]));
-}
-Eigen::Vector3d KnotChain::Segment::D2(double f) const {
-  return 6 * ((1 - f) * (P[2] - 2 * P[1] + P[0]) + f * (P[3] - 2 * P[2] + P[1]));
-}
+Eigen::Vector3d KnotChain::Segment::Point(double f) const { return BezierPoint(P, f); }
+Eigen::Vector3d KnotChain::Segment::D1(double f) const { return BezierDerivative(P, f); }
+Eigen::Vector3d KnotChain::Segment::D2(double f) const { return BezierSecondDerivative(P, f); }
 double KnotChain::Segment::LengthTo(double f) const {
   if (f <= 0) return 0;
   const auto speed = [this](double x) { return D1(x).norm(); };
@@ -83,22 +76,9 @@ double KnotChain::Segment::LengthTo(double f) const {
 }
 
 KnotChain::Segment KnotChain::MakeSegment(const Knot& a, const Knot& b) const {
-  // Inner control points on the knot tangents, as eq. 7.2-7.3 build them, with one cubic
-  // per segment. Handle length h = 2 l / (3 (1 + t . c)), c the chord direction: for a
-  // tangent at angle a to the chord this is l / (3 cos^2(a/2)) = (4/3) R tan(theta/4), the
-  // standard handle that makes a cubic follow a circular arc (error ~1e-11 m for a 0.5 m
-  // chord on a 6 m bend), and l/3 on straight lines (uniform speed). The thesis' factor
-  // (t . r)^-1 agrees to first order but overshoots on bends.
+  // Control points as eq. 7.2-7.3 build them, one cubic per segment (docs/MAP.md).
   Segment s;
-  const Eigen::Vector3d chord = b.r - a.r;
-  const double l = chord.norm();
-  const Eigen::Vector3d c = chord / l;
-  const double ha = 2 * l / (3 * (1 + a.t.dot(c)));
-  const double hb = 2 * l / (3 * (1 + b.t.dot(c)));
-  s.P[0] = a.r;
-  s.P[1] = a.r + ha * a.t;
-  s.P[2] = b.r - hb * b.t;
-  s.P[3] = b.r;
+  BezierControlPoints<double>(a.r, a.t, b.r, b.t, s.P);
   s.rho0 = a.rho;
   s.rho1 = b.rho;
   s.centre = 0.25 * (s.P[0] + s.P[1] + s.P[2] + s.P[3]);
@@ -219,7 +199,7 @@ Eigen::Vector3d KnotChain::Tangent(double u) const { return Derivative(u).normal
 double KnotChain::Radius(double u) const {
   if (segments_.empty()) return knots_.empty() ? 0.0 : knots_[0].rho;
   auto [i, f] = Locate(u);
-  return (1 - f) * segments_[i].rho0 + f * segments_[i].rho1;
+  return SegmentRadius(segments_[i].rho0, segments_[i].rho1, f);
 }
 double KnotChain::Curvature(double u) const {
   const Eigen::Vector3d d1 = Derivative(u), d2 = SecondDerivative(u);

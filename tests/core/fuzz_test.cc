@@ -29,11 +29,13 @@ std::string Mutate(const std::string& in, std::mt19937_64& rng) {
       s.resize(pos(rng));
       break;
     case 1:  // flip a few bytes
-      for (int i = 0; i < 1 + static_cast<int>(rng() % 4) && !s.empty(); ++i) s[pos(rng)] ^= 1 << (rng() % 8);
+      for (int i = 0; i < 1 + static_cast<int>(rng() % 4) && !s.empty(); ++i)
+        s[pos(rng)] ^= 1 << (rng() % 8);
       break;
     case 2: {  // insert a garbage run
       std::string g;
-      for (int i = 0; i < 1 + static_cast<int>(rng() % 20); ++i) g += static_cast<char>(rng() % 256);
+      for (int i = 0; i < 1 + static_cast<int>(rng() % 20); ++i)
+        g += static_cast<char>(rng() % 256);
       s.insert(s.empty() ? 0 : pos(rng), g);
       break;
     }
@@ -74,7 +76,8 @@ class FuzzTest : public ::testing::Test {
 
 TEST_F(FuzzTest, Csv) {
   std::string imu = std::string(kImuCsvHeader) + "\n";
-  for (int i = 0; i < 20; ++i) imu += std::to_string(1000 + 5 * i) + ",0.01,-0.02,0.3,0.1,0.2,9.81\n";
+  for (int i = 0; i < 20; ++i)
+    imu += std::to_string(1000 + 5 * i) + ",0.01,-0.02,0.3,0.1,0.2,9.81\n";
   Fuzz(dir_, "imu.csv", imu, [](const std::string& p) {
     std::vector<ImuSample> s;
     return ReadImuCsv(p, &s);
@@ -138,12 +141,13 @@ TEST_F(FuzzTest, PcdAndPng) {
   img.height = 8;
   img.data.assign(128, 77);
   ASSERT_TRUE(WriteGrayImage(dir_ + "/src.png", img).ok());
-  Fuzz(dir_, "img.png", ReadAll(dir_ + "/src.png"),
-       [](const std::string& p) {
-         GrayImage g;
-         return ReadGrayImage(p, &g);
-       },
-       200);
+  Fuzz(
+      dir_, "img.png", ReadAll(dir_ + "/src.png"),
+      [](const std::string& p) {
+        GrayImage g;
+        return ReadGrayImage(p, &g);
+      },
+      200);
 }
 
 }  // namespace

@@ -1,8 +1,10 @@
 #include "core/map/knot_chain.h"
 
+#include <ceres/jet.h>
 #include <gtest/gtest.h>
 
 #include "core/geometry/so3.h"
+#include "core/map/bezier_segment.h"
 #include "datasets/analytic_spine.h"
 #include "tests/test_util.h"
 
@@ -380,6 +382,48 @@ TEST(KnotChain, MeshVerticesLieOnTheWall) {
   for (size_t i = 0; i < m.vertices.size(); i += 7) {
     const SpinePoint p = c.ClosestPoint(m.vertices[i].cast<double>());
     EXPECT_NEAR(p.distance, p.radius, 2e-3);  // float storage and the radius slope
+  }
+}
+
+}  // namespace
+}  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+// The templated segment (what factors will differentiate) agrees with the map and its
+// derivatives with respect to the knots are those of central differences.
+TEST(BezierSegment, JetMatchesMapAndNumericDerivatives) {
+  MapConfig cfg;
+  KnotChain c(cfg);
+  const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0.1, 0).normalized(), 1.5};
+  const Knot b{Eigen::Vector3d(0.5, 0.03, 0.02), Eigen::Vector3d(1, 0.2, 0.1).normalized(), 1.6};
+  ASSERT_TRUE(c.PushBack(a).ok());
+  ASSERT_TRUE(c.PushBack(b).ok());
+  Eigen::Vector3d P[4];
+  BezierControlPoints<double>(a.r, a.t, b.r, b.t, P);
+  for (double f : {0.0, 0.3, 0.77, 1.0}) {
+    EXPECT_LT((BezierPoint(P, f) - c.Position(f)).norm(), 1e-15);
+    EXPECT_LT((BezierDerivative(P, f) - c.Derivative(f)).norm(), 1e-14);
+  }
+  using Jet = ceres::Jet<double, 3>;
+  Eigen::Matrix<Jet, 3, 1> ra, ta, rb, tb, PJ[4];
+  for (int i = 0; i < 3; ++i) {
+    ra[i] = Jet(a.r[i], i);
+    ta[i] = Jet(a.t[i]);
+    rb[i] = Jet(b.r[i]);
+    tb[i] = Jet(b.t[i]);
+  }
+  BezierControlPoints<Jet>(ra, ta, rb, tb, PJ);
+  const Eigen::Matrix<Jet, 3, 1> pj = BezierPoint(PJ, 0.4);
+  auto f = [&](const Eigen::VectorXd& r) -> Eigen::VectorXd {
+    Eigen::Vector3d Q[4];
+    BezierControlPoints<double>(Eigen::Vector3d(r), a.t, b.r, b.t, Q);
+    return BezierPoint(Q, 0.4);
+  };
+  const Eigen::MatrixXd Jn = test::NumericJacobian(f, a.r, 1e-6);
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) EXPECT_NEAR(pj[i].v[j], Jn(i, j), 1e-8);
   }
 }
 
