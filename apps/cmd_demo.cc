@@ -30,7 +30,6 @@ struct DemoOptions {
 
 int RunDemo(const DemoOptions& o, const GlobalOptions& g) {
   namespace fs = std::filesystem;
-  spdlog::info("effective configuration:\n{}", ConfigToYaml(g.config));
   std::error_code ec;
   fs::create_directories(o.out, ec);
   if (ec) {

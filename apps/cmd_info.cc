@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "core/common/progress.h"
 #include "core/io/dataset.h"
 
 namespace tunnelsam::app {
@@ -78,7 +79,55 @@ std::vector<std::string> CheckCalibration(const Dataset& d, const StreamStats* i
   return w;
 }
 
-int RunInfo(const std::string& path, bool json_out, const GlobalOptions& g) {
+// Reads every scan and image: unreadable files, empty scans, dropped NaN points.
+nlohmann::json DeepCheck(const Dataset& d) {
+  nlohmann::json j;
+  size_t empty = 0, bad = 0, nonfinite = 0, points = 0;
+  std::vector<std::string> errors;
+  ProgressBar bar("checking scans", d.lidar_scans.size());
+  for (size_t i = 0; i < d.lidar_scans.size(); ++i) {
+    LidarScan scan;
+    PcdReadReport rep;
+    if (Status st = d.LoadLidarScan(i, &scan, &rep); !st.ok()) {
+      ++bad;
+      if (errors.size() < 5) errors.push_back(st.message());
+    } else {
+      empty += scan.points.empty();
+      nonfinite += rep.non_finite;
+      points += scan.points.size();
+    }
+    bar.Update(i + 1);
+  }
+  if (!d.lidar_scans.empty()) {
+    bar.Finish();
+    j["lidar0"] = {
+        {"unreadable", bad},
+        {"empty_scans", empty},
+        {"non_finite_points", nonfinite},
+        {"mean_points", d.lidar_scans.size() > bad ? points / (d.lidar_scans.size() - bad) : 0}};
+  }
+  for (size_t c = 0; c < d.cameras.size(); ++c) {
+    size_t cbad = 0, wrong_size = 0;
+    ProgressBar cbar("checking " + d.cameras[c].name, d.camera_frames[c].size());
+    for (size_t i = 0; i < d.camera_frames[c].size(); ++i) {
+      GrayImage img;
+      if (Status st = d.LoadCameraImage(c, i, &img); !st.ok()) {
+        ++cbad;
+        if (errors.size() < 5) errors.push_back(st.message());
+      } else if (img.width != d.cameras[c].model.width() ||
+                 img.height != d.cameras[c].model.height()) {
+        ++wrong_size;
+      }
+      cbar.Update(i + 1);
+    }
+    cbar.Finish();
+    j[d.cameras[c].name] = {{"unreadable", cbad}, {"wrong_resolution", wrong_size}};
+  }
+  j["errors"] = errors;
+  return j;
+}
+
+int RunInfo(const std::string& path, bool json_out, bool deep, const GlobalOptions& g) {
   Dataset d;
   if (Status st = OpenDataset(path, &d); !st.ok()) {
     spdlog::error("{}", st.message());
@@ -124,6 +173,7 @@ int RunInfo(const std::string& path, bool json_out, const GlobalOptions& g) {
   const auto checks =
       CheckCalibration(d, imu_stats ? &*imu_stats : nullptr, lidar_stats ? &*lidar_stats : nullptr);
   j["calibration_warnings"] = checks;
+  if (deep) j["files"] = DeepCheck(d);
   j["warnings"] = d.warnings;
   if (json_out) {
     std::cout << j.dump(2) << std::endl;
@@ -153,6 +203,7 @@ int RunInfo(const std::string& path, bool json_out, const GlobalOptions& g) {
   for (const auto& w : checks) std::cout << "  check: " << w << "\n";
   for (const auto& w : d.warnings) std::cout << "  warning: " << w << "\n";
   if (checks.empty()) std::cout << "  calibration sanity: ok\n";
+  if (deep) std::cout << "  files: " << j["files"].dump() << "\n";
   return 0;
 }
 
@@ -163,9 +214,11 @@ void RegisterInfo(CLI::App& app, GlobalOptions& g) {
       "info", "Sensors, durations, rates, gaps and calibration sanity of a dataset");
   auto path = std::make_shared<std::string>();
   auto json = std::make_shared<bool>(false);
+  auto deep = std::make_shared<bool>(false);
   cmd->add_option("dataset", *path, "dataset folder (DATASET_FORMAT.md layout)")->required();
   cmd->add_flag("--json", *json, "print JSON instead of text");
-  cmd->callback([&g, path, json] { g.exit_code = RunInfo(*path, *json, g); });
+  cmd->add_flag("--deep", *deep, "also read every scan and image (unreadable, empty, NaN points)");
+  cmd->callback([&g, path, json, deep] { g.exit_code = RunInfo(*path, *json, *deep, g); });
 }
 
 }  // namespace tunnelsam::app

@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
         throw CLI::ValidationError("--config", st.message());
       }
     }
-    spdlog::debug("effective configuration:\n{}", app::ConfigToYaml(g.config));
+    spdlog::info("effective configuration:\n{}", app::ConfigToYaml(g.config));
   });
   app::RegisterInfo(app, g);
   app::RegisterDemo(app, g);

@@ -56,6 +56,26 @@ TEST(Cli, DemoThenInfo) {
   EXPECT_NEAR(j["sensors"]["cam0"]["rate_hz"].get<double>(), 20.0, 1e-9);
   EXPECT_EQ(j["groundtruth"]["count"], 3);
   EXPECT_GT(j["groundtruth_map"]["knots"].get<int>(), 50);
+  // stdout carries only the JSON (logs go to stderr).
+  const std::string only_stdout =
+      std::string(TUNNELSAM_BIN) + " info " + dir + "/dataset --json --deep 2>/dev/null";
+  FILE* p = popen(only_stdout.c_str(), "r");
+  std::string js;
+  std::array<char, 4096> buf;
+  while (size_t n = fread(buf.data(), 1, buf.size(), p)) js.append(buf.data(), n);
+  EXPECT_EQ(pclose(p), 0);
+  const auto deep = nlohmann::json::parse(js);
+  EXPECT_EQ(deep["files"]["cam0"]["unreadable"], 0);
+  EXPECT_EQ(deep["files"]["cam0"]["wrong_resolution"], 0);
+  // A corrupted image is found by --deep.
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/dataset/mav0/cam0/data")) {
+    std::ofstream(e.path()) << "not a png";
+    break;
+  }
+  r = Exec("info " + dir + "/dataset --deep");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("\"unreadable\":1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("cannot decode"), std::string::npos) << r.out;
   r = Exec("info " + dir + "/dataset");
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.out.find("cam0"), std::string::npos) << r.out;
