@@ -24,3 +24,4 @@ add_test(NAME install.find_package_consumer
                  ${PROJECT_SOURCE_DIR})
 set_tests_properties(install.find_package_consumer PROPERTIES LABELS "install" TIMEOUT 300)
 tunnelsam_test(fuzz_test core/fuzz_test.cc LIBS tunnelsam::core)
+tunnelsam_test(trajectory_test datasets/trajectory_test.cc LIBS tunnelsam::datasets)
