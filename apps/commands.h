@@ -5,7 +5,7 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
-#include "core/config/config.h"
+#include "apps/app_config.h"
 
 namespace tunnelsam::app {
 
@@ -17,6 +17,6 @@ struct GlobalOptions {
 };
 
 void RegisterInfo(CLI::App& app, GlobalOptions& g);
-void RegisterDemo(CLI::App& app, GlobalOptions& g);
+void RegisterSimulate(CLI::App& app, GlobalOptions& g);
 
 }  // namespace tunnelsam::app

@@ -10,8 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "apps/app_config.h"
 #include "core/common/status.h"
-#include "core/config/config.h"
 
 namespace tunnelsam::app {
 

@@ -32,7 +32,7 @@ int main(int argc, char** argv) {
     spdlog::info("effective configuration:\n{}", app::ConfigToYaml(g.config));
   });
   app::RegisterInfo(app, g);
-  app::RegisterDemo(app, g);
+  app::RegisterSimulate(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

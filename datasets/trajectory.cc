@@ -80,8 +80,9 @@ Status PlanFlight(const KnotChain& spine, double duration, const FlightConfig& c
   if (spine.size() < 2) return Status::Error("flight: the tunnel spine needs at least 2 knots");
   const double fixed = c.rest_before + 2 * c.climb_time + c.hover_time + c.rest_after;
   if (!(duration >= fixed + 4.0)) {
-    return Status::Error("flight: duration " + std::to_string(duration) + " s is too short; need >= " +
-                         std::to_string(fixed + 4.0) + " s for rest, take-off, hover and landing");
+    return Status::Error("flight: duration " + std::to_string(duration) +
+                         " s is too short; need >= " + std::to_string(fixed + 4.0) +
+                         " s for rest, take-off, hover and landing");
   }
   FlightSummary sum;
   sum.duration = duration;
@@ -91,7 +92,7 @@ Status PlanFlight(const KnotChain& spine, double duration, const FlightConfig& c
   double L = s_end - sum.s_start;
   double leg = 0.5 * (duration - fixed);
   double hover = c.hover_time;
-  constexpr double kPeak = 1.875;  // peak speed of a minimum-jerk move, in units of L / T
+  constexpr double kPeak = 1.875;       // peak speed of a minimum-jerk move, in units of L / T
   if (kPeak * L / leg > c.max_speed) {  // the gate is too far for the duration
     L = c.max_speed * leg / kPeak;
     if (c.reach_gate) {
@@ -122,11 +123,16 @@ Status PlanFlight(const KnotChain& spine, double duration, const FlightConfig& c
   auto desired = [&](double t) {
     t = std::clamp(t, 0.0, duration);
     double s;
-    if (t < t_fly) s = sum.s_start;
-    else if (t < t_hover) s = sum.s_start + L * Blend((t - t_fly) / leg);
-    else if (t < t_back) s = sum.s_turn;
-    else if (t < t_down) s = sum.s_turn - L * Blend((t - t_back) / leg);
-    else s = sum.s_start;
+    if (t < t_fly)
+      s = sum.s_start;
+    else if (t < t_hover)
+      s = sum.s_start + L * Blend((t - t_fly) / leg);
+    else if (t < t_back)
+      s = sum.s_turn;
+    else if (t < t_down)
+      s = sum.s_turn - L * Blend((t - t_back) / leg);
+    else
+      s = sum.s_start;
     const double u = spine.ParameterAtArcLength(s);
     // Airborne fraction: 0 on the floor, 1 in flight.
     double air = 1;
@@ -144,7 +150,8 @@ Status PlanFlight(const KnotChain& spine, double duration, const FlightConfig& c
     have_heading = true;
     // Turn around while hovering; wobble while airborne.
     const double turn = M_PI * Blend((t - t_hover - 0.15 * hover) / (0.7 * hover));
-    const double yaw = heading + turn + air * wobble * std::sin(2 * M_PI * c.yaw_wobble_hz * t + ppsi);
+    const double yaw =
+        heading + turn + air * wobble * std::sin(2 * M_PI * c.yaw_wobble_hz * t + ppsi);
     Eigen::Vector4d out;
     out.head<3>() = spine.FromLocal(s, y, z);
     out[3] = yaw;

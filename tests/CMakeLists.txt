@@ -25,3 +25,4 @@ add_test(NAME install.find_package_consumer
 set_tests_properties(install.find_package_consumer PROPERTIES LABELS "install" TIMEOUT 300)
 tunnelsam_test(fuzz_test core/fuzz_test.cc LIBS tunnelsam::core)
 tunnelsam_test(trajectory_test datasets/trajectory_test.cc LIBS tunnelsam::datasets)
+tunnelsam_test(simulator_test datasets/simulator_test.cc LIBS tunnelsam::datasets apriltag apriltag-utils)

@@ -205,6 +205,17 @@ bool CameraModel::Unproject(const Eigen::Vector2d& uv, Eigen::Vector3d* ray,
   return true;
 }
 
+Status CameraModel::Scaled(double f, CameraModel* out) const {
+  if (!(f > 0)) return Status::Error("camera scale must be > 0");
+  const int w = std::max(1, static_cast<int>(std::lround(width_ * f)));
+  const int h = std::max(1, static_cast<int>(std::lround(height_ * f)));
+  const double fx = static_cast<double>(w) / width_, fy = static_cast<double>(h) / height_;
+  return Create(model_,
+                Eigen::Vector4d(intr_[0] * fx, intr_[1] * fy, (intr_[2] + 0.5) * fx - 0.5,
+                                (intr_[3] + 0.5) * fy - 0.5),
+                DistortionCoefficients(), w, h, out);
+}
+
 bool CameraModel::InImage(const Eigen::Vector2d& uv, double border) const {
   // Pixel centres at integer coordinates: the image spans [-0.5, size - 0.5].
   return uv.x() >= -0.5 + border && uv.y() >= -0.5 + border && uv.x() <= width_ - 0.5 - border &&

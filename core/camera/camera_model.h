@@ -92,6 +92,10 @@ class CameraModel {
   bool Unproject(const Eigen::Vector2d& uv, Eigen::Vector3d* ray,
                  Eigen::Matrix<double, 3, 2>* J_ray_uv = nullptr) const;
 
+  // The same lens at another resolution (factor f): focal lengths scale by f, the principal
+  // point with pixel centres kept ((c + 0.5) f - 0.5); distortion is unchanged.
+  Status Scaled(double f, CameraModel* out) const;
+
   bool InImage(const Eigen::Vector2d& uv, double border = 0) const;
   // Mask: row-major width*height bytes, > 127 = usable (Kalibr/tunnelsam masks, white
   // = usable). An empty mask means every pixel is usable.

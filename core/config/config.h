@@ -1,7 +1,7 @@
-// The run configuration: plain structs with in-class defaults, one comment per field,
-// validated by IsValid(). Each struct exposes its fields through Visit(v) so apps/ can
-// read YAML into them (rejecting unknown keys) and print the effective configuration,
-// without core/ knowing about YAML. Later modules add their sections here.
+// Configuration of core-level commands. Every config struct in tunnelsam has in-class
+// defaults, one comment per field, IsValid(), and Visit(v) exposing its fields so apps/ can
+// read YAML into it (rejecting unknown keys) and print the effective configuration without
+// the libraries knowing about YAML. apps/app_config.h aggregates the sections.
 #pragma once
 
 #include <string>
@@ -29,18 +29,6 @@ struct InfoConfig {
   void Visit(V& v) {
     v("gap_factor", gap_factor, "interval longer than gap_factor x median dt counts as a gap");
     v("max_gaps_listed", max_gaps_listed, "largest gaps listed per stream");
-  }
-};
-
-struct Config {
-  MapConfig map;    // generalized-cylinder map geometry
-  InfoConfig info;  // dataset inspection
-
-  bool IsValid(std::string* why) const { return map.IsValid(why) && info.IsValid(why); }
-  template <class V>
-  void Visit(V& v) {
-    v.Section("map", map);
-    v.Section("info", info);
   }
 };
 

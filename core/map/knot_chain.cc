@@ -616,6 +616,56 @@ std::optional<RayHit> KnotChain::IntersectRay(const Eigen::Vector3d& o, const Ei
   return std::nullopt;
 }
 
+std::optional<RayHit> KnotChain::IntersectRayNear(const Eigen::Vector3d& o,
+                                                  const Eigen::Vector3d& d, double max_range,
+                                                  double u_origin, double range_guess,
+                                                  double u_guess) const {
+  if (segments_.empty() || !(range_guess > 0) || !std::isfinite(range_guess)) {
+    return IntersectRay(o, d, max_range, u_origin);
+  }
+  auto wall = [&](double lambda, double* u) {
+    const Eigen::Vector3d q = o + lambda * d;
+    *u = ClosestParameterLocal(q, *u);
+    return (q - Position(*u)).norm() - Radius(*u);
+  };
+  double u = u_guess;
+  double l0 = range_guess, f0 = wall(l0, &u);
+  double l1 = range_guess * 1.001 + 1e-4, u1 = u, f1 = wall(l1, &u1);
+  bool ok = false;
+  for (int it = 0; it < 12; ++it) {
+    if (std::abs(f1) < 1e-12) {
+      ok = true;
+      break;
+    }
+    if (f1 == f0) break;
+    const double l2 = l1 - f1 * (l1 - l0) / (f1 - f0);
+    if (!(l2 > 0) || l2 > max_range || !std::isfinite(l2)) break;
+    l0 = l1;
+    f0 = f1;
+    l1 = l2;
+    f1 = wall(l1, &u1);
+  }
+  if (ok) {
+    const Eigen::Vector3d q = o + l1 * d;
+    const double along = (q - Position(u1)).dot(Tangent(u1));
+    const bool beyond = (u1 <= front_id_ && along < -1e-9) || (u1 >= back_id() && along > 1e-9);
+    double uh = u_origin, u9 = u1;
+    if (!beyond && wall(0.5 * l1, &uh) < 0 && wall(0.9 * l1, &u9) < 0) {
+      RayHit hit;
+      hit.range = l1;
+      hit.point = q;
+      hit.u = u1;
+      hit.s = ArcLength(u1);
+      const auto [seg, f] = Locate(u1);
+      const Eigen::Vector3d radial = (q - Position(u1)).normalized();
+      const double drho_ds = (segments_[seg].rho1 - segments_[seg].rho0) / Derivative(u1).norm();
+      hit.normal = -(radial - drho_ds * Tangent(u1)).normalized();
+      return hit;
+    }
+  }
+  return IntersectRay(o, d, max_range, u_origin);
+}
+
 TriangleMesh KnotChain::Mesh(double ring_spacing, int around) const {
   TriangleMesh mesh;
   if (segments_.empty() || ring_spacing <= 0 || around < 3) return mesh;

@@ -162,6 +162,15 @@ class KnotChain {
                                      double max_range,
                                      std::optional<double> u_origin = std::nullopt) const;
 
+  // The same intersection warm-started from a neighbouring ray's hit (range, parameter):
+  // secant iterations on the wall function, accepted only if converged, inside the chain,
+  // and the wall is still ahead at half and 90 % of the range (the first hit from inside a
+  // tube); otherwise falls back to IntersectRay. For coherent rays (image rows, lidar
+  // rings) this is several times faster.
+  std::optional<RayHit> IntersectRayNear(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
+                                         double max_range, double u_origin, double range_guess,
+                                         double u_guess) const;
+
   // Tunnel surface mesh: rings every `ring_spacing` metres with `around` vertices each.
   TriangleMesh Mesh(double ring_spacing = 0.1, int around = 48) const;
 

@@ -32,7 +32,7 @@ TEST(Cli, HelpAndVersion) {
   RunResult r = Exec("--help");
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.out.find("info"), std::string::npos);
-  EXPECT_NE(r.out.find("demo"), std::string::npos);
+  EXPECT_NE(r.out.find("simulate"), std::string::npos);
   r = Exec("--version");
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.out.find("tunnelsam 0."), std::string::npos);
@@ -42,23 +42,32 @@ TEST(Cli, HelpAndVersion) {
   EXPECT_NE(r.code, 0);
 }
 
-TEST(Cli, DemoThenInfo) {
-  const std::string dir = test::TempDir("cli_demo");
-  RunResult r = Exec("demo --out " + dir + " --frames 3 --scale 0.05");
+TEST(Cli, SimulateThenInfo) {
+  const std::string top = test::TempDir("cli_sim");
+  const std::string dir = top + "/ds";
+  std::ofstream(top + "/c.yaml") << "sim:\n  camera_rate: 4\n  lidar:\n    azimuth_step_deg: 2\n";
+  RunResult r = Exec("--config " + top + "/c.yaml simulate --preset straight --duration 18 --out " +
+                     dir + " --camera-scale 0.05 --cameras 1");
   ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("demo OK"), std::string::npos) << r.out;
-  EXPECT_TRUE(std::filesystem::exists(dir + "/map.ply"));
-  EXPECT_TRUE(std::filesystem::exists(dir + "/config.yaml"));
-  r = Exec("info " + dir + "/dataset --json");
+  EXPECT_NE(r.out.find("simulated straight"), std::string::npos) << r.out;
+  EXPECT_TRUE(std::filesystem::exists(dir + "/groundtruth/map.ply"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/simulation.yaml"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/preview/cameras.png"));
+  // The output folder is not overwritten without --force.
+  EXPECT_NE(Exec("simulate --preset straight --duration 18 --out " + dir).code, 0);
+  r = Exec("info " + dir + " --json");
   ASSERT_EQ(r.code, 0) << r.out;
-  const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
-  EXPECT_EQ(j["sensors"]["cam0"]["count"], 3);
-  EXPECT_NEAR(j["sensors"]["cam0"]["rate_hz"].get<double>(), 20.0, 1e-9);
-  EXPECT_EQ(j["groundtruth"]["count"], 3);
+  const auto j = nlohmann::json::parse(r.out.substr(r.out.find("{\n")));
+  EXPECT_EQ(j["sensors"]["cam0"]["count"], 18 * 4 + 1);
+  EXPECT_NEAR(j["sensors"]["cam0"]["rate_hz"].get<double>(), 4.0, 1e-9);
+  EXPECT_NEAR(j["sensors"]["imu0"]["rate_hz"].get<double>(), 200.0, 1e-6);
+  EXPECT_EQ(j["sensors"]["lidar0"]["count"], 180);
+  EXPECT_EQ(j["groundtruth"]["count"], 18 * 200 + 1);
+  EXPECT_EQ(j["calibration_warnings"].size(), 0u) << j.dump();
   EXPECT_GT(j["groundtruth_map"]["knots"].get<int>(), 50);
   // stdout carries only the JSON (logs go to stderr).
   const std::string only_stdout =
-      std::string(TUNNELSAM_BIN) + " info " + dir + "/dataset --json --deep 2>/dev/null";
+      std::string(TUNNELSAM_BIN) + " info " + dir + " --json --deep 2>/dev/null";
   FILE* p = popen(only_stdout.c_str(), "r");
   std::string js;
   std::array<char, 4096> buf;
@@ -67,19 +76,17 @@ TEST(Cli, DemoThenInfo) {
   const auto deep = nlohmann::json::parse(js);
   EXPECT_EQ(deep["files"]["cam0"]["unreadable"], 0);
   EXPECT_EQ(deep["files"]["cam0"]["wrong_resolution"], 0);
+  EXPECT_EQ(deep["files"]["lidar0"]["unreadable"], 0);
   // A corrupted image is found by --deep.
-  for (const auto& e : std::filesystem::directory_iterator(dir + "/dataset/mav0/cam0/data")) {
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/mav0/cam0/data")) {
     std::ofstream(e.path()) << "not a png";
     break;
   }
-  r = Exec("info " + dir + "/dataset --deep");
+  r = Exec("info " + dir + " --deep");
   EXPECT_EQ(r.code, 0);
   EXPECT_NE(r.out.find("\"unreadable\":1"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("cannot decode"), std::string::npos) << r.out;
-  r = Exec("info " + dir + "/dataset");
-  EXPECT_EQ(r.code, 0);
-  EXPECT_NE(r.out.find("cam0"), std::string::npos) << r.out;
-  std::filesystem::remove_all(dir);
+  std::filesystem::remove_all(top);
 }
 
 TEST(Cli, BadInputGivesClearErrorsNotCrashes) {

@@ -1,3 +1,5 @@
+#include "datasets/trajectory.h"
+
 #include <gtest/gtest.h>
 
 #include "core/common/gravity.h"
@@ -5,7 +7,6 @@
 #include "datasets/analytic_spine.h"
 #include "datasets/bspline.h"
 #include "datasets/imu_simulator.h"
-#include "datasets/trajectory.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -48,7 +49,9 @@ KnotChain InclineChain() {
   a.AddStraight(20);
   MapConfig cfg;
   KnotChain c(cfg);
-  EXPECT_TRUE(a.ToKnotChain(cfg, [](double) { return 1.5; }, &c).ok());
+  EXPECT_TRUE(a.ToKnotChain(
+                   cfg, [](double) { return 1.5; }, &c)
+                  .ok());
   return c;
 }
 
@@ -104,11 +107,12 @@ TEST(ImuSimulator, Rk4IntegrationReproducesGroundTruth) {
   cfg.noise_scale = 0;
   std::vector<ImuSample> imu;
   std::vector<GroundTruthState> gt;
-  ASSERT_TRUE(SimulateImu(*traj, cal, cfg, 3, 0, [&](const ImuSample& m, const GroundTruthState& g) {
-                imu.push_back(m);
-                gt.push_back(g);
-                return Status::Ok();
-              }).ok());
+  ASSERT_TRUE(
+      SimulateImu(*traj, cal, cfg, 3, 0, [&](const ImuSample& m, const GroundTruthState& g) {
+        imu.push_back(m);
+        gt.push_back(g);
+        return Status::Ok();
+      }).ok());
   ASSERT_EQ(imu.size(), 8001u);
   // Start at 5 s (in flight), integrate 10 s.
   const size_t i0 = 1000, i1 = 3000;
@@ -128,7 +132,8 @@ TEST(ImuSimulator, Rk4IntegrationReproducesGroundTruth) {
   auto add = [](const X& x, const X& d, double h) {
     return X{x.q + h * d.q, x.v + h * d.v, x.p + h * d.p};
   };
-  X x{Eigen::Vector4d(gt[i0].T_W_B.q.w(), gt[i0].T_W_B.q.x(), gt[i0].T_W_B.q.y(), gt[i0].T_W_B.q.z()),
+  X x{Eigen::Vector4d(gt[i0].T_W_B.q.w(), gt[i0].T_W_B.q.x(), gt[i0].T_W_B.q.y(),
+                      gt[i0].T_W_B.q.z()),
       gt[i0].v_W, gt[i0].T_W_B.p};
   const double H = 2.0 / 200;
   for (size_t i = i0; i + 2 <= i1; i += 2) {
@@ -153,8 +158,8 @@ TEST(ImuSimulator, Rk4IntegrationReproducesGroundTruth) {
     R = R * so3::Exp<double>(imu[i].gyro * dt);
   }
   const double zoh_err = (p - gt[i1].T_W_B.p).norm();
-  std::printf("10 s of noise-free IMU: RK4 position error %.3e m, zero-order hold %.3e m\n", rk4_err,
-              zoh_err);
+  std::printf("10 s of noise-free IMU: RK4 position error %.3e m, zero-order hold %.3e m\n",
+              rk4_err, zoh_err);
   EXPECT_LT(rk4_err, 1e-5);
   EXPECT_GT(zoh_err, rk4_err);  // ZOH is first order: worse, but reported, not required
 }
@@ -169,13 +174,14 @@ TEST(ImuSimulator, NoiseStatisticsFollowKalibrDensities) {
   cfg.initial_bias_gyro = 0;
   double sum_a = 0, sum_g = 0;
   size_t n = 0;
-  ASSERT_TRUE(SimulateImu(*traj, cal, cfg, 11, 0, [&](const ImuSample& m, const GroundTruthState& g) {
-                const MavState x = traj->At(g.t_ns * 1e-9);
-                sum_a += (m.acc - x.specific_force_B).squaredNorm();
-                sum_g += (m.gyro - x.omega_B).squaredNorm();
-                ++n;
-                return Status::Ok();
-              }).ok());
+  ASSERT_TRUE(
+      SimulateImu(*traj, cal, cfg, 11, 0, [&](const ImuSample& m, const GroundTruthState& g) {
+        const MavState x = traj->At(g.t_ns * 1e-9);
+        sum_a += (m.acc - x.specific_force_B).squaredNorm();
+        sum_g += (m.gyro - x.omega_B).squaredNorm();
+        ++n;
+        return Status::Ok();
+      }).ok());
   const double sa = std::sqrt(sum_a / (3 * n)), sg = std::sqrt(sum_g / (3 * n));
   EXPECT_NEAR(sa, 2e-3 * std::sqrt(200.0), 0.03 * 2e-3 * std::sqrt(200.0));
   EXPECT_NEAR(sg, 1.7e-4 * std::sqrt(200.0), 0.03 * 1.7e-4 * std::sqrt(200.0));
