@@ -151,6 +151,12 @@ int RunInfo(const std::string& path, bool json_out, bool deep, const GlobalOptio
     j["sensors"]["lidar0"] = StatsJson(*lidar_stats);
     j["sensors"]["lidar0"]["model"] = d.lidar_calibration->model;
   }
+  for (size_t k = 0; k < d.extra_lidars.size(); ++k) {
+    const std::string name = "lidar" + std::to_string(k + 1);
+    j["sensors"][name] =
+        StatsJson(ComputeStreamStats(name, Stamps(d.extra_lidars[k].scans), gf, keep));
+    j["sensors"][name]["model"] = d.extra_lidars[k].calibration.model;
+  }
   for (size_t c = 0; c < d.cameras.size(); ++c) {
     StreamStats s = ComputeStreamStats(d.cameras[c].name, Stamps(d.camera_frames[c]), gf, keep);
     auto cj = StatsJson(s);

@@ -21,7 +21,7 @@ struct SimulateOptions {
   uint64_t seed = 1;
   std::string out;
   std::string rig = "penstock-quad";
-  bool no_imu = false, no_lidar = false;
+  bool no_imu = false, no_lidar = false, planar_lidars = false;
   int cameras = -1;
   double noise_scale = -1, camera_scale = -1, camera_rate = -1;
   bool force = false;
@@ -75,6 +75,7 @@ int RunSimulate(const SimulateOptions& o, const GlobalOptions& g) {
   }
   if (o.no_imu) cfg.sim.imu_enabled = false;
   if (o.no_lidar) cfg.sim.lidar_enabled = false;
+  if (o.planar_lidars) cfg.sim.planar_lidars = true;
   if (o.cameras >= 0) cfg.sim.num_cameras = o.cameras;
   if (o.noise_scale >= 0) cfg.sim.noise_scale = o.noise_scale;
   if (o.camera_scale > 0) cfg.sim.camera_scale = o.camera_scale;
@@ -94,6 +95,10 @@ int RunSimulate(const SimulateOptions& o, const GlobalOptions& g) {
   std::vector<std::string> sensors;
   if (cfg.sim.imu_enabled) sensors.push_back("imu0");
   if (cfg.sim.lidar_enabled) sensors.push_back("lidar0");
+  if (cfg.sim.planar_lidars) {
+    for (size_t k = 0; k < rig.planar_lidars.size(); ++k)
+      sensors.push_back("lidar" + std::to_string(k + 1));
+  }
   for (int c = 0; c < std::min<int>(cfg.sim.num_cameras, rig.cameras.size()); ++c) {
     sensors.push_back("cam" + std::to_string(c));
   }
@@ -147,6 +152,10 @@ int RunSimulate(const SimulateOptions& o, const GlobalOptions& g) {
       "  lidar0 %7zu scans, %zu points (%.1f %% returned, %zu dropped, %zu multipath)  %6.2f s\n",
       rep.scans, rep.points, rep.lidar.fired ? 100.0 * rep.lidar.returned / rep.lidar.fired : 0.0,
       rep.lidar.dropped, rep.lidar.multipath, rep.seconds_lidar);
+  if (rep.planar_scans) {
+    std::printf("  planar %7zu scans, %zu points   %6.2f s\n", rep.planar_scans, rep.planar_points,
+                rep.seconds_planar);
+  }
   std::printf("  cams   %7zu images (%dx%d)   %6.2f s\n", rep.images,
               d.cameras.empty() ? 0 : d.cameras[0].model.width(),
               d.cameras.empty() ? 0 : d.cameras[0].model.height(), rep.seconds_cameras);
@@ -176,6 +185,7 @@ void RegisterSimulate(CLI::App& app, GlobalOptions& g) {
       ->capture_default_str();
   cmd->add_flag("--no-imu", o->no_imu, "do not write the IMU");
   cmd->add_flag("--no-lidar", o->no_lidar, "do not write the lidar");
+  cmd->add_flag("--planar-lidars", o->planar_lidars, "also write the rig's planar (2D) lidars");
   cmd->add_option("--cameras", o->cameras, "number of cameras to render (0 = none)")
       ->check(CLI::Range(0, 16));
   cmd->add_option("--noise-scale", o->noise_scale, "multiplies all sensor noise (0 = exact)")

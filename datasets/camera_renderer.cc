@@ -83,6 +83,7 @@ GrayImage RenderCameraImage(const Scene& scene, const CameraModel& cam, const Po
   const Eigen::Matrix3d R = T_W_C.R();
   RayHint hint;
   hint.u_origin = scene.spine().ClosestPoint(T_W_C.p).u;
+  hint.s_origin = scene.spine().ArcLength(*hint.u_origin);
   mist = std::clamp(mist, 0.0, 1.0);
   for (int y = 0; y < img.height; ++y) {
     hint.has_neighbour = false;

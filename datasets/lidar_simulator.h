@@ -48,6 +48,6 @@ struct LidarScanStats {
 LidarScan SimulateLidarScan(const Scene& scene, const Trajectory& trajectory,
                             const LidarCalibration& calib, const LidarSimConfig& config,
                             double t_start, int64_t t_start_ns, uint64_t seed,
-                            LidarScanStats* stats = nullptr);
+                            LidarScanStats* stats = nullptr, int threads = 1);
 
 }  // namespace tunnelsam

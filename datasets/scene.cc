@@ -281,6 +281,18 @@ Status Scene::Build(const SceneConfig& config, uint64_t seed, Scene* out) {
     while (std::abs(std::remainder(theta + M_PI / 2, 2 * M_PI)) < 0.6);
     wall_tag(1.0 + (L - 2.0) * uni(rng), theta, 2 * M_PI * uni(rng));
   }
+  // Arc-length intervals for culling: a ray inside the tube that hits the wall at s_hit can
+  // only meet objects between its origin's s and s_hit (plus a margin for bends).
+  for (SceneTag& t : sc.tags_) {
+    const double s0 = sc.spine_.ClosestPoint(t.T_W_tag.p).s;
+    t.s_lo = s0 - t.size;
+    t.s_hi = s0 + t.size;
+  }
+  for (SceneCylinder& c : sc.obstacles_) {
+    const double sa = sc.spine_.ClosestPoint(c.a).s, sb = sc.spine_.ClosestPoint(c.b).s;
+    c.s_lo = std::min(sa, sb) - c.radius;
+    c.s_hi = std::max(sa, sb) + c.radius;
+  }
   apriltag_family_t* fam = tag36h11_create();
   sc.tag_total_width_ = fam->total_width;
   sc.tag_border_width_ = fam->width_at_border;
@@ -411,7 +423,21 @@ std::optional<SceneHit> Scene::Intersect(const Eigen::Vector3d& o, const Eigen::
       }
     }
   }
+  // The arc-length window this ray can reach before the wall (everything if unknown).
+  double win_lo = -1e300, win_hi = 1e300;
+  if (hint.s_origin && best && best->material != Material::kGate) {
+    constexpr double kMargin = 1.0;
+    win_lo = std::min(*hint.s_origin, best->s) - kMargin;
+    win_hi = std::max(*hint.s_origin, best->s) + kMargin;
+  } else if (hint.s_origin && u_origin && !best) {
+    const double ahead = d.dot(spine_.Tangent(*u_origin));
+    if (ahead > 0)
+      win_lo = *hint.s_origin - 1.0;
+    else
+      win_hi = *hint.s_origin + 1.0;
+  }
   for (const SceneCylinder& c : obstacles_) {
+    if (c.s_hi < win_lo || c.s_lo > win_hi) continue;
     const auto hit = HitCylinder(c, o, d);
     if (hit && hit->first <= max_range && (!best || hit->first < best->range)) {
       SceneHit h;
@@ -426,6 +452,7 @@ std::optional<SceneHit> Scene::Intersect(const Eigen::Vector3d& o, const Eigen::
   const double cell = config_.tag_size / tag_border_width_;
   const double half = 0.5 * tag_total_width_ * cell;
   for (size_t i = 0; i < tags_.size(); ++i) {
+    if (tags_[i].s_hi < win_lo || tags_[i].s_lo > win_hi) continue;
     const Pose& T = tags_[i].T_W_tag;
     const Eigen::Vector3d z = T.q * Eigen::Vector3d::UnitZ();
     const double dz = d.dot(z);

@@ -72,6 +72,7 @@ struct SceneConfig {
 
 struct SceneTag {
   int id = 0;
+  double s_lo = 0, s_hi = 0;  // arc-length interval it occupies (for culling)
   Pose T_W_tag;  // TagSLAM frame: origin at the centre, z out of the face, x right, y up
   double size = 0.165;
 };
@@ -81,6 +82,7 @@ struct SceneCylinder {
   Eigen::Vector3d a = Eigen::Vector3d::Zero(), b = Eigen::Vector3d::UnitZ();
   double radius = 0.1;
   Material material = Material::kScaffold;
+  double s_lo = 0, s_hi = 0;  // arc-length interval it occupies (for culling)
 };
 
 struct SceneHit {
@@ -99,6 +101,7 @@ struct SceneHit {
 // neighbouring ray's wall hit (image row, lidar ring).
 struct RayHint {
   std::optional<double> u_origin;
+  std::optional<double> s_origin;  // arc length of u_origin: enables culling of clutter and tags
   bool has_neighbour = false;
   double neighbour_range = 0, neighbour_u = 0;
   void Update(const std::optional<struct SceneHit>& h);

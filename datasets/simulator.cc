@@ -51,6 +51,8 @@ bool SimulationConfig::IsValid(std::string* why) const {
     return fail("sim: mist_per_minute >= 0, mist_duration > 0, mist_strength in [0, 1]");
   }
   if (threads < 1 || threads > 64) return fail("sim: threads in [1, 64]");
+  if (!(planar_step_deg >= 0.05 && planar_step_deg <= 5))
+    return fail("sim: planar_step_deg in [0.05, 5]");
   return true;
 }
 
@@ -60,7 +62,10 @@ Status LoadRig(const std::string& dir, Rig* rig) {
   if (!std::filesystem::is_directory(dir))
     return Status::Error(dir + ": rig folder does not exist");
   TS_RETURN_IF_ERROR(ReadImuCalibration(dir + "/imu.yaml", &r.imu));
-  TS_RETURN_IF_ERROR(ReadLidarCalibration(dir + "/lidar.yaml", &r.lidar));
+  std::vector<LidarCalibration> lidars;
+  TS_RETURN_IF_ERROR(ReadLidarCalibrations(dir + "/lidar.yaml", &lidars));
+  r.lidar = lidars[0];
+  r.planar_lidars.assign(lidars.begin() + 1, lidars.end());
   TS_RETURN_IF_ERROR(ReadCameraChain(dir + "/camchain.yaml", &r.cameras));
   for (const CameraCalibration& c : r.cameras) {
     if (!c.T_cam_imu) return Status::Error(dir + "/camchain.yaml: " + c.name + " needs T_cam_imu");
@@ -138,7 +143,12 @@ Status Simulate(const SimulationConfig& cfg_in, const Rig& rig, double duration,
     cams.push_back(std::move(c));
   }
   if (cfg.imu_enabled) TS_RETURN_IF_ERROR(writer->WriteImuCalibration(rig.imu));
-  if (cfg.lidar_enabled) TS_RETURN_IF_ERROR(writer->WriteLidarCalibration(rig.lidar));
+  const bool planar = cfg.planar_lidars && !rig.planar_lidars.empty();
+  if (cfg.lidar_enabled || planar) {
+    std::vector<LidarCalibration> lc = {rig.lidar};
+    if (planar) lc.insert(lc.end(), rig.planar_lidars.begin(), rig.planar_lidars.end());
+    TS_RETURN_IF_ERROR(writer->WriteLidarCalibrations(lc));
+  }
   if (ncam > 0) TS_RETURN_IF_ERROR(writer->WriteCameraChain(cams));
   TS_RETURN_IF_ERROR(writer->WriteGroundTruthMap(MapFromChain(scene.spine())));
   if (!scene.tags().empty()) {
@@ -160,44 +170,70 @@ Status Simulate(const SimulationConfig& cfg_in, const Rig& rig, double duration,
                                  }));
   rep.seconds_imu = Seconds(t_imu);
 
-  // Lidar scans and camera frames, interleaved in time for the progress display.
-  const double scan_period = 1.0 / rig.lidar.rate;
-  const int n_scans =
-      cfg.lidar_enabled
-          ? static_cast<int>(std::floor((duration - scan_period) / scan_period + 1e-9)) + 1
-          : 0;
-  const int n_frames =
-      ncam > 0 ? static_cast<int>(std::floor(duration * cfg.camera_rate + 1e-9)) + 1 : 0;
-  int next_scan = 0, next_frame = 0;
-  while (next_scan < n_scans || next_frame < n_frames) {
-    const double ts = next_scan < n_scans ? next_scan * scan_period : 1e300;
-    const double tf = next_frame < n_frames ? next_frame / cfg.camera_rate : 1e300;
-    if (ts <= tf) {
-      auto t = std::chrono::steady_clock::now();
+  // Lidar scans and camera frames in time order (stream -1 = cameras, k = lidar k).
+  struct Stream {
+    int lidar;
+    double period;
+    int count, next = 0;
+  };
+  std::vector<Stream> streams;
+  auto count = [&](double period) {
+    return static_cast<int>(std::floor((duration - period) / period + 1e-9)) + 1;
+  };
+  if (cfg.lidar_enabled) streams.push_back({0, 1.0 / rig.lidar.rate, count(1.0 / rig.lidar.rate)});
+  if (planar) {
+    for (size_t k = 0; k < rig.planar_lidars.size(); ++k) {
+      const double p = 1.0 / rig.planar_lidars[k].rate;
+      streams.push_back({static_cast<int>(k) + 1, p, count(p)});
+    }
+  }
+  if (ncam > 0) {
+    streams.push_back({-1, 1.0 / cfg.camera_rate,
+                       static_cast<int>(std::floor(duration * cfg.camera_rate + 1e-9)) + 1});
+  }
+  LidarSimConfig planar_cfg = cfg.lidar;
+  planar_cfg.azimuth_step_deg = cfg.planar_step_deg;
+  while (true) {
+    Stream* st_next = nullptr;
+    for (Stream& st : streams) {
+      if (st.next < st.count &&
+          (!st_next || st.next * st.period < st_next->next * st_next->period)) {
+        st_next = &st;
+      }
+    }
+    if (!st_next) break;
+    Stream& ev = *st_next;
+    const double t_ev = ev.next * ev.period;
+    const int64_t ns = t0_ns + std::llround(t_ev * 1e9);
+    auto t = std::chrono::steady_clock::now();
+    if (ev.lidar >= 0) {
       LidarScanStats st;
-      const int64_t ns = t0_ns + std::llround(ts * 1e9);
-      LidarScan scan = SimulateLidarScan(scene, *traj, rig.lidar, cfg.lidar, ts, ns,
-                                         seed ^ (0x6c6964ULL + 7919ULL * next_scan), &st);
-      TS_RETURN_IF_ERROR(writer->AddLidarScan(scan));
-      rep.points += scan.points.size();
-      rep.lidar.fired += st.fired;
-      rep.lidar.returned += st.returned;
-      rep.lidar.dropped += st.dropped;
-      rep.lidar.multipath += st.multipath;
-      rep.lidar.no_hit += st.no_hit;
-      ++rep.scans;
-      ++next_scan;
-      rep.seconds_lidar += Seconds(t);
-      if (progress) progress(ts / duration);
+      const LidarCalibration& lcal = ev.lidar == 0 ? rig.lidar : rig.planar_lidars[ev.lidar - 1];
+      const LidarScan scan = SimulateLidarScan(
+          scene, *traj, lcal, ev.lidar == 0 ? cfg.lidar : planar_cfg, t_ev, ns,
+          seed ^ (0x6c6964ULL + 7919ULL * ev.next + 104729ULL * ev.lidar), &st, cfg.threads);
+      TS_RETURN_IF_ERROR(writer->AddLidarScan(scan, ev.lidar));
+      if (ev.lidar == 0) {
+        rep.points += scan.points.size();
+        rep.lidar.fired += st.fired;
+        rep.lidar.returned += st.returned;
+        rep.lidar.dropped += st.dropped;
+        rep.lidar.multipath += st.multipath;
+        rep.lidar.no_hit += st.no_hit;
+        ++rep.scans;
+        rep.seconds_lidar += Seconds(t);
+      } else {
+        rep.planar_points += scan.points.size();
+        ++rep.planar_scans;
+        rep.seconds_planar += Seconds(t);
+      }
     } else {
-      auto t = std::chrono::steady_clock::now();
-      const int64_t ns = t0_ns + std::llround(tf * 1e9);
-      const Pose T_W_B = traj->At(tf).T_W_B;
-      const double mist = MistAt(cfg, duration, seed, tf);
+      const Pose T_W_B = traj->At(t_ev).T_W_B;
+      const double mist = MistAt(cfg, duration, seed, t_ev);
       std::vector<GrayImage> imgs(ncam);
       auto render = [&](int c) {
         imgs[c] = RenderCameraImage(scene, models[c], T_W_B * cams[c].T_cam_imu->Inverse(),
-                                    cfg.render, static_cast<uint64_t>(next_frame) * 16 + c, mist);
+                                    cfg.render, static_cast<uint64_t>(ev.next) * 16 + c, mist);
       };
       // Cameras in parallel, `threads` at a time; each image has its own seed, so the
       // result does not depend on the thread count.
@@ -210,10 +246,10 @@ Status Simulate(const SimulationConfig& cfg_in, const Rig& rig, double duration,
       }
       for (int c = 0; c < ncam; ++c) TS_RETURN_IF_ERROR(writer->AddImage(c, ns, imgs[c]));
       rep.images += ncam;
-      ++next_frame;
       rep.seconds_cameras += Seconds(t);
-      if (progress) progress(tf / duration);
     }
+    ++ev.next;
+    if (progress) progress(t_ev / duration);
   }
   if (progress) progress(1.0);
   if (report) *report = rep;

@@ -23,16 +23,18 @@ struct SimulationConfig {
   ImuSimConfig imu;
   LidarSimConfig lidar;
   CameraRenderConfig render;
-  bool imu_enabled = true;       // write imu0
-  bool lidar_enabled = true;     // write lidar0
-  int num_cameras = 4;           // cameras of the rig to render (0 = none)
-  double camera_rate = 20.0;     // [Hz]
-  double camera_scale = 0.125;   // resolution relative to the rig's calibration
-  double noise_scale = 1.0;      // multiplies every sensor's noise (0 = exact sensors)
-  double mist_per_minute = 1.0;  // dust/mist episodes per minute of flight
-  double mist_duration = 3.0;    // [s]
-  double mist_strength = 0.85;   // peak wash-out in [0, 1]
-  int threads = 2;               // camera rendering threads
+  bool imu_enabled = true;        // write imu0
+  bool lidar_enabled = true;      // write lidar0
+  bool planar_lidars = false;     // also write the rig's planar scanners (lidar1, lidar2, ...)
+  double planar_step_deg = 0.25;  // their angular step [deg]
+  int num_cameras = 4;            // cameras of the rig to render (0 = none)
+  double camera_rate = 20.0;      // [Hz]
+  double camera_scale = 0.125;    // resolution relative to the rig's calibration
+  double noise_scale = 1.0;       // multiplies every sensor's noise (0 = exact sensors)
+  double mist_per_minute = 1.0;   // dust/mist episodes per minute of flight
+  double mist_duration = 3.0;     // [s]
+  double mist_strength = 0.85;    // peak wash-out in [0, 1]
+  int threads = 2;                // camera rendering threads
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -44,6 +46,8 @@ struct SimulationConfig {
     v.Section("render", render);
     v("imu_enabled", imu_enabled, "write imu0");
     v("lidar_enabled", lidar_enabled, "write lidar0");
+    v("planar_lidars", planar_lidars, "also write the rig's planar scanners (lidar1, ...)");
+    v("planar_step_deg", planar_step_deg, "angular step of the planar scanners [deg]");
     v("num_cameras", num_cameras, "cameras of the rig to render (0 = none)");
     v("camera_rate", camera_rate, "camera frame rate [Hz]");
     v("camera_scale", camera_scale, "camera resolution relative to the rig calibration");
@@ -60,7 +64,8 @@ struct SimulationConfig {
 struct Rig {
   std::string dir;
   ImuCalibration imu;
-  LidarCalibration lidar;
+  LidarCalibration lidar;                       // lidar0
+  std::vector<LidarCalibration> planar_lidars;  // lidar1, lidar2, ... (rings = 1)
   std::vector<CameraCalibration> cameras;
   std::vector<GrayImage> masks;  // per camera, empty image if none
 };
@@ -72,8 +77,10 @@ std::string BuiltinRigDir(const std::string& name);
 struct SimulationReport {
   FlightSummary flight;
   size_t imu_samples = 0, scans = 0, points = 0, images = 0, tags = 0, knots = 0;
+  size_t planar_scans = 0, planar_points = 0;
   LidarScanStats lidar;
   double seconds_setup = 0, seconds_imu = 0, seconds_lidar = 0, seconds_cameras = 0;
+  double seconds_planar = 0;
 };
 
 // Simulates `duration` seconds into `writer` (already created). progress(fraction) is

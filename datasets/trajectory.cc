@@ -18,6 +18,19 @@ double Blend(double x) {
   return x * x * x * (10 - 15 * x + 6 * x * x);
 }
 
+// Distance covered after tau of a leg of length L and duration T that ramps its speed up
+// and down over ta (minimum-jerk speed ramps) and cruises in between.
+double LegDistance(double tau, double L, double T, double ta) {
+  tau = std::clamp(tau, 0.0, T);
+  const double V = L / (T - ta);
+  if (tau > T - ta) return L - LegDistance(T - tau, L, T, ta);
+  if (tau < ta) {
+    const double x = tau / ta;
+    return V * ta * x * x * x * x * (2.5 - 3 * x + x * x);
+  }
+  return 0.5 * V * ta + V * (tau - ta);
+}
+
 }  // namespace
 
 bool FlightConfig::IsValid(std::string* why) const {
@@ -92,23 +105,24 @@ Status PlanFlight(const KnotChain& spine, double duration, const FlightConfig& c
   double L = s_end - sum.s_start;
   double leg = 0.5 * (duration - fixed);
   double hover = c.hover_time;
-  constexpr double kPeak = 1.875;       // peak speed of a minimum-jerk move, in units of L / T
-  if (kPeak * L / leg > c.max_speed) {  // the gate is too far for the duration
-    L = c.max_speed * leg / kPeak;
+  // Each leg: speed ramps of ta, cruise at V = L / (leg - ta) in between.
+  const double ta = std::min(3.0, leg / 3);
+  if (L / (leg - ta) > c.max_speed) {  // the gate is too far for the duration
+    L = c.max_speed * (leg - ta);
     if (c.reach_gate) {
       sum.s_start = s_end - L;  // take off closer to the gate
     } else {
       sum.reaches_gate = false;  // turn back early
     }
-  } else if (kPeak * L / leg < c.min_speed) {  // too slow: fly at min speed, hover longer
-    const double leg2 = kPeak * L / c.min_speed;
+  } else if (L / (leg - ta) < c.min_speed) {  // too slow: cruise at min speed, hover longer
+    const double leg2 = L / c.min_speed + ta;
     hover += 2 * (leg - leg2);
     leg = leg2;
   }
   sum.leg_time = leg;
   sum.hover_time = hover;
   sum.s_turn = sum.s_start + L;
-  sum.peak_speed = kPeak * L / leg;
+  sum.peak_speed = L / (leg - ta);
 
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> phase(0, 2 * M_PI);

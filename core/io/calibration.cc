@@ -182,13 +182,12 @@ Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* 
 }
 
 Status ReadLidarCalibration(const std::string& path, LidarCalibration* out,
-                            std::vector<std::string>* warnings) {
+                            std::vector<std::string>* warnings, const std::string& name) {
   return yaml_util::Guard(path, [&]() -> Status {
     YAML::Node root;
     TS_RETURN_IF_ERROR(Load(path, &root));
-    std::string name = "lidar0";
-    if (!root["lidar0"]) {
-      return Status::Error(Where(path, Line(root), "missing required key 'lidar0'"));
+    if (!root[name]) {
+      return Status::Error(Where(path, Line(root), "missing required key '" + name + "'"));
     }
     const YAML::Node n = root[name];
     LidarCalibration c;
@@ -217,9 +216,9 @@ Status ReadLidarCalibration(const std::string& path, LidarCalibration* out,
     TS_RETURN_IF_ERROR(Positive(path, n, "max_range", c.max_range));
     TS_RETURN_IF_ERROR(Positive(path, n, "rate", c.rate));
     if (!(c.min_range >= 0 && c.min_range < c.max_range)) {
-      return Status::Error(Where(path, Line(n), "lidar0: need 0 <= min_range < max_range"));
+      return Status::Error(Where(path, Line(n), name + ": need 0 <= min_range < max_range"));
     }
-    if (c.rings <= 0) return Status::Error(Where(path, Line(n), "lidar0: rings must be > 0"));
+    if (c.rings <= 0) return Status::Error(Where(path, Line(n), name + ": rings must be > 0"));
     WarnUnknownKeys(path, n,
                     {"model", "T_lidar_imu", "range_noise_sigma", "angular_noise_sigmas",
                      "min_range", "max_range", "rings", "rate", "rostopic"},
@@ -227,6 +226,20 @@ Status ReadLidarCalibration(const std::string& path, LidarCalibration* out,
     *out = c;
     return Status::Ok();
   });
+}
+
+Status ReadLidarCalibrations(const std::string& path, std::vector<LidarCalibration>* out,
+                             std::vector<std::string>* warnings) {
+  out->clear();
+  YAML::Node root;
+  TS_RETURN_IF_ERROR(Load(path, &root));
+  for (int i = 0; root["lidar" + std::to_string(i)]; ++i) {
+    LidarCalibration c;
+    TS_RETURN_IF_ERROR(ReadLidarCalibration(path, &c, warnings, "lidar" + std::to_string(i)));
+    out->push_back(c);
+  }
+  if (out->empty()) return Status::Error(Where(path, 1, "missing required key 'lidar0'"));
+  return Status::Ok();
 }
 
 Status WriteImuCalibration(const std::string& path, const ImuCalibration& c) {
@@ -270,18 +283,25 @@ Status WriteCameraChain(const std::string& path, const std::vector<CameraCalibra
   return o ? Status::Ok() : Status::Error(path + ": write failed");
 }
 
-Status WriteLidarCalibration(const std::string& path, const LidarCalibration& c) {
+Status WriteLidarCalibrations(const std::string& path, const std::vector<LidarCalibration>& cs) {
   std::ofstream o(path);
   if (!o) return Status::Error(path + ": cannot open for writing");
   o.precision(12);
-  o << "lidar0:\n  model: " << c.model << "\n  T_lidar_imu:\n";
-  WriteMatrix(o, "  ", c.T_lidar_imu.Matrix());
-  o << "  range_noise_sigma: " << c.range_noise_sigma << "  # [m]\n"
-    << "  angular_noise_sigmas: [" << c.angular_noise_sigmas.x() << ", "
-    << c.angular_noise_sigmas.y() << "]  # azimuth, elevation [rad]\n"
-    << "  min_range: " << c.min_range << "\n  max_range: " << c.max_range
-    << "\n  rings: " << c.rings << "\n  rate: " << c.rate << "  # [Hz]\n";
+  for (size_t i = 0; i < cs.size(); ++i) {
+    const LidarCalibration& c = cs[i];
+    o << "lidar" << i << ":\n  model: " << c.model << "\n  T_lidar_imu:\n";
+    WriteMatrix(o, "  ", c.T_lidar_imu.Matrix());
+    o << "  range_noise_sigma: " << c.range_noise_sigma << "  # [m]\n"
+      << "  angular_noise_sigmas: [" << c.angular_noise_sigmas.x() << ", "
+      << c.angular_noise_sigmas.y() << "]  # azimuth, elevation [rad]\n"
+      << "  min_range: " << c.min_range << "\n  max_range: " << c.max_range
+      << "\n  rings: " << c.rings << "\n  rate: " << c.rate << "  # [Hz]\n";
+  }
   return o ? Status::Ok() : Status::Error(path + ": write failed");
+}
+
+Status WriteLidarCalibration(const std::string& path, const LidarCalibration& c) {
+  return WriteLidarCalibrations(path, {c});
 }
 
 }  // namespace tunnelsam

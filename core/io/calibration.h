@@ -37,8 +37,8 @@ struct LidarCalibration {
   double range_noise_sigma = 0.03;             // [m]
   Eigen::Vector2d angular_noise_sigmas{0, 0};  // azimuth, elevation [rad]
   double min_range = 0.5, max_range = 100;     // [m]
-  int rings = 16;
-  double rate = 10;  // [Hz]
+  int rings = 16;                              // 1 = planar scanner (270 deg sweep)
+  double rate = 10;                            // [Hz]
 };
 
 // `warnings` (optional) receives "file:line: unknown key 'k'" messages.
@@ -46,13 +46,18 @@ Status ReadImuCalibration(const std::string& path, ImuCalibration* out,
                           std::vector<std::string>* warnings = nullptr);
 Status ReadCameraChain(const std::string& path, std::vector<CameraCalibration>* out,
                        std::vector<std::string>* warnings = nullptr);
+// `name` selects the entry (lidar0, lidar1, ...). ReadLidarCalibrations reads them all.
 Status ReadLidarCalibration(const std::string& path, LidarCalibration* out,
-                            std::vector<std::string>* warnings = nullptr);
+                            std::vector<std::string>* warnings = nullptr,
+                            const std::string& name = "lidar0");
+Status ReadLidarCalibrations(const std::string& path, std::vector<LidarCalibration>* out,
+                             std::vector<std::string>* warnings = nullptr);
 
 Status WriteImuCalibration(const std::string& path, const ImuCalibration& c);
 // Writes mask paths relative to the camchain's folder when they lie below it.
 Status WriteCameraChain(const std::string& path, const std::vector<CameraCalibration>& cams);
 Status WriteLidarCalibration(const std::string& path, const LidarCalibration& c);
+Status WriteLidarCalibrations(const std::string& path, const std::vector<LidarCalibration>& cs);
 
 // Rotation part orthonormal (|R^T R - I| < tol, det = +1) and finite.
 Status CheckRigidTransform(const Eigen::Matrix4d& T, double tol = 1e-6);

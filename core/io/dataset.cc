@@ -8,15 +8,16 @@
 namespace tunnelsam {
 namespace fs = std::filesystem;
 
-std::string Dataset::LidarScanPath(size_t i) const {
-  return root + "/mav0/lidar0/data/" + lidar_scans.at(i).filename;
+std::string Dataset::LidarScanPath(size_t i, int lidar) const {
+  const auto& files = lidar == 0 ? lidar_scans : extra_lidars.at(lidar - 1).scans;
+  return root + "/mav0/lidar" + std::to_string(lidar) + "/data/" + files.at(i).filename;
 }
 std::string Dataset::CameraImagePath(size_t cam, size_t i) const {
   return root + "/mav0/" + cameras.at(cam).name + "/data/" + camera_frames.at(cam).at(i).filename;
 }
-Status Dataset::LoadLidarScan(size_t i, LidarScan* scan, PcdReadReport* report) const {
-  TS_RETURN_IF_ERROR(ReadLidarPcd(LidarScanPath(i), scan, report));
-  scan->t_ns = lidar_scans[i].t_ns;
+Status Dataset::LoadLidarScan(size_t i, LidarScan* scan, PcdReadReport* report, int lidar) const {
+  TS_RETURN_IF_ERROR(ReadLidarPcd(LidarScanPath(i, lidar), scan, report));
+  scan->t_ns = (lidar == 0 ? lidar_scans : extra_lidars.at(lidar - 1).scans)[i].t_ns;
   return Status::Ok();
 }
 Status Dataset::LoadCameraImage(size_t cam, size_t i, GrayImage* img) const {
@@ -76,17 +77,30 @@ Status OpenDataset(const std::string& root_in, Dataset* out) {
     return Status::Error(imu_csv + ": missing, but dataset.yaml declares sensor imu0");
   }
 
-  // Lidar
-  const std::string lidar_csv = mav + "/lidar0/data.csv";
-  if (fs::exists(lidar_csv)) {
-    TS_RETURN_IF_ERROR(ReadStampedFilesCsv(lidar_csv, mav + "/lidar0/data", &d.lidar_scans));
-    const std::string cal = d.root + "/calib/lidar.yaml";
-    if (!fs::exists(cal)) return Status::Error(cal + ": missing, but lidar0 data is present");
-    LidarCalibration c;
-    TS_RETURN_IF_ERROR(ReadLidarCalibration(cal, &c, &d.warnings));
-    d.lidar_calibration = c;
-  } else if (declared("lidar0")) {
-    return Status::Error(lidar_csv + ": missing, but dataset.yaml declares sensor lidar0");
+  // Lidars: lidar0, and any further lidarN with data and an entry in calib/lidar.yaml.
+  const std::string lidar_cal = d.root + "/calib/lidar.yaml";
+  for (int k = 0;; ++k) {
+    const std::string name = "lidar" + std::to_string(k);
+    const std::string csv = mav + "/" + name + "/data.csv";
+    if (!fs::exists(csv)) {
+      if (declared(name)) {
+        return Status::Error(csv + ": missing, but dataset.yaml declares sensor " + name);
+      }
+      if (k == 0) continue;
+      break;
+    }
+    if (!fs::exists(lidar_cal)) {
+      return Status::Error(lidar_cal + ": missing, but " + name + " data is present");
+    }
+    Dataset::LidarStream ls;
+    TS_RETURN_IF_ERROR(ReadStampedFilesCsv(csv, mav + "/" + name + "/data", &ls.scans));
+    TS_RETURN_IF_ERROR(ReadLidarCalibration(lidar_cal, &ls.calibration, &d.warnings, name));
+    if (k == 0) {
+      d.lidar_scans = std::move(ls.scans);
+      d.lidar_calibration = ls.calibration;
+    } else {
+      d.extra_lidars.push_back(std::move(ls));
+    }
   }
 
   // Cameras: every camN folder with a data.csv needs a camchain entry.
@@ -166,6 +180,9 @@ Status DatasetWriter::WriteCameraChain(const std::vector<CameraCalibration>& cam
 Status DatasetWriter::WriteLidarCalibration(const LidarCalibration& c) {
   return tunnelsam::WriteLidarCalibration(root_ + "/calib/lidar.yaml", c);
 }
+Status DatasetWriter::WriteLidarCalibrations(const std::vector<LidarCalibration>& cs) {
+  return tunnelsam::WriteLidarCalibrations(root_ + "/calib/lidar.yaml", cs);
+}
 Status DatasetWriter::WriteGroundTruthMap(const MapFile& map) {
   std::error_code ec;
   fs::create_directories(root_ + "/groundtruth", ec);
@@ -201,14 +218,18 @@ Status DatasetWriter::AddImu(const ImuSample& s) {
   return Status::Ok();
 }
 
-Status DatasetWriter::AddLidarScan(const LidarScan& scan) {
-  TS_RETURN_IF_ERROR(OpenStream("mav0/lidar0/data.csv", "#timestamp [ns],filename", &lidar_));
-  TS_RETURN_IF_ERROR(CheckOrder("lidar0", &lidar_, scan.t_ns));
+Status DatasetWriter::AddLidarScan(const LidarScan& scan, int lidar) {
+  if (lidar < 0) return Status::Error("AddLidarScan: negative lidar index");
+  if (lidars_.size() <= static_cast<size_t>(lidar)) lidars_.resize(lidar + 1);
+  const std::string name = "lidar" + std::to_string(lidar);
+  TS_RETURN_IF_ERROR(
+      OpenStream("mav0/" + name + "/data.csv", "#timestamp [ns],filename", &lidars_[lidar]));
+  TS_RETURN_IF_ERROR(CheckOrder(name, &lidars_[lidar], scan.t_ns));
   const std::string fname = std::to_string(scan.t_ns) + ".pcd";
   std::error_code ec;
-  fs::create_directories(root_ + "/mav0/lidar0/data", ec);
-  TS_RETURN_IF_ERROR(WriteLidarPcd(root_ + "/mav0/lidar0/data/" + fname, scan));
-  lidar_.file << scan.t_ns << ',' << fname << '\n';
+  fs::create_directories(root_ + "/mav0/" + name + "/data", ec);
+  TS_RETURN_IF_ERROR(WriteLidarPcd(root_ + "/mav0/" + name + "/data/" + fname, scan));
+  lidars_[lidar].file << scan.t_ns << ',' << fname << '\n';
   return Status::Ok();
 }
 
@@ -245,8 +266,8 @@ Status DatasetWriter::Close() {
     }
   };
   close(imu_);
-  close(lidar_);
   close(gt_);
+  for (Stream& s : lidars_) close(s);
   for (Stream& s : cams_) close(s);
   return ok ? Status::Ok() : Status::Error(root_ + ": writing a CSV file failed");
 }

@@ -27,6 +27,12 @@ struct Dataset {
   std::vector<ImuSample> imu;
   std::optional<LidarCalibration> lidar_calibration;
   std::vector<StampedFile> lidar_scans;
+  // Further lidars lidar1, lidar2, ... (e.g. planar scanners); lidar0 is the one above.
+  struct LidarStream {
+    LidarCalibration calibration;
+    std::vector<StampedFile> scans;
+  };
+  std::vector<LidarStream> extra_lidars;
   std::vector<CameraCalibration> cameras;
   std::vector<std::vector<StampedFile>> camera_frames;  // per entry of `cameras`
   std::vector<GroundTruthState> groundtruth;
@@ -36,9 +42,11 @@ struct Dataset {
 
   bool has_imu() const { return !imu.empty(); }
   bool has_lidar() const { return !lidar_scans.empty(); }
-  std::string LidarScanPath(size_t i) const;
+  // lidar 0 is lidar0, k > 0 is extra_lidars[k - 1].
+  std::string LidarScanPath(size_t i, int lidar = 0) const;
   std::string CameraImagePath(size_t cam, size_t i) const;
-  Status LoadLidarScan(size_t i, LidarScan* scan, PcdReadReport* report = nullptr) const;
+  Status LoadLidarScan(size_t i, LidarScan* scan, PcdReadReport* report = nullptr,
+                       int lidar = 0) const;
   Status LoadCameraImage(size_t cam, size_t i, GrayImage* img) const;
 };
 
@@ -61,10 +69,11 @@ class DatasetWriter {
   Status WriteImuCalibration(const ImuCalibration& c);
   Status WriteCameraChain(const std::vector<CameraCalibration>& cams);
   Status WriteLidarCalibration(const LidarCalibration& c);
+  Status WriteLidarCalibrations(const std::vector<LidarCalibration>& cs);
   Status WriteGroundTruthMap(const MapFile& map);
 
   Status AddImu(const ImuSample& s);
-  Status AddLidarScan(const LidarScan& scan);
+  Status AddLidarScan(const LidarScan& scan, int lidar = 0);
   Status AddImage(int cam, int64_t t_ns, const GrayImage& img);
   Status AddGroundTruth(const GroundTruthState& s);
   Status Close();
@@ -79,8 +88,8 @@ class DatasetWriter {
   Status CheckOrder(const std::string& what, Stream* s, int64_t t);
 
   std::string root_;
-  Stream imu_, lidar_, gt_;
-  std::vector<Stream> cams_;
+  Stream imu_, gt_;
+  std::vector<Stream> lidars_, cams_;
 };
 
 // Per-stream timing statistics, for `tunnelsam info` and sanity checks.

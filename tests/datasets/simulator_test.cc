@@ -326,3 +326,59 @@ TEST(Simulate, DeterministicDatasetThatReadsBack) {
 
 }  // namespace
 }  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+// Culling by arc length and warm starts must not change what a ray hits.
+TEST(Scene, HintedIntersectionEqualsFullSearch) {
+  const Scene sc = BuildScene("center-hill");
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int obstacles = 0, tags = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const double s = 8 + 30 * (0.5 + 0.5 * u(rng));
+    const Eigen::Vector3d o = sc.spine().FromLocal(s, 0.8 * u(rng), 0.8 * u(rng));
+    const Eigen::Vector3d d = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    const auto full = sc.Intersect(o, d, 60.0);
+    RayHint h;
+    h.u_origin = sc.spine().ClosestPoint(o).u;
+    h.s_origin = sc.spine().ArcLength(*h.u_origin);
+    const auto fast = sc.Intersect(o, d, 60.0, h);
+    ASSERT_EQ(full.has_value(), fast.has_value());
+    if (!full) continue;
+    EXPECT_NEAR(full->range, fast->range, 1e-9);
+    EXPECT_EQ(full->material, fast->material);
+    obstacles += full->material == Material::kPerson || full->material == Material::kScaffold;
+    tags += full->material == Material::kTag;
+  }
+  EXPECT_GT(obstacles, 10);
+  EXPECT_GT(tags, 5);
+}
+
+TEST(LidarSimulator, PlanarScannerSweeps270Degrees) {
+  const Scene sc = BuildScene("center-hill");
+  const auto traj = Flight(sc, 30);
+  Rig rig;
+  ASSERT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &rig).ok());
+  ASSERT_EQ(rig.planar_lidars.size(), 2u);
+  LidarSimConfig cfg;
+  cfg.noise_scale = 0;
+  cfg.azimuth_step_deg = 0.25;
+  for (const LidarCalibration& cal : rig.planar_lidars) {
+    LidarScanStats st;
+    const LidarScan scan = SimulateLidarScan(sc, *traj, cal, cfg, 9.0, 0, 1, &st);
+    EXPECT_EQ(st.fired, 1081u);  // 270° / 0.25° + 1
+    const Pose T_B_L = cal.T_lidar_imu.Inverse();
+    for (const LidarPoint& p : scan.points) {
+      EXPECT_EQ(p.ring, 0);
+      EXPECT_NEAR(p.p.z(), 0, 1e-6);  // in the scan plane
+      const Eigen::Vector3d q = (traj->At(9.0 + p.t).T_W_B * T_B_L) * p.p.cast<double>();
+      EXPECT_LT(SurfaceDistance(sc, q), 1e-5);
+    }
+    EXPECT_GT(scan.points.size(), 900u);
+  }
+}
+
+}  // namespace
+}  // namespace tunnelsam
