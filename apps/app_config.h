@@ -4,24 +4,31 @@
 #include <string>
 
 #include "core/config/config.h"
+#include "core/imu/preintegration.h"
 #include "core/map/knot_chain.h"
 #include "datasets/simulator.h"
+#include "frontends/imu/static_initializer.h"
 
 namespace tunnelsam::app {
 
 struct Config {
-  MapConfig map;         // generalized-cylinder map geometry
-  InfoConfig info;       // dataset inspection
-  SimulationConfig sim;  // synthetic flights
+  MapConfig map;                 // generalized-cylinder map geometry
+  InfoConfig info;               // dataset inspection
+  SimulationConfig sim;          // synthetic flights
+  ImuPreintegrationConfig imu;   // IMU preintegration
+  StaticInitConfig static_init;  // static initialisation
 
   bool IsValid(std::string* why) const {
-    return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why);
+    return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
+           static_init.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
     v.Section("map", map);
     v.Section("info", info);
     v.Section("sim", sim);
+    v.Section("imu", imu);
+    v.Section("static_init", static_init);
   }
 };
 

@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   });
   app::RegisterInfo(app, g);
   app::RegisterSimulate(app, g);
+  app::RegisterImu(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

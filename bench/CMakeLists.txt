@@ -1,3 +1,6 @@
 add_executable(map_bench map_bench.cc)
 target_link_libraries(map_bench PRIVATE tunnelsam::core tunnelsam::datasets)
 target_include_directories(map_bench PRIVATE ${PROJECT_SOURCE_DIR})
+add_executable(imu_bench imu_bench.cc)
+target_link_libraries(imu_bench PRIVATE tunnelsam::factors)
+target_include_directories(imu_bench PRIVATE ${PROJECT_SOURCE_DIR})

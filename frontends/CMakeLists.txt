@@ -1,2 +1,5 @@
-# Sensor frontends (lidar, camera, tags, imu buffering); sources arrive with their issues.
-tunnelsam_library(frontends PUBLIC_DEPS tunnelsam::factors)
+# Sensor frontends: IMU (static initialisation); lidar, camera and tags arrive with their
+# issues.
+tunnelsam_library(frontends
+  SOURCES imu/static_initializer.cc
+  PUBLIC_DEPS tunnelsam::factors)

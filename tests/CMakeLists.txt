@@ -26,3 +26,6 @@ set_tests_properties(install.find_package_consumer PROPERTIES LABELS "install" T
 tunnelsam_test(fuzz_test core/fuzz_test.cc LIBS tunnelsam::core)
 tunnelsam_test(trajectory_test datasets/trajectory_test.cc LIBS tunnelsam::datasets)
 tunnelsam_test(simulator_test datasets/simulator_test.cc LIBS tunnelsam::datasets apriltag apriltag-utils)
+tunnelsam_test(imu_preintegration_test core/imu_preintegration_test.cc LIBS tunnelsam::core)
+tunnelsam_test(imu_factor_test factors/imu_factor_test.cc LIBS tunnelsam::factors tunnelsam::datasets)
+tunnelsam_test(static_initializer_test frontends/static_initializer_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)

@@ -77,6 +77,24 @@ TEST(Cli, SimulateThenInfo) {
   EXPECT_EQ(deep["files"]["cam0"]["unreadable"], 0);
   EXPECT_EQ(deep["files"]["cam0"]["wrong_resolution"], 0);
   EXPECT_EQ(deep["files"]["lidar0"]["unreadable"], 0);
+  // IMU tools on the simulated data: GTSAM-style JSON of one segment, static initialisation.
+  r = Exec("imu preintegrate --imu " + dir +
+           "/mav0/imu0/data.csv --from 1000000000 --to 2000000000 --bias-gyro 0.001,0,0 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto pj = nlohmann::json::parse(r.out.substr(r.out.find("{\n")));
+  for (const char* k : {"dt", "delta_R", "delta_q_wxyz", "delta_p", "delta_v", "covariance",
+                        "d_R_d_bg", "d_p_d_ba", "d_p_d_bg", "d_v_d_ba", "d_v_d_bg"}) {
+    EXPECT_TRUE(pj.contains(k)) << k;
+  }
+  EXPECT_NEAR(pj["dt"].get<double>(), 1.0, 1e-12);
+  EXPECT_EQ(pj["covariance"].size(), 81u);
+  EXPECT_EQ(pj["samples"], 200);
+  // At rest (the first second of a simulated flight) dv ~ (0, 0, 9.81) within the bias.
+  EXPECT_NEAR(pj["delta_v"][2].get<double>(), 9.81, 0.3);
+  EXPECT_NE(Exec("imu preintegrate --imu " + dir + "/mav0/imu0/data.csv --from 5 --to 6").code, 0);
+  r = Exec("imu init " + dir);
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("vs ground truth"), std::string::npos) << r.out;
   // A corrupted image is found by --deep.
   for (const auto& e : std::filesystem::directory_iterator(dir + "/mav0/cam0/data")) {
     std::ofstream(e.path()) << "not a png";

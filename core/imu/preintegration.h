@@ -1,0 +1,127 @@
+// IMU preintegration between two keyframes, GTSAM 4.2 compatible (ManifoldPreintegration,
+// Forster et al. 2017; conventions in docs/IMU.md of the shared docs):
+// * deltas dR, dp, dv in the body frame at i, gravity and initial velocity excluded;
+// * zero-order hold: each sample is held over [t_k, t_k+1), the first and last pieces
+//   clipped to the keyframe times; bias estimate subtracted first;
+// * covariance of [dtheta, dp, dv] in NavState's retract chart
+//   (dR Exp(dtheta), dp + dR dp_err, dv + dR dv_err), Sigma <- A Sigma A^T + B Sa/dt B^T +
+//   C Sg/dt C^T;
+// * bias Jacobians for first-order correction, and re-integration from the stored raw
+//   samples when the gyro bias moves too far from the linearisation point (OKVIS does this;
+//   VINS has it switched off).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/geometry/se3.h"
+#include "core/io/csv.h"
+
+namespace tunnelsam {
+
+using Matrix9d = Eigen::Matrix<double, 9, 9>;
+using Vector9d = Eigen::Matrix<double, 9, 1>;
+
+// Continuous-time noise densities (Kalibr's imu.yaml names).
+struct ImuNoise {
+  double acc_noise = 2e-3;     // sigma_a [m/s^2/sqrt(Hz)]
+  double gyro_noise = 1.7e-4;  // sigma_g [rad/s/sqrt(Hz)]
+  double acc_walk = 3e-3;      // sigma_ba [m/s^3/sqrt(Hz)]
+  double gyro_walk = 2e-5;     // sigma_bg [rad/s^2/sqrt(Hz)]
+};
+
+struct ImuBias {
+  Eigen::Vector3d acc = Eigen::Vector3d::Zero();   // b_a [m/s^2]
+  Eigen::Vector3d gyro = Eigen::Vector3d::Zero();  // b_g [rad/s]
+};
+
+struct ImuPreintegrationConfig {
+  double max_gap = 0.05;                // a gap between samples longer than this is an error [s]
+  double reintegrate_gyro_bias = 2e-3;  // re-integrate when |b_g - b_g,lin| exceeds [rad/s]
+  bool IsValid(std::string* why) const {
+    if (!(max_gap > 0 && reintegrate_gyro_bias > 0)) {
+      if (why) *why = "imu: max_gap and reintegrate_gyro_bias must be > 0";
+      return false;
+    }
+    return true;
+  }
+  template <class V>
+  void Visit(V& v) {
+    v("max_gap", max_gap, "longest accepted gap between IMU samples [s]");
+    v("reintegrate_gyro_bias", reintegrate_gyro_bias,
+      "re-integrate raw samples when the gyro bias moves more than this [rad/s]");
+  }
+};
+
+// A navigation state: pose, velocity in W.
+struct NavState {
+  Pose T_W_B;
+  Eigen::Vector3d v_W = Eigen::Vector3d::Zero();
+};
+
+class ImuPreintegration {
+ public:
+  ImuPreintegration(const ImuNoise& noise, const ImuBias& bias_lin,
+                    const ImuPreintegrationConfig& config = {});
+
+  // One held measurement (bias not yet removed) over dt > 0 seconds.
+  void Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt);
+
+  // Integrates the samples covering [t_from, t_to) under zero-order hold: the sample at or
+  // before t_from is held from t_from (clipped), every sample until the next one, the last
+  // until t_to. Errors (naming the sample) for duplicate or out-of-order stamps, gaps
+  // longer than max_gap, no sample at or before t_from, or t_to <= t_from.
+  Status IntegrateInterval(const std::vector<ImuSample>& samples, int64_t t_from_ns,
+                           int64_t t_to_ns);
+
+  // Re-integrates the stored raw samples with a new linearisation bias.
+  void Reintegrate(const ImuBias& bias_lin);
+  bool NeedsReintegration(const ImuBias& bias) const {
+    return (bias.gyro - bias_lin_.gyro).norm() > config_.reintegrate_gyro_bias;
+  }
+
+  double dt() const { return dt_; }
+  const Eigen::Matrix3d& delta_R() const { return dR_; }
+  const Eigen::Vector3d& delta_p() const { return dp_; }
+  const Eigen::Vector3d& delta_v() const { return dv_; }
+  const Matrix9d& covariance() const { return cov_; }  // [rot, pos, vel]
+  const ImuBias& bias_lin() const { return bias_lin_; }
+  const ImuNoise& noise() const { return noise_; }
+  const Eigen::Matrix3d& d_R_d_bg() const { return dR_dbg_; }
+  const Eigen::Matrix3d& d_p_d_ba() const { return dp_dba_; }
+  const Eigen::Matrix3d& d_p_d_bg() const { return dp_dbg_; }
+  const Eigen::Matrix3d& d_v_d_ba() const { return dv_dba_; }
+  const Eigen::Matrix3d& d_v_d_bg() const { return dv_dbg_; }
+  size_t num_samples() const { return raw_.size(); }
+
+  // First-order bias-corrected deltas (GTSAM biasCorrectedDelta).
+  void CorrectedDeltas(const ImuBias& bias, Eigen::Matrix3d* dR, Eigen::Vector3d* dp,
+                       Eigen::Vector3d* dv) const;
+  // State at j predicted from state i and the bias (gravity g_W = (0, 0, -9.81)).
+  NavState Predict(const NavState& x_i, const ImuBias& bias) const;
+  // GTSAM's ImuFactor error: [Log(R_j^T R^_j), R_j^T (p^_j - p_j), R_j^T (v^_j - v_j)].
+  Vector9d Error(const NavState& x_i, const ImuBias& bias_i, const NavState& x_j) const;
+
+ private:
+  struct Raw {
+    Eigen::Vector3d acc, gyro;
+    double dt;
+  };
+  void Reset();
+  void Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas, double dt);
+
+  ImuNoise noise_;
+  ImuBias bias_lin_;
+  ImuPreintegrationConfig config_;
+  std::vector<Raw> raw_;
+  double dt_ = 0;
+  Eigen::Matrix3d dR_;
+  Eigen::Vector3d dp_, dv_;
+  Matrix9d cov_;
+  Eigen::Matrix3d dR_dbg_, dp_dba_, dp_dbg_, dv_dba_, dv_dbg_;
+};
+
+}  // namespace tunnelsam

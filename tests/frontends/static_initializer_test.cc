@@ -1,0 +1,84 @@
+#include "frontends/imu/static_initializer.h"
+
+#include <gtest/gtest.h>
+
+#include "core/common/gravity.h"
+#include "datasets/imu_simulator.h"
+#include "datasets/scene.h"
+
+namespace tunnelsam {
+namespace {
+
+struct Sim {
+  std::vector<ImuSample> imu;
+  std::vector<GroundTruthState> gt;
+};
+
+Sim Simulate(double rest, double tilt_deg) {
+  SceneConfig sc;
+  EXPECT_TRUE(SceneConfig::FromPreset("straight", &sc).ok());
+  Scene scene;
+  EXPECT_TRUE(Scene::Build(sc, 1, &scene).ok());
+  FlightConfig fc;
+  fc.rest_before = rest;
+  std::unique_ptr<Trajectory> traj;
+  FlightSummary sum;
+  EXPECT_TRUE(PlanFlight(scene.spine(), 25, fc, 3, &traj, &sum).ok());
+  const ImuCalibration cal{2e-3, 3e-3, 1.7e-4, 2e-5, 200, ""};
+  ImuSimConfig cfg;
+  Sim s;
+  // A tilted IMU mount: rotate every sample (and the ground truth) by a fixed roll.
+  const Eigen::Matrix3d R_B_I(Eigen::AngleAxisd(tilt_deg * M_PI / 180, Eigen::Vector3d::UnitX()));
+  EXPECT_TRUE(
+      SimulateImu(*traj, cal, cfg, 5, 0, [&](const ImuSample& m, const GroundTruthState& g) {
+        ImuSample r = m;
+        r.acc = R_B_I.transpose() * m.acc;
+        r.gyro = R_B_I.transpose() * m.gyro;
+        s.imu.push_back(r);
+        GroundTruthState h = g;
+        h.T_W_B.q = g.T_W_B.q * Eigen::Quaterniond(R_B_I);
+        h.bg = R_B_I.transpose() * g.bg;
+        h.ba = R_B_I.transpose() * g.ba;
+        s.gt.push_back(h);
+        return Status::Ok();
+      }).ok());
+  return s;
+}
+
+TEST(StaticInitializer, FindsTheRestAndRecoversGravityAndGyroBias) {
+  for (double tilt : {0.0, 7.0}) {
+    const Sim s = Simulate(2.0, tilt);
+    StaticInitResult r;
+    const Status st = FindStaticInit(s.imu, StaticInitConfig(), &r);
+    ASSERT_TRUE(st.ok()) << st.message();
+    EXPECT_EQ(r.t_begin_ns, 0);
+    EXPECT_GT(r.t_end_ns, 1'000'000'000LL);  // most of the 2 s rest
+    EXPECT_LE(r.t_end_ns, 2'000'000'000LL);  // and not into the take-off
+    const GroundTruthState& g = s.gt[r.samples / 2];
+    // Gyro bias: the mean of N samples, sigma_g / sqrt(N dt).
+    const double sig_bg = 1.7e-4 / std::sqrt(r.samples * 0.005);
+    EXPECT_LT((r.gyro_bias - g.bg).cwiseAbs().maxCoeff(), 4 * sig_bg);
+    // Roll and pitch: true up to the accelerometer bias across gravity (ba / g).
+    const Eigen::Matrix3d R = g.T_W_B.R();
+    const double roll = std::atan2(R(2, 1), R(2, 2)), pitch = std::asin(-R(2, 0));
+    const double tol =
+        g.ba.head<2>().norm() / kGravity + 4 * 2e-3 / std::sqrt(r.samples * 0.005) / kGravity;
+    EXPECT_NEAR(r.roll, roll, tol) << tilt;
+    EXPECT_NEAR(r.pitch, pitch, tol) << tilt;
+    EXPECT_NEAR(r.gravity_error, g.ba.dot(R.transpose() * Eigen::Vector3d::UnitZ()), 0.01);
+  }
+}
+
+TEST(StaticInitializer, ReportsWhenTheRobotNeverRests) {
+  Sim s = Simulate(2.0, 0.0);
+  s.imu.erase(s.imu.begin(), s.imu.begin() + 2 * 200 + 200);  // drop the rest and a second more
+  s.imu.resize(8 * 200);                                      // only flight
+  StaticInitResult r;
+  const Status st = FindStaticInit(s.imu, StaticInitConfig(), &r);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("no still window"), std::string::npos) << st.message();
+  EXPECT_FALSE(FindStaticInit({}, StaticInitConfig(), &r).ok());
+}
+
+}  // namespace
+}  // namespace tunnelsam
