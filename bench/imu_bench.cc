@@ -44,8 +44,13 @@ int main() {
     f->Evaluate(params, r, nullptr);
     sink = sink + r[0];
   });
-  bench::Measure("ImuFactor::Evaluate (with Jacobians)", [&](int) {
+  bench::Measure("ImuFactor::Evaluate (analytic, with Jacobians)", [&](int) {
     f->Evaluate(params, r, jac);
+    sink = sink + J0[0];
+  });
+  std::unique_ptr<ceres::CostFunction> fa(ImuFactor::CreateAutoDiff(seg));
+  bench::Measure("ImuFactor::Evaluate (autodiff, with Jacobians)", [&](int) {
+    fa->Evaluate(params, r, jac);
     sink = sink + J0[0];
   });
   std::unique_ptr<ceres::CostFunction> b(BiasRandomWalkFactor::Create(0.1, ImuNoise{}));

@@ -16,7 +16,7 @@ void ImuPreintegration::Reset() {
   dR_.setIdentity();
   dp_.setZero();
   dv_.setZero();
-  cov_.setZero();
+  cov_i_.setZero();
   dR_dbg_.setZero();
   dp_dba_.setZero();
   dp_dbg_.setZero();
@@ -35,42 +35,82 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
   const Eigen::Vector3d a = acc_meas - bias_lin_.acc;
   const Eigen::Vector3d w = gyro_meas - bias_lin_.gyro;
   const Eigen::Vector3d phi = w * dt;
-  const Eigen::Matrix3d dRk = so3::Exp(phi);
-  const Eigen::Matrix3d dRkT = dRk.transpose();
-  const Eigen::Matrix3d Jr = so3::RightJacobian(phi);
-  const Eigen::Matrix3d Ra = dR_ * so3::Hat(a);  // R [a]x with R the rotation before the step
+  Eigen::Matrix3d dRk, Jr;
+  const double t2 = phi.squaredNorm();
+  if (t2 < 1e-4) {
+    // |w dt| < 0.01 rad (every sample of a MAV at 200 Hz): Exp and Jr share W and W^2, with
+    // series accurate to theta^6 (< 1e-12) instead of four trigonometric calls.
+    const Eigen::Matrix3d W = so3::Hat(phi), W2 = W * W;
+    const double a1 = 1 - t2 / 6 + t2 * t2 / 120, b1 = 0.5 - t2 / 24 + t2 * t2 / 720;
+    const double d1 = 1.0 / 6 - t2 / 120 + t2 * t2 / 5040;
+    dRk = Eigen::Matrix3d::Identity() + a1 * W + b1 * W2;
+    Jr = Eigen::Matrix3d::Identity() - b1 * W + d1 * W2;
+  } else {
+    dRk = so3::Exp(phi);
+    Jr = so3::RightJacobian(phi);
+  }
+  const Eigen::Vector3d Ra = dR_ * a;  // acceleration in frame i, rotation before the step
   const double dt2 = dt * dt;
 
-  // Covariance in the chart at the updated deltas (derivation in docs/IMU_PREINTEGRATION.md).
-  Matrix9d A = Matrix9d::Zero();
-  A.block<3, 3>(0, 0) = dRkT;
-  A.block<3, 3>(3, 0) = -0.5 * dRkT * so3::Hat(a) * dt2;
-  A.block<3, 3>(3, 3) = dRkT;
-  A.block<3, 3>(3, 6) = dRkT * dt;
-  A.block<3, 3>(6, 0) = -dRkT * so3::Hat(a) * dt;
-  A.block<3, 3>(6, 6) = dRkT;
-  Eigen::Matrix<double, 9, 3> B = Eigen::Matrix<double, 9, 3>::Zero(), C = B;
-  B.block<3, 3>(3, 0) = 0.5 * dRkT * dt2;
-  B.block<3, 3>(6, 0) = dRkT * dt;
-  C.block<3, 3>(0, 0) = Jr * dt;
-  const double qa = noise_.acc_noise * noise_.acc_noise / dt;
-  const double qg = noise_.gyro_noise * noise_.gyro_noise / dt;
-  cov_ = A * cov_ * A.transpose() + qa * B * B.transpose() + qg * C * C.transpose();
+  // Covariance, propagated in frame i (errors e = dR * chart error; see cov_i_ in the
+  // header): there the transition is [[I,0,0],[-[Ra]x dt^2/2, I, I dt],[-[Ra]x dt, 0, I]],
+  // the accelerometer noise enters isotropically, the gyro noise through dR_new Jr. This is
+  // the same covariance as GTSAM's A Sigma A^T + B Sa B^T + C Sg C^T in NavState's chart,
+  // computed with 3x3 blocks instead of 9x9 products.
+  {
+    using M3 = Eigen::Matrix3d;
+    const M3 K = -so3::Hat(Ra) * dt;  // d(v)/d(theta)
+    const M3 Kp = 0.5 * dt * K;       // d(p)/d(theta)
+    const M3 Stt = cov_i_.block<3, 3>(0, 0), Stp = cov_i_.block<3, 3>(0, 3),
+             Stv = cov_i_.block<3, 3>(0, 6), Spp = cov_i_.block<3, 3>(3, 3),
+             Spv = cov_i_.block<3, 3>(3, 6), Svv = cov_i_.block<3, 3>(6, 6);
+    // Rows of (transition * S) for p and v.
+    const M3 Xt = Kp * Stt + Stp.transpose() + dt * Stv.transpose();
+    const M3 Xp = Kp * Stp + Spp + dt * Spv.transpose();
+    const M3 Xv = Kp * Stv + Spv + dt * Svv;
+    const M3 Yt = K * Stt + Stv.transpose();
+    const M3 Yv = K * Stv + Svv;
+    const M3 G = dR_ * dRk * Jr;  // gyro noise into frame i
+    const double qa = noise_.acc_noise * noise_.acc_noise / dt;
+    const double qg = noise_.gyro_noise * noise_.gyro_noise / dt;
+    const M3 I = M3::Identity();
+    cov_i_.block<3, 3>(0, 0) = Stt + (qg * dt2) * G * G.transpose();
+    cov_i_.block<3, 3>(0, 3) = Stt * Kp.transpose() + Stp + dt * Stv;
+    cov_i_.block<3, 3>(0, 6) = Stt * K.transpose() + Stv;
+    cov_i_.block<3, 3>(3, 3) = Xt * Kp.transpose() + Xp + dt * Xv + (qa * 0.25 * dt2 * dt2) * I;
+    cov_i_.block<3, 3>(3, 6) = Xt * K.transpose() + Xv + (qa * 0.5 * dt2 * dt) * I;
+    cov_i_.block<3, 3>(6, 6) = Yt * K.transpose() + Yv + (qa * dt2) * I;
+    cov_i_.block<3, 3>(3, 0) = cov_i_.block<3, 3>(0, 3).transpose();
+    cov_i_.block<3, 3>(6, 0) = cov_i_.block<3, 3>(0, 6).transpose();
+    cov_i_.block<3, 3>(6, 3) = cov_i_.block<3, 3>(3, 6).transpose();
+  }
 
   // Bias Jacobians (GTSAM ManifoldPreintegration::update), with the old rotation and the old
   // d_R_d_bg.
-  const Eigen::Matrix3d D_acc_bg = -Ra * dR_dbg_;
+  const Eigen::Matrix3d D_acc_bg = -so3::Hat(Ra) * dR_ * dR_dbg_;
   dp_dba_ += dv_dba_ * dt - 0.5 * dR_ * dt2;
   dp_dbg_ += dv_dbg_ * dt + 0.5 * D_acc_bg * dt2;
   dv_dba_ += -dR_ * dt;
   dv_dbg_ += D_acc_bg * dt;
-  dR_dbg_ = dRkT * dR_dbg_ - Jr * dt;
+  dR_dbg_ = dRk.transpose() * dR_dbg_ - Jr * dt;
 
   // Deltas: position and velocity with the rotation before the update.
-  dp_ += dv_ * dt + 0.5 * dR_ * a * dt2;
-  dv_ += dR_ * a * dt;
+  dp_ += dv_ * dt + 0.5 * Ra * dt2;
+  dv_ += Ra * dt;
   dR_ = dR_ * dRk;
   dt_ += dt;
+}
+
+Matrix9d ImuPreintegration::covariance() const {
+  // Back from frame i to NavState's chart at the current deltas: rotate every block by dR^T.
+  Matrix9d S;
+  const Eigen::Matrix3d RT = dR_.transpose();
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) {
+      S.block<3, 3>(3 * r, 3 * c) = RT * cov_i_.block<3, 3>(3 * r, 3 * c) * dR_;
+    }
+  }
+  return S;
 }
 
 Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int64_t t_from,

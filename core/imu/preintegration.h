@@ -87,7 +87,7 @@ class ImuPreintegration {
   const Eigen::Matrix3d& delta_R() const { return dR_; }
   const Eigen::Vector3d& delta_p() const { return dp_; }
   const Eigen::Vector3d& delta_v() const { return dv_; }
-  const Matrix9d& covariance() const { return cov_; }  // [rot, pos, vel]
+  Matrix9d covariance() const;  // [rot, pos, vel], NavState chart at the current deltas
   const ImuBias& bias_lin() const { return bias_lin_; }
   const ImuNoise& noise() const { return noise_; }
   const Eigen::Matrix3d& d_R_d_bg() const { return dR_dbg_; }
@@ -120,7 +120,9 @@ class ImuPreintegration {
   double dt_ = 0;
   Eigen::Matrix3d dR_;
   Eigen::Vector3d dp_, dv_;
-  Matrix9d cov_;
+  // Covariance of the errors expressed in frame i (e = blockdiag(dR) x chart error), which
+  // makes each step a few 3x3 block products; covariance() rotates it back.
+  Matrix9d cov_i_;
   Eigen::Matrix3d dR_dbg_, dp_dba_, dp_dbg_, dv_dba_, dv_dbg_;
 };
 

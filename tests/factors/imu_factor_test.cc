@@ -111,6 +111,7 @@ TEST(ImuFactor, JacobiansAgainstNumericDifferentiation) {
     b.gyro = 0.002 * Eigen::Vector3d(n(rng), n(rng), n(rng));
     const ImuPreintegration pim = SomeMotion(b, 50 + 20 * trial);
     std::unique_ptr<ceres::CostFunction> cost(ImuFactor::Create(pim));
+    std::unique_ptr<ceres::CostFunction> twin(ImuFactor::CreateAutoDiff(pim));
     NavState xi;
     xi.T_W_B = Pose(test::RandomQuaternion(rng), Eigen::Vector3d(n(rng), n(rng), n(rng)));
     xi.v_W = Eigen::Vector3d(n(rng), n(rng), n(rng));
@@ -132,6 +133,16 @@ TEST(ImuFactor, JacobiansAgainstNumericDifferentiation) {
     checker.Probe(params.data(), 1e-6, &res);
     ASSERT_TRUE(res.return_value);
     EXPECT_LT(WorstBlockError(res), 1e-6) << res.error_log;
+    // The analytic factor against its autodiff twin: same residual, same tangent Jacobians.
+    ceres::GradientChecker twin_checker(twin.get(), &manifolds, opt);
+    ceres::GradientChecker::ProbeResults tres;
+    twin_checker.Probe(params.data(), 1e-6, &tres);
+    EXPECT_LT((res.residuals - tres.residuals).norm(), 1e-12 * (1 + tres.residuals.norm()));
+    for (size_t b = 0; b < res.local_jacobians.size(); ++b) {
+      EXPECT_LT((res.local_jacobians[b] - tres.local_jacobians[b]).norm(),
+                1e-9 * (1 + tres.local_jacobians[b].norm()))
+          << "block " << b;
+    }
   }
 }
 
