@@ -4,22 +4,9 @@
 #include <cmath>
 #include <random>
 
+#include "datasets/hash.h"
+
 namespace tunnelsam {
-namespace {
-
-uint64_t Hash(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
-double Unit(uint64_t h) { return (h >> 11) * (1.0 / 9007199254740992.0); }
-uint64_t Cell(uint64_t seed, int64_t a, int64_t b) {
-  return Hash(
-      seed ^ Hash(static_cast<uint64_t>(a) * 73856093ULL ^ static_cast<uint64_t>(b) * 19349663ULL));
-}
-
-}  // namespace
 
 bool CameraRenderConfig::IsValid(std::string* why) const {
   if (!(max_range > 0 && seam_spacing > seam_width && rivet_pitch > 0 && led_power > 0 &&
@@ -48,24 +35,24 @@ double WallAlbedo(const CameraRenderConfig& c, double s, double theta, bool wet)
   {
     const int64_t is = static_cast<int64_t>(std::floor(s / 0.4)),
                   it = static_cast<int64_t>(std::floor(arc / 0.4));
-    const uint64_t h = Cell(c.seed ^ 0x9eULL, is, it);
-    if (Unit(h) < c.peel_density) {
+    const uint64_t h = CellHash(c.seed ^ 0x9eULL, is, it);
+    if (UnitFromHash(h) < c.peel_density) {
       const double fs = s / 0.4 - is - 0.5, ft = arc / 0.4 - it - 0.5;
-      if (fs * fs + 0.6 * ft * ft < 0.12 + 0.05 * Unit(Hash(h))) a = 0.5;
+      if (fs * fs + 0.6 * ft * ft < 0.12 + 0.05 * UnitFromHash(Mix64(h))) a = 0.5;
     }
   }
   // Rust spots in 10 cm cells.
   const int64_t is = static_cast<int64_t>(std::floor(s / 0.1)),
                 it = static_cast<int64_t>(std::floor(arc / 0.1));
-  const uint64_t h = Cell(c.seed, is, it);
-  if (Unit(h) < c.rust_density) {
+  const uint64_t h = CellHash(c.seed, is, it);
+  if (UnitFromHash(h) < c.rust_density) {
     const double fs = s / 0.1 - is - 0.5, ft = arc / 0.1 - it - 0.5;
     const double r2 = fs * fs + ft * ft;
     if (r2 < 0.2) a = c.rust_albedo + (a - c.rust_albedo) * r2 / 0.2;
   }
   // Fine grain.
-  a *= 0.92 + 0.16 * Unit(Hash(h ^ static_cast<uint64_t>(std::floor(s * 200)) ^
-                               (static_cast<uint64_t>(std::floor(arc * 200)) << 32)));
+  a *= 0.92 + 0.16 * UnitFromHash(Mix64(h ^ static_cast<uint64_t>(std::floor(s * 200)) ^
+                                        (static_cast<uint64_t>(std::floor(arc * 200)) << 32)));
   if (wet) a *= c.wet_factor;
   return a;
 }
@@ -78,7 +65,7 @@ GrayImage RenderCameraImage(const Scene& scene, const CameraModel& cam, const Po
   img.height = cam.height();
   img.data.assign(static_cast<size_t>(img.width) * img.height, 0);
   if (ranges) ranges->assign(img.data.size(), 0.0f);
-  std::mt19937_64 rng(Hash(c.seed ^ Hash(frame_seed)));
+  std::mt19937_64 rng(Mix64(c.seed ^ Mix64(frame_seed)));
   std::normal_distribution<double> noise(0.0, 1.0);
   const Eigen::Matrix3d R = T_W_C.R();
   RayHint hint;

@@ -8,16 +8,10 @@
 #include <random>
 
 #include "datasets/analytic_spine.h"
+#include "datasets/hash.h"
 
 namespace tunnelsam {
 namespace {
-
-uint64_t Mix(uint64_t x) {
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
 
 // Ray against a capped finite cylinder; the first positive hit.
 std::optional<std::pair<double, Eigen::Vector3d>> HitCylinder(const SceneCylinder& c,
@@ -330,11 +324,11 @@ bool Scene::InWetPatch(double s, double theta) const {
   if (config_.wet_fraction <= 0) return false;
   const int64_t is = static_cast<int64_t>(std::floor(s / 0.7));
   const int64_t it = static_cast<int64_t>(std::floor((theta + M_PI) / 0.35));
-  const uint64_t h = Mix(seed_ ^ 0x5eedULL ^ Mix(static_cast<uint64_t>(is) * 1000003ULL + it));
+  const uint64_t h = Mix64(seed_ ^ 0x5eedULL ^ Mix64(static_cast<uint64_t>(is) * 1000003ULL + it));
   if ((h >> 11) * (1.0 / 9007199254740992.0) >= 2 * config_.wet_fraction) return false;
   // A blob inside the cell (about half its area), wobbly from a second hash.
   const double fs = s / 0.7 - is - 0.5, ft = (theta + M_PI) / 0.35 - it - 0.5;
-  const double wobble = 0.03 * std::sin(9 * fs + (Mix(h) & 7)) * std::cos(7 * ft);
+  const double wobble = 0.03 * std::sin(9 * fs + (Mix64(h) & 7)) * std::cos(7 * ft);
   return fs * fs + ft * ft < 0.16 + wobble;
 }
 
