@@ -1,0 +1,80 @@
+// Lidar scan preprocessing (thesis §6.3.1, §7.1), the first stage of the lidar frontend:
+// drop NaN/zero returns, de-skew every point to the scan start with a constant-twist
+// motion estimate and its own time stamp, trim to a range window, voxel-filter, and
+// estimate normals and curvature from k nearest neighbours (PCL), with each point's
+// measurement covariance. PCL stays inside the .cc (slow headers).
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/io/calibration.h"
+#include "core/io/point_cloud.h"
+
+namespace tunnelsam {
+
+struct LidarPreprocessConfig {
+  double min_range = 0.3;  // closer returns (the robot itself) are dropped [m]
+  double max_range = 8.0;  // range trim [m] (thesis: 5-12 m)
+  double voxel = 0.04;     // voxel filter leaf [m] (thesis: 3-5 cm)
+  int normal_k = 20;       // neighbours for normals and curvature
+  bool deskew = true;      // move points to the scan start with the motion estimate
+
+  bool IsValid(std::string* why) const {
+    if (!(min_range >= 0 && max_range > min_range && voxel > 0 && normal_k >= 3)) {
+      if (why) *why = "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, normal_k >= 3";
+      return false;
+    }
+    return true;
+  }
+  template <class V>
+  void Visit(V& v) {
+    v("min_range", min_range, "drop closer returns [m]");
+    v("max_range", max_range, "range trim [m]");
+    v("voxel", voxel, "voxel filter leaf size [m]");
+    v("normal_k", normal_k, "nearest neighbours for normals and curvature");
+    v("deskew", deskew, "de-skew points to the scan start with the motion estimate");
+  }
+};
+
+// Constant twist of the lidar over one scan, in the lidar frame at the scan start: a point
+// measured at time t (since the start) in the then-current frame is at
+// Exp(omega t) p + v t in the start frame.
+struct ScanMotion {
+  Eigen::Vector3d v_L = Eigen::Vector3d::Zero();      // [m/s]
+  Eigen::Vector3d omega_L = Eigen::Vector3d::Zero();  // [rad/s]
+};
+
+struct ProcessedPoint {
+  Eigen::Vector3f p = Eigen::Vector3f::Zero();    // lidar frame at the scan start [m]
+  Eigen::Vector3f n = Eigen::Vector3f::Zero();    // unit normal, towards the sensor
+  float curvature = 0;                            // smallest eigenvalue / sum (PCL)
+  Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();  // measurement covariance of p [m^2]
+};
+
+struct PreprocessStats {
+  size_t input = 0, non_finite = 0, zero = 0, out_of_range = 0, after_voxel = 0, no_normal = 0;
+  double ms_deskew = 0, ms_voxel = 0, ms_normals = 0;
+};
+
+struct ProcessedScan {
+  int64_t t_ns = 0;
+  std::vector<ProcessedPoint> points;
+  PreprocessStats stats;
+};
+
+// Measurement covariance of a return at p (lidar frame): range noise along the beam and
+// angular noise across it, sigma_r^2 e_r e_r^T + (|p| sigma_az)^2 e_az e_az^T +
+// (|p| sigma_el)^2 e_el e_el^T. Thesis eq. 6.8-6.10 write the pixel-frame covariance with
+// a 1/range factor although the text says it grows with range; this is the growing form.
+Eigen::Matrix3d LidarPointCovariance(const Eigen::Vector3d& p, const LidarCalibration& calib);
+
+// Empty input gives an empty result (not an error). `motion` may be null (no de-skew).
+Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
+                      const LidarPreprocessConfig& config, const ScanMotion* motion,
+                      ProcessedScan* out);
+
+}  // namespace tunnelsam

@@ -1,0 +1,134 @@
+#include "frontends/lidar/scan_preprocessor.h"
+
+#include <gtest/gtest.h>
+
+#include "core/geometry/so3.h"
+#include "datasets/lidar_simulator.h"
+#include "datasets/scene.h"
+#include "datasets/simulator.h"
+
+namespace tunnelsam {
+namespace {
+
+struct SimSetup {
+  Scene scene;
+  std::unique_ptr<Trajectory> traj;
+  Rig rig;
+};
+
+SimSetup Make() {
+  SimSetup s;
+  SceneConfig sc;
+  EXPECT_TRUE(SceneConfig::FromPreset("straight", &sc).ok());
+  EXPECT_TRUE(Scene::Build(sc, 1, &s.scene).ok());
+  FlightSummary sum;
+  EXPECT_TRUE(PlanFlight(s.scene.spine(), 20, FlightConfig(), 1, &s.traj, &sum).ok());
+  EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &s.rig).ok());
+  return s;
+}
+
+// The lidar's constant twist over [t, t + 0.1 s] from the trajectory, in the start frame.
+ScanMotion TrueMotion(const SimSetup& s, double t) {
+  const Pose T_B_L = s.rig.lidar.T_lidar_imu.Inverse();
+  const Pose a = s.traj->At(t).T_W_B * T_B_L, b = s.traj->At(t + 0.1).T_W_B * T_B_L;
+  const Pose d = a.Inverse() * b;
+  ScanMotion m;
+  m.v_L = d.p / 0.1;
+  m.omega_L = so3::LogQuat(d.q) / 0.1;
+  return m;
+}
+
+// Distance of a point given in the lidar frame at scan start to the (straight) wall.
+double WallDistance(const SimSetup& s, double t, const Eigen::Vector3f& p) {
+  const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
+  const SpinePoint c = s.scene.spine().ClosestPoint(T_W_L * p.cast<double>());
+  return std::abs(c.distance - c.radius);
+}
+
+TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
+  const SimSetup s = Make();
+  LidarSimConfig lc;
+  lc.noise_scale = 0;
+  const double t = 6.4;  // cruising at ~3 m/s: 30 cm of motion during the sweep
+  const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, 1);
+  LidarPreprocessConfig cfg;
+  ProcessedScan raw, fixed;
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, nullptr, &raw).ok());
+  const ScanMotion m = TrueMotion(s, t);
+  EXPECT_GT(m.v_L.norm(), 1.0);
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, &m, &fixed).ok());
+  ASSERT_GT(fixed.points.size(), 2000u);
+  EXPECT_LT(fixed.stats.after_voxel, fixed.stats.input);
+  double worst_raw = 0, worst = 0;
+  std::vector<double> angles, dists;
+  const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
+  for (size_t i = 0; i < fixed.points.size(); ++i) {
+    dists.push_back(WallDistance(s, t, fixed.points[i].p));
+    worst = std::max(worst, dists.back());
+    const Eigen::Vector3d q = T_W_L * fixed.points[i].p.cast<double>();
+    const SpinePoint c = s.scene.spine().ClosestPoint(q);
+    const Eigen::Vector3d inward = (c.position - q).normalized();
+    const Eigen::Vector3d n = T_W_L.q * fixed.points[i].n.cast<double>();
+    angles.push_back(std::acos(std::min(1.0, std::abs(n.dot(inward)))) * 180 / M_PI);
+    EXPECT_LE(fixed.points[i].p.norm(), cfg.max_range + 1e-4);
+  }
+  for (const ProcessedPoint& p : raw.points)
+    worst_raw = std::max(worst_raw, WallDistance(s, t, p.p));
+  std::sort(angles.begin(), angles.end());
+  std::sort(dists.begin(), dists.end());
+  std::printf(
+      "de-skew: wall distance median %.2e m, worst %.2e m (without: %.3f m); normal error "
+      "median %.2f deg, p95 %.2f deg\n",
+      dists[dists.size() / 2], worst, worst_raw, angles[angles.size() / 2],
+      angles[angles.size() * 95 / 100]);
+  // What remains: voxel centroids sit slightly inside a curved wall, and a constant twist
+  // misses the acceleration during the 0.1 s sweep (a t^2 / 2, millimetres).
+  EXPECT_LT(dists[dists.size() / 2], 5e-4);
+  EXPECT_LT(worst, 5e-3);
+  EXPECT_GT(worst_raw, 0.1);
+  EXPECT_LT(angles[angles.size() / 2], 2.0);
+  EXPECT_LT(angles[angles.size() * 95 / 100],
+            7.0);  // measured 5.9°: one-sided neighbourhoods at the band edges
+}
+
+TEST(ScanPreprocessor, NoisyNormalsAndCovariances) {
+  const SimSetup s = Make();
+  const double t = 6.4;
+  const LidarScan scan =
+      SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), t, 0, 2);
+  ProcessedScan out;
+  const ScanMotion m = TrueMotion(s, t);
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, LidarPreprocessConfig(), &m, &out).ok());
+  ASSERT_GT(out.points.size(), 1000u);
+  // Covariance: 3 cm along the beam.
+  const ProcessedPoint& p = out.points[out.points.size() / 2];
+  const Eigen::Vector3f er = p.p.normalized();
+  EXPECT_NEAR(std::sqrt(er.dot(p.cov * er)), 0.03, 1e-4);
+  std::printf("noisy scan: %zu -> %zu points, deskew %.1f ms, voxel %.1f ms, normals %.1f ms\n",
+              out.stats.input, out.points.size(), out.stats.ms_deskew, out.stats.ms_voxel,
+              out.stats.ms_normals);
+}
+
+TEST(ScanPreprocessor, BadInputIsSkippedOrReported) {
+  const SimSetup s = Make();
+  LidarScan scan;
+  ProcessedScan out;
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, LidarPreprocessConfig(), nullptr, &out).ok());
+  EXPECT_TRUE(out.points.empty());
+  LidarPoint nan_p, zero_p, far_p, ok_p;
+  nan_p.p = Eigen::Vector3f(std::nanf(""), 0, 0);
+  far_p.p = Eigen::Vector3f(50, 0, 0);
+  ok_p.p = Eigen::Vector3f(1, 0, 0);
+  scan.points = {nan_p, zero_p, far_p, ok_p};
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, LidarPreprocessConfig(), nullptr, &out).ok());
+  EXPECT_EQ(out.stats.non_finite, 1u);
+  EXPECT_EQ(out.stats.zero, 1u);
+  EXPECT_EQ(out.stats.out_of_range, 1u);
+  EXPECT_EQ(out.stats.no_normal, 1u);  // one point: no neighbourhood for a normal
+  LidarPreprocessConfig bad;
+  bad.voxel = 0;
+  EXPECT_FALSE(PreprocessScan(scan, s.rig.lidar, bad, nullptr, &out).ok());
+}
+
+}  // namespace
+}  // namespace tunnelsam
