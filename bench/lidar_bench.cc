@@ -55,6 +55,6 @@ int main() {
   report("preprocess total", total);
   report("  de-skew + range trim", deskew);
   report("  voxel filter (4 cm)", voxel);
-  report("  normals + curvature (k = 20)", normals);
+  report("  normals + curvature (k = 40)", normals);
   return 0;
 }

@@ -13,6 +13,8 @@
 namespace tunnelsam {
 namespace {
 
+constexpr double kNormalMargin = 1.0;  // [m]
+
 double Ms(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
 }
@@ -55,7 +57,9 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
       ++st.zero;  // "no return" encoded as the origin by some drivers
       continue;
     }
-    if (r < c.min_range || r > c.max_range) {
+    // Keep a margin beyond max_range for the normals: points at the trim boundary would
+    // otherwise get one-sided neighbourhoods and tilted normals (they bias the axis).
+    if (r < c.min_range || r > c.max_range + kNormalMargin) {
       ++st.out_of_range;
       continue;
     }
@@ -94,6 +98,10 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
   st.ms_normals = Ms(t0);
   res.points.reserve(filtered->size());
   for (size_t i = 0; i < filtered->size(); ++i) {
+    if (filtered->points[i].getVector3fMap().norm() > c.max_range) {
+      ++st.out_of_range;  // only there to support its neighbours' normals
+      continue;
+    }
     if (i >= normals.size() || !std::isfinite(normals[i].normal_x)) {
       ++st.no_normal;
       continue;

@@ -20,7 +20,7 @@ struct LidarPreprocessConfig {
   double min_range = 0.3;  // closer returns (the robot itself) are dropped [m]
   double max_range = 8.0;  // range trim [m] (thesis: 5-12 m)
   double voxel = 0.04;     // voxel filter leaf [m] (thesis: 3-5 cm)
-  int normal_k = 20;       // neighbours for normals and curvature
+  int normal_k = 40;       // neighbours for normals and curvature (spans >= 3 VLP-16 rings)
   bool deskew = true;      // move points to the scan start with the motion estimate
 
   bool IsValid(std::string* why) const {

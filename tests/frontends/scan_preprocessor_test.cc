@@ -88,7 +88,7 @@ TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
   EXPECT_GT(worst_raw, 0.1);
   EXPECT_LT(angles[angles.size() / 2], 2.0);
   EXPECT_LT(angles[angles.size() * 95 / 100],
-            7.0);  // measured 5.9°: one-sided neighbourhoods at the band edges
+            7.0);  // measured 4.3°: one-sided neighbourhoods at the band edges
 }
 
 TEST(ScanPreprocessor, NoisyNormalsAndCovariances) {
@@ -128,6 +128,38 @@ TEST(ScanPreprocessor, BadInputIsSkippedOrReported) {
   LidarPreprocessConfig bad;
   bad.voxel = 0;
   EXPECT_FALSE(PreprocessScan(scan, s.rig.lidar, bad, nullptr, &out).ok());
+}
+
+}  // namespace
+}  // namespace tunnelsam
+
+#include "frontends/lidar/watson.h"
+
+namespace tunnelsam {
+namespace {
+
+// The girdle Watson fit of a preprocessed scan's normals gives the tunnel axis (thesis §7.3).
+TEST(ScanPreprocessor, WatsonGirdleOfScanNormalsIsTheTunnelAxis) {
+  const SimSetup s = Make();
+  const double t = 6.4;
+  const LidarScan scan =
+      SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), t, 0, 3);
+  const ScanMotion m = TrueMotion(s, t);
+  ProcessedScan out;
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, LidarPreprocessConfig(), &m, &out).ok());
+  std::vector<Eigen::Vector3d> normals;
+  for (const ProcessedPoint& p : out.points) normals.push_back(p.n.cast<double>());
+  const watson::Fit f = watson::FitMaximumLikelihood(normals);
+  const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
+  const Eigen::Vector3d axis_L = T_W_L.q.conjugate() * s.scene.spine().Tangent(0.0);
+  const double err = std::acos(std::min(1.0, std::abs(f.mode.dot(axis_L)))) * 180 / M_PI;
+  std::printf("girdle fit of %zu noisy normals: axis error %.3f deg, kappa %.1f\n", normals.size(),
+              err, f.kappa);
+  EXPECT_EQ(f.shape, watson::Shape::kGirdle);
+  // Measured 0.67 deg with k = 40 neighbours; with k = 20 the neighbourhoods span too few
+  // rings and the normals tilt systematically (3.9 deg, 2.1 deg even without noise).
+  EXPECT_LT(err, 1.0);
+  EXPECT_LT(f.kappa, -5);  // the thesis' stop rule says: a tunnel
 }
 
 }  // namespace
