@@ -1,0 +1,211 @@
+#include <gtest/gtest.h>
+
+#include "core/geometry/so3.h"
+#include "datasets/analytic_spine.h"
+#include "factors/cylinder_point_factor.h"
+#include "factors/knot_chain_factor.h"
+#include "factors/normal_tangent_factor.h"
+#include "tests/test_util.h"
+
+namespace tunnelsam {
+namespace {
+
+void KnotArray(const Knot& k, double* x) {
+  for (int i = 0; i < 3; ++i) x[i] = k.r[i], x[3 + i] = k.t[i];
+  x[6] = k.rho;
+}
+void PoseArray(const Pose& T, double* x) {
+  for (int i = 0; i < 3; ++i) x[i] = T.p[i];
+  x[3] = T.q.x(), x[4] = T.q.y(), x[5] = T.q.z(), x[6] = T.q.w();
+}
+
+double Eval(ceres::CostFunction* f, std::vector<double*> p, double* r_out = nullptr) {
+  double r[8];
+  EXPECT_TRUE(f->Evaluate(p.data(), r, nullptr));
+  if (r_out) std::copy(r, r + f->num_residuals(), r_out);
+  return r[0];
+}
+
+// Tangent-space Jacobians: analytic (ambient Jacobian times PlusJacobian) against central
+// differences of f(Plus(x, d)) in d; worst block error relative to the block's largest entry.
+double TangentJacobianError(const ceres::CostFunction& f, std::vector<double*> x,
+                            const std::vector<const ceres::Manifold*>& m, double h = 1e-6) {
+  const int nr = f.num_residuals();
+  std::vector<Eigen::MatrixXd> amb;
+  std::vector<double*> jp;
+  for (size_t b = 0; b < x.size(); ++b) {
+    amb.emplace_back(nr, f.parameter_block_sizes()[b]);
+  }
+  std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> ja;
+  for (size_t b = 0; b < x.size(); ++b) ja.emplace_back(nr, f.parameter_block_sizes()[b]);
+  for (auto& j : ja) jp.push_back(j.data());
+  Eigen::VectorXd r0(nr);
+  EXPECT_TRUE(f.Evaluate(x.data(), r0.data(), jp.data()));
+  double worst = 0;
+  for (size_t b = 0; b < x.size(); ++b) {
+    const int amb_size = f.parameter_block_sizes()[b];
+    const int tan = m[b] ? m[b]->TangentSize() : amb_size;
+    Eigen::MatrixXd P = Eigen::MatrixXd::Identity(amb_size, tan);
+    if (m[b]) {
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Pr(amb_size, tan);
+      m[b]->PlusJacobian(x[b], Pr.data());
+      P = Pr;
+    }
+    const Eigen::MatrixXd analytic = ja[b] * P;
+    Eigen::MatrixXd numeric(nr, tan);
+    std::vector<double> orig(x[b], x[b] + amb_size), xp(amb_size);
+    for (int k = 0; k < tan; ++k) {
+      Eigen::VectorXd rp(nr), rm(nr);
+      for (int sgn : {1, -1}) {
+        std::vector<double> d(tan, 0.0);
+        d[k] = sgn * h;
+        if (m[b]) {
+          m[b]->Plus(orig.data(), d.data(), xp.data());
+        } else {
+          for (int i = 0; i < amb_size; ++i) xp[i] = orig[i] + d[i];
+        }
+        std::copy(xp.begin(), xp.end(), x[b]);
+        EXPECT_TRUE(f.Evaluate(x.data(), (sgn > 0 ? rp : rm).data(), nullptr));
+      }
+      std::copy(orig.begin(), orig.end(), x[b]);
+      numeric.col(k) = (rp - rm) / (2 * h);
+    }
+    const double scale = std::max(1e-9, numeric.cwiseAbs().maxCoeff());
+    worst = std::max(worst, (analytic - numeric).cwiseAbs().maxCoeff() / scale);
+  }
+  return worst;
+}
+
+KnotChain Bend(double rho0, double rho1) {
+  AnalyticSpine a(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX());
+  a.AddStraight(2);
+  a.AddArc(M_PI / 4, 5, Eigen::Vector3d(0, -0.6, 0.8));
+  MapConfig cfg;
+  KnotChain c(cfg);
+  EXPECT_TRUE(a.ToKnotChain(
+                   cfg, [&](double s) { return rho0 + (rho1 - rho0) * s / 6.0; }, &c)
+                  .ok());
+  return c;
+}
+
+TEST(CylinderPointFactor, ValuesOnAStraightTube) {
+  const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
+  const Knot b{Eigen::Vector3d(0.5, 0, 0), Eigen::Vector3d::UnitX(), 1.6};
+  double ka[7], kb[7], pose[7];
+  KnotArray(a, ka);
+  KnotArray(b, kb);
+  PoseArray(Pose(), pose);
+  // 1 cm outside the wall at x = 0.2 (u = 0.4, radius 1.54), sigma 2 cm.
+  std::unique_ptr<ceres::CostFunction> f(
+      CylinderPointFactor::Create(Eigen::Vector3d(0.2, 0, 1.55), Pose(), 0.02));
+  EXPECT_NEAR(Eval(f.get(), {pose, ka, kb}), 0.01 / 0.02, 1e-12);
+  // The same point seen from a lidar 10 cm up, on a robot moved by 0.3 m along y.
+  const Pose T_B_L(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 0.1));
+  const Pose T_W_B(Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX())),
+                   Eigen::Vector3d(0, 0.3, 0));
+  PoseArray(T_W_B, pose);
+  const Eigen::Vector3d p_L = (T_W_B * T_B_L).Inverse() * Eigen::Vector3d(0.2, 0, 1.55);
+  std::unique_ptr<ceres::CostFunction> g(CylinderPointFactor::Create(p_L, T_B_L, 0.02));
+  EXPECT_NEAR(Eval(g.get(), {pose, ka, kb}), 0.5, 1e-12);
+}
+
+TEST(CylinderPointFactor, MatchesTheMapAndIsContinuousAcrossKnots) {
+  const KnotChain c = Bend(1.5, 1.8);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  double pose[7];
+  PoseArray(Pose(), pose);
+  int checked = 0;
+  for (int i = 0; i < 300; ++i) {
+    const double s = 0.3 + (c.length() - 0.6) * (0.5 + 0.5 * u(rng));
+    const double ang = M_PI * u(rng), r = 1.2 + 0.8 * (0.5 + 0.5 * u(rng));
+    const Eigen::Vector3d w = c.FromLocal(s, r * std::cos(ang), r * std::sin(ang));
+    const SpinePoint sp = c.ClosestPoint(w);
+    const int seg = std::min(static_cast<int>(std::floor(sp.u)), c.back_id() - 1);
+    double ka[7], kb[7];
+    KnotArray(c.knot(seg), ka);
+    KnotArray(c.knot(seg + 1), kb);
+    std::unique_ptr<ceres::CostFunction> f(CylinderPointFactor::Create(w, Pose(), 1.0));
+    EXPECT_NEAR(Eval(f.get(), {pose, ka, kb}), sp.distance - sp.radius, 1e-9) << s;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 300);
+  // A point whose closest spine point is knot 5: segments 4-5 and 5-6 agree.
+  const Knot& k5 = c.knot(5);
+  const Eigen::Matrix3d A = c.FrameA(5.0);
+  const Eigen::Vector3d w = k5.r + 1.7 * A.col(1);
+  double k4[7], k5a[7], k6[7];
+  KnotArray(c.knot(4), k4);
+  KnotArray(k5, k5a);
+  KnotArray(c.knot(6), k6);
+  std::unique_ptr<ceres::CostFunction> f(CylinderPointFactor::Create(w, Pose(), 1.0));
+  EXPECT_NEAR(Eval(f.get(), {pose, k4, k5a}), Eval(f.get(), {pose, k5a, k6}), 1e-9);
+  EXPECT_NEAR(Eval(f.get(), {pose, k4, k5a}), 1.7 - k5.rho, 1e-9);
+}
+
+TEST(TunnelFactors, JacobiansAgainstNumericDifferentiation) {
+  const KnotChain c = Bend(1.5, 1.9);  // radius slope: du*/dparams matters
+  std::mt19937_64 rng(8);
+  std::normal_distribution<double> n(0, 1);
+  PoseManifold pm;
+  KnotManifold km;
+  const std::vector<const ceres::Manifold*> m3 = {&pm, &km, &km}, m2 = {&pm, &km}, mk = {&km, &km};
+  for (int trial = 0; trial < 10; ++trial) {
+    const int seg = 2 + trial % 8;
+    double ka[7], kb[7], pose[7];
+    KnotArray(c.knot(seg), ka);
+    KnotArray(c.knot(seg + 1), kb);
+    const Pose T(test::RandomQuaternion(rng),
+                 c.Position(seg + 0.5) + 0.3 * Eigen::Vector3d(n(rng), n(rng), n(rng)));
+    PoseArray(T, pose);
+    const Eigen::Vector3d w =
+        c.Position(seg + 0.4) + 1.6 * c.FrameA(seg + 0.4).col(1) * (trial % 2 ? 1 : -1);
+    const Pose T_B_L(so3::ExpQuat(Eigen::Vector3d(0.1, 0.2, -0.1)), Eigen::Vector3d(0.05, 0, 0.1));
+    const Eigen::Vector3d p_L = (T * T_B_L).Inverse() * w;
+    {
+      std::unique_ptr<ceres::CostFunction> f(CylinderPointFactor::Create(p_L, T_B_L, 0.03));
+      EXPECT_LT(TangentJacobianError(*f, {pose, ka, kb}, m3), 1e-6);
+    }
+    {
+      std::unique_ptr<ceres::CostFunction> f(NormalTangentFactor::Create(
+          Eigen::Vector3d(n(rng), n(rng), n(rng)).normalized(), T_B_L, 0.05));
+      EXPECT_LT(TangentJacobianError(*f, {pose, ka}, m2), 1e-6);
+    }
+    {
+      std::unique_ptr<ceres::CostFunction> f(KnotChainFactor::Create(0.5, KnotChainSigmas()));
+      kb[6] += 0.01 * n(rng);
+      EXPECT_LT(TangentJacobianError(*f, {ka, kb}, mk), 1e-6);
+    }
+  }
+}
+
+TEST(TunnelFactors, NormalTangentAndKnotChainValues) {
+  const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
+  double ka[7], pose[7];
+  KnotArray(a, ka);
+  PoseArray(Pose(), pose);
+  std::unique_ptr<ceres::CostFunction> nt(
+      NormalTangentFactor::Create(Eigen::Vector3d(std::sin(0.1), std::cos(0.1), 0), Pose(), 0.1));
+  EXPECT_NEAR(Eval(nt.get(), {pose, ka}), std::sin(0.1) / 0.1, 1e-12);
+  // Knots on a circular arc with exact chords: only the bending term is non-zero.
+  AnalyticSpine arc(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX());
+  arc.AddArc(M_PI / 3, 4, Eigen::Vector3d::UnitZ());
+  MapConfig cfg;
+  KnotChain c(cfg);
+  ASSERT_TRUE(arc.ToKnotChain(
+                     cfg, [](double) { return 1.5; }, &c)
+                  .ok());
+  double k0[7], k1[7], r[8];
+  KnotArray(c.knot(0), k0);
+  KnotArray(c.knot(1), k1);
+  std::unique_ptr<ceres::CostFunction> kc(KnotChainFactor::Create(0.5, KnotChainSigmas()));
+  Eval(kc.get(), {k0, k1}, r);
+  EXPECT_NEAR(r[0], 0, 1e-9);
+  for (int i = 1; i < 4; ++i) EXPECT_NEAR(r[i], 0, 1e-9);
+  const double angle = 2 * std::asin(0.5 / (2 * 4));  // chord 0.5 on radius 4
+  EXPECT_NEAR(std::hypot(r[4], std::hypot(r[5], r[6])), std::sin(angle) / (0.5 * 0.5), 1e-9);
+  EXPECT_NEAR(r[7], 0, 1e-12);
+}
+
+}  // namespace
+}  // namespace tunnelsam
