@@ -31,4 +31,4 @@ tunnelsam_test(imu_factor_test factors/imu_factor_test.cc LIBS tunnelsam::factor
 tunnelsam_test(static_initializer_test frontends/static_initializer_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(scan_preprocessor_test frontends/scan_preprocessor_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)
-tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::factors tunnelsam::datasets)
+tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)

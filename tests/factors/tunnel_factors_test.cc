@@ -209,3 +209,35 @@ TEST(TunnelFactors, NormalTangentAndKnotChainValues) {
 
 }  // namespace
 }  // namespace tunnelsam
+
+#include "factors/watson_tangent_prior.h"
+#include "frontends/lidar/watson.h"
+
+namespace tunnelsam {
+namespace {
+
+TEST(WatsonTangentPrior, CostIsTheModeLogLikelihoodAndJacobiansMatch) {
+  const Eigen::Vector3d mu = Eigen::Vector3d(1, 0.2, -0.1).normalized();
+  std::mt19937_64 rng(12);
+  KnotManifold km;
+  for (double kappa : {-2.0, -40.0, -300.0, 15.0}) {
+    std::unique_ptr<ceres::CostFunction> f(WatsonTangentPrior::Create(mu, kappa, 1.0));
+    for (double ang : {0.0, 1e-4, 0.05, 0.3, 1.2, M_PI / 2}) {
+      const Eigen::Vector3d axis = mu.unitOrthogonal();
+      const Eigen::Vector3d t = Eigen::AngleAxisd(ang, axis) * mu;
+      double k[7] = {0, 0, 0, t.x(), t.y(), t.z(), 1.5}, r[3];
+      const double* p[1] = {k};
+      ASSERT_TRUE(f->Evaluate(p, r, nullptr));
+      const double cost = 0.5 * (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]);
+      const double expected = -std::log(watson::ModeLikelihood(t, mu, kappa)) +
+                              std::log(watson::ModeLikelihood(mu, mu, kappa));
+      EXPECT_NEAR(cost, expected, 1e-6 * (1 + expected)) << kappa << " " << ang;
+      if (ang > 0) {
+        EXPECT_LT(TangentJacobianError(*f, {k}, {&km}), 1e-5) << kappa << " " << ang;
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace tunnelsam
