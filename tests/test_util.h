@@ -1,6 +1,8 @@
 // Shared helpers for tests: seeded random rotations and central differences.
 #pragma once
 
+#include <ceres/cost_function.h>
+#include <ceres/manifold.h>
 #include <unistd.h>
 
 #include <Eigen/Core>
@@ -46,6 +48,56 @@ inline std::string SharedDataDir() {
   const std::filesystem::path p =
       std::filesystem::path(TUNNELSAM_SOURCE_DIR) / ".." / "shared" / "data";
   return std::filesystem::exists(p) ? p.lexically_normal().string() : std::string();
+}
+
+// Tangent-space Jacobians: analytic (ambient Jacobian times PlusJacobian) against central
+// differences of f(Plus(x, d)) in d; worst block error relative to the block's largest entry.
+inline double TangentJacobianError(const ceres::CostFunction& f, std::vector<double*> x,
+                                   const std::vector<const ceres::Manifold*>& m, double h = 1e-6) {
+  const int nr = f.num_residuals();
+  std::vector<Eigen::MatrixXd> amb;
+  std::vector<double*> jp;
+  for (size_t b = 0; b < x.size(); ++b) {
+    amb.emplace_back(nr, f.parameter_block_sizes()[b]);
+  }
+  std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> ja;
+  for (size_t b = 0; b < x.size(); ++b) ja.emplace_back(nr, f.parameter_block_sizes()[b]);
+  for (auto& j : ja) jp.push_back(j.data());
+  Eigen::VectorXd r0(nr);
+  if (!f.Evaluate(x.data(), r0.data(), jp.data())) return 1e300;
+  double worst = 0;
+  for (size_t b = 0; b < x.size(); ++b) {
+    const int amb_size = f.parameter_block_sizes()[b];
+    const int tan = m[b] ? m[b]->TangentSize() : amb_size;
+    Eigen::MatrixXd P = Eigen::MatrixXd::Identity(amb_size, tan);
+    if (m[b]) {
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Pr(amb_size, tan);
+      m[b]->PlusJacobian(x[b], Pr.data());
+      P = Pr;
+    }
+    const Eigen::MatrixXd analytic = ja[b] * P;
+    Eigen::MatrixXd numeric(nr, tan);
+    std::vector<double> orig(x[b], x[b] + amb_size), xp(amb_size);
+    for (int k = 0; k < tan; ++k) {
+      Eigen::VectorXd rp(nr), rm(nr);
+      for (int sgn : {1, -1}) {
+        std::vector<double> d(tan, 0.0);
+        d[k] = sgn * h;
+        if (m[b]) {
+          m[b]->Plus(orig.data(), d.data(), xp.data());
+        } else {
+          for (int i = 0; i < amb_size; ++i) xp[i] = orig[i] + d[i];
+        }
+        std::copy(xp.begin(), xp.end(), x[b]);
+        if (!f.Evaluate(x.data(), (sgn > 0 ? rp : rm).data(), nullptr)) return 1e300;
+      }
+      std::copy(orig.begin(), orig.end(), x[b]);
+      numeric.col(k) = (rp - rm) / (2 * h);
+    }
+    const double scale = std::max(1e-9, numeric.cwiseAbs().maxCoeff());
+    worst = std::max(worst, (analytic - numeric).cwiseAbs().maxCoeff() / scale);
+  }
+  return worst;
 }
 
 inline std::string TempDir(const std::string& name) {

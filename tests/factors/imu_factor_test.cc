@@ -1,7 +1,6 @@
 #include "factors/imu_factor.h"
 
 #include <ceres/ceres.h>
-#include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
 #include "core/common/gravity.h"
@@ -85,20 +84,9 @@ TEST(ImuFactor, ZeroAtThePredictionAndValueCase) {
             1e-12);
 }
 
-// Analytic (autodiff) Jacobians in the tangent spaces of the manifolds against central
-// differences, per block relative to the block's largest entry, at seeded states near the
-// prediction (where the factor is used).
-double WorstBlockError(const ceres::GradientChecker::ProbeResults& res) {
-  double worst = 0;
-  for (size_t b = 0; b < res.local_jacobians.size(); ++b) {
-    const double scale = std::max(1e-12, res.local_numeric_jacobians[b].cwiseAbs().maxCoeff());
-    worst = std::max(
-        worst,
-        (res.local_jacobians[b] - res.local_numeric_jacobians[b]).cwiseAbs().maxCoeff() / scale);
-  }
-  return worst;
-}
-
+// Jacobians in the tangent spaces of the manifolds against central differences
+// (test::TangentJacobianError), at seeded states near the prediction (where the factor is
+// used), and the analytic factor against its autodiff twin.
 TEST(ImuFactor, JacobiansAgainstNumericDifferentiation) {
   std::mt19937_64 rng(17);
   std::normal_distribution<double> n(0, 1);
@@ -127,21 +115,29 @@ TEST(ImuFactor, JacobiansAgainstNumericDifferentiation) {
     bi[0] += 0.01;  // away from the linearisation point
     bi[4] -= 0.001;
     const std::vector<double*> params = {pi, vi, bi, pj, vj};
-    ceres::NumericDiffOptions opt;
-    ceres::GradientChecker checker(cost.get(), &manifolds, opt);
-    ceres::GradientChecker::ProbeResults res;
-    checker.Probe(params.data(), 1e-6, &res);
-    ASSERT_TRUE(res.return_value);
-    EXPECT_LT(WorstBlockError(res), 1e-6) << res.error_log;
-    // The analytic factor against its autodiff twin: same residual, same tangent Jacobians.
-    ceres::GradientChecker twin_checker(twin.get(), &manifolds, opt);
-    ceres::GradientChecker::ProbeResults tres;
-    twin_checker.Probe(params.data(), 1e-6, &tres);
-    EXPECT_LT((res.residuals - tres.residuals).norm(), 1e-12 * (1 + tres.residuals.norm()));
-    for (size_t b = 0; b < res.local_jacobians.size(); ++b) {
-      EXPECT_LT((res.local_jacobians[b] - tres.local_jacobians[b]).norm(),
-                1e-9 * (1 + tres.local_jacobians[b].norm()))
-          << "block " << b;
+    EXPECT_LT(test::TangentJacobianError(*cost, params, manifolds), 1e-6);
+    EXPECT_LT(test::TangentJacobianError(*twin, params, manifolds), 1e-6);
+    // The analytic factor against its autodiff twin: same residual, same Jacobians.
+    double r1[9], r2[9], ja[5][9 * 7], jb[5][9 * 7];
+    double* pa[5] = {ja[0], ja[1], ja[2], ja[3], ja[4]};
+    double* pb[5] = {jb[0], jb[1], jb[2], jb[3], jb[4]};
+    ASSERT_TRUE(cost->Evaluate(params.data(), r1, pa));
+    ASSERT_TRUE(twin->Evaluate(params.data(), r2, pb));
+    const int sizes[5] = {7, 3, 6, 7, 3};
+    for (int i = 0; i < 9; ++i) EXPECT_NEAR(r1[i], r2[i], 1e-12 * (1 + std::abs(r2[i])));
+    for (int b = 0; b < 5; ++b) {
+      // Pose blocks: ambient Jacobians may differ along the quaternion norm; compare in the
+      // tangent space.
+      PoseManifold pm2;
+      Eigen::Map<Eigen::Matrix<double, 9, Eigen::Dynamic, Eigen::RowMajor>> A(ja[b], 9, sizes[b]),
+          B(jb[b], 9, sizes[b]);
+      if (sizes[b] == 7) {
+        Eigen::Matrix<double, 7, 6, Eigen::RowMajor> P;
+        pm2.PlusJacobian(params[b], P.data());
+        EXPECT_LT((A * P - B * P).norm(), 1e-9 * (1 + (B * P).norm())) << "block " << b;
+      } else {
+        EXPECT_LT((A - B).norm(), 1e-9 * (1 + B.norm())) << "block " << b;
+      }
     }
   }
 }
@@ -155,13 +151,7 @@ TEST(BiasRandomWalkFactor, ValueAndJacobians) {
   ASSERT_TRUE(cost->Evaluate(params, r, nullptr));
   EXPECT_NEAR(r[5], 0.001 / (nz.gyro_walk * 0.5), 1e-9);
   EXPECT_NEAR(r[0], 0, 1e-15);
-  ceres::NumericDiffOptions opt;
-  ceres::GradientChecker checker(
-      cost.get(), static_cast<const std::vector<const ceres::Manifold*>*>(nullptr), opt);
-  ceres::GradientChecker::ProbeResults res;
-  double* p[2] = {bi, bj};
-  checker.Probe(p, 1e-8, &res);
-  EXPECT_LT(WorstBlockError(res), 1e-7) << res.error_log;
+  EXPECT_LT(test::TangentJacobianError(*cost, {bi, bj}, {nullptr, nullptr}), 1e-7);
 }
 
 // A simulated flight: noise-free IMU for the Ceres test, and noisy vs noise-free IMU streams

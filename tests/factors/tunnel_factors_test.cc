@@ -26,56 +26,6 @@ double Eval(ceres::CostFunction* f, std::vector<double*> p, double* r_out = null
   return r[0];
 }
 
-// Tangent-space Jacobians: analytic (ambient Jacobian times PlusJacobian) against central
-// differences of f(Plus(x, d)) in d; worst block error relative to the block's largest entry.
-double TangentJacobianError(const ceres::CostFunction& f, std::vector<double*> x,
-                            const std::vector<const ceres::Manifold*>& m, double h = 1e-6) {
-  const int nr = f.num_residuals();
-  std::vector<Eigen::MatrixXd> amb;
-  std::vector<double*> jp;
-  for (size_t b = 0; b < x.size(); ++b) {
-    amb.emplace_back(nr, f.parameter_block_sizes()[b]);
-  }
-  std::vector<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>> ja;
-  for (size_t b = 0; b < x.size(); ++b) ja.emplace_back(nr, f.parameter_block_sizes()[b]);
-  for (auto& j : ja) jp.push_back(j.data());
-  Eigen::VectorXd r0(nr);
-  EXPECT_TRUE(f.Evaluate(x.data(), r0.data(), jp.data()));
-  double worst = 0;
-  for (size_t b = 0; b < x.size(); ++b) {
-    const int amb_size = f.parameter_block_sizes()[b];
-    const int tan = m[b] ? m[b]->TangentSize() : amb_size;
-    Eigen::MatrixXd P = Eigen::MatrixXd::Identity(amb_size, tan);
-    if (m[b]) {
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> Pr(amb_size, tan);
-      m[b]->PlusJacobian(x[b], Pr.data());
-      P = Pr;
-    }
-    const Eigen::MatrixXd analytic = ja[b] * P;
-    Eigen::MatrixXd numeric(nr, tan);
-    std::vector<double> orig(x[b], x[b] + amb_size), xp(amb_size);
-    for (int k = 0; k < tan; ++k) {
-      Eigen::VectorXd rp(nr), rm(nr);
-      for (int sgn : {1, -1}) {
-        std::vector<double> d(tan, 0.0);
-        d[k] = sgn * h;
-        if (m[b]) {
-          m[b]->Plus(orig.data(), d.data(), xp.data());
-        } else {
-          for (int i = 0; i < amb_size; ++i) xp[i] = orig[i] + d[i];
-        }
-        std::copy(xp.begin(), xp.end(), x[b]);
-        EXPECT_TRUE(f.Evaluate(x.data(), (sgn > 0 ? rp : rm).data(), nullptr));
-      }
-      std::copy(orig.begin(), orig.end(), x[b]);
-      numeric.col(k) = (rp - rm) / (2 * h);
-    }
-    const double scale = std::max(1e-9, numeric.cwiseAbs().maxCoeff());
-    worst = std::max(worst, (analytic - numeric).cwiseAbs().maxCoeff() / scale);
-  }
-  return worst;
-}
-
 KnotChain Bend(double rho0, double rho1) {
   AnalyticSpine a(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX());
   a.AddStraight(2);
@@ -164,17 +114,17 @@ TEST(TunnelFactors, JacobiansAgainstNumericDifferentiation) {
     const Eigen::Vector3d p_L = (T * T_B_L).Inverse() * w;
     {
       std::unique_ptr<ceres::CostFunction> f(CylinderPointFactor::Create(p_L, T_B_L, 0.03));
-      EXPECT_LT(TangentJacobianError(*f, {pose, ka, kb}, m3), 1e-6);
+      EXPECT_LT(test::TangentJacobianError(*f, {pose, ka, kb}, m3), 1e-6);
     }
     {
       std::unique_ptr<ceres::CostFunction> f(NormalTangentFactor::Create(
           Eigen::Vector3d(n(rng), n(rng), n(rng)).normalized(), T_B_L, 0.05));
-      EXPECT_LT(TangentJacobianError(*f, {pose, ka}, m2), 1e-6);
+      EXPECT_LT(test::TangentJacobianError(*f, {pose, ka}, m2), 1e-6);
     }
     {
       std::unique_ptr<ceres::CostFunction> f(KnotChainFactor::Create(0.5, KnotChainSigmas()));
       kb[6] += 0.01 * n(rng);
-      EXPECT_LT(TangentJacobianError(*f, {ka, kb}, mk), 1e-6);
+      EXPECT_LT(test::TangentJacobianError(*f, {ka, kb}, mk), 1e-6);
     }
   }
 }
@@ -233,7 +183,7 @@ TEST(WatsonTangentPrior, CostIsTheModeLogLikelihoodAndJacobiansMatch) {
                               std::log(watson::ModeLikelihood(mu, mu, kappa));
       EXPECT_NEAR(cost, expected, 1e-6 * (1 + expected)) << kappa << " " << ang;
       if (ang > 0) {
-        EXPECT_LT(TangentJacobianError(*f, {k}, {&km}), 1e-5) << kappa << " " << ang;
+        EXPECT_LT(test::TangentJacobianError(*f, {k}, {&km}), 1e-5) << kappa << " " << ang;
       }
     }
   }
