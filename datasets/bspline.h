@@ -5,6 +5,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <vector>
 
 namespace tunnelsam {
@@ -16,8 +18,11 @@ class UniformBSpline {
 
   // Control point i sits at time t0 + i * dt (the curve is valid on
   // [t0 + (k/2) dt, t0 + (n - 1 - k/2) dt] roughly; Evaluate clamps to the valid span).
+  static constexpr int kMaxDegree = 9;
+
+  // degree in [1, kMaxDegree].
   UniformBSpline(int degree, double t0, double dt, std::vector<Vec> control_points)
-      : k_(degree), t0_(t0), dt_(dt), c_(std::move(control_points)) {
+      : k_(std::clamp(degree, 1, kMaxDegree)), t0_(t0), dt_(dt), c_(std::move(control_points)) {
     M_ = BasisMatrix(k_);
   }
 
@@ -33,15 +38,24 @@ class UniformBSpline {
     int j = static_cast<int>(std::floor(x));
     j = std::max(0, std::min(nseg - 1, j));
     const double u = x - j;
+    // Fixed-size scratch (degree <= kMaxDegree): this runs per IMU sample and per lidar
+    // firing, so no heap allocation here.
+    double pw[kMaxDegree + 1], w[kMaxDegree + 1];
     for (int d = 0; d <= order; ++d) {
       // d-th derivative of [1 u u^2 ... u^k] with respect to u.
-      Eigen::VectorXd pw = Eigen::VectorXd::Zero(k_ + 1);
-      for (int i = d; i <= k_; ++i) {
-        double coef = 1;
-        for (int m = 0; m < d; ++m) coef *= (i - m);
-        pw[i] = coef * std::pow(u, i - d);
+      for (int i = 0; i <= k_; ++i) {
+        double coef = 0;
+        if (i >= d) {
+          coef = 1;
+          for (int m = 0; m < d; ++m) coef *= (i - m);
+          coef *= std::pow(u, i - d);
+        }
+        pw[i] = coef;
       }
-      const Eigen::VectorXd w = M_.transpose() * pw;  // weights of the k+1 control points
+      for (int j = 0; j <= k_; ++j) {  // weights of the k+1 control points: M^T pw
+        w[j] = 0;
+        for (int i = 0; i <= k_; ++i) w[j] += M_(i, j) * pw[i];
+      }
       Vec v = Vec::Zero();
       for (int i = 0; i <= k_; ++i) v += w[i] * c_[j + i];
       out[d] = v / std::pow(dt_, d);

@@ -75,17 +75,20 @@ GrayImage RenderCameraImage(const Scene& scene, const CameraModel& cam, const Po
   for (int y = 0; y < img.height; ++y) {
     hint.has_neighbour = false;
     for (int x = 0; x < img.width; ++x) {
-      if (!cam.IsUsable(Eigen::Vector2d(x, y))) {
+      // Unprojection below also rejects rays outside the valid field of view.
+      if (!cam.MaskAllows(Eigen::Vector2d(x, y))) {
         hint.has_neighbour = false;
         continue;
       }
       const int n = c.supersample;
       double v = 0;
+      int in_fov = 0;
       for (int sy = 0; sy < n; ++sy) {
         for (int sx = 0; sx < n; ++sx) {
           const Eigen::Vector2d uv(x + (sx + 0.5) / n - 0.5, y + (sy + 0.5) / n - 0.5);
           Eigen::Vector3d ray;
           if (!cam.Unproject(uv, &ray)) continue;
+          ++in_fov;
           const Eigen::Vector3d d = R * ray;
           const auto hit = scene.Intersect(T_W_C.p, d, c.max_range, hint);
           hint.Update(hit);
@@ -118,6 +121,10 @@ GrayImage RenderCameraImage(const Scene& scene, const CameraModel& cam, const Po
             (*ranges)[static_cast<size_t>(y) * img.width + x] = static_cast<float>(hit->range);
           }
         }
+      }
+      if (in_fov == 0) {  // outside the valid field of view: stays 0, like masked pixels
+        hint.has_neighbour = false;
+        continue;
       }
       v /= n * n;
       if (mist > 0) v = (1 - mist) * v + mist * (205.0 + 20.0 * noise(rng));

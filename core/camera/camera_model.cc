@@ -237,9 +237,12 @@ Status CameraModel::SetMask(int width, int height, std::vector<uint8_t> mask) {
 }
 
 bool CameraModel::IsUsable(const Eigen::Vector2d& uv) const {
-  if (!InImage(uv)) return false;
   Eigen::Vector3d ray;
-  if (!Unproject(uv, &ray)) return false;
+  return MaskAllows(uv) && Unproject(uv, &ray);
+}
+
+bool CameraModel::MaskAllows(const Eigen::Vector2d& uv) const {
+  if (!InImage(uv)) return false;
   if (mask_.empty()) return true;
   const int x = std::clamp(static_cast<int>(std::lround(uv.x())), 0, width_ - 1);
   const int y = std::clamp(static_cast<int>(std::lround(uv.y())), 0, height_ - 1);

@@ -103,6 +103,8 @@ class CameraModel {
   bool has_mask() const { return !mask_.empty(); }
   // In the image, inside the valid field of view and not masked.
   bool IsUsable(const Eigen::Vector2d& uv) const;
+  // In the image and not masked (no field-of-view test: callers that unproject anyway).
+  bool MaskAllows(const Eigen::Vector2d& uv) const;
 
  private:
   DistortionModel model_ = DistortionModel::kNone;

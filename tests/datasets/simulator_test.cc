@@ -382,3 +382,33 @@ TEST(LidarSimulator, PlanarScannerSweeps270Degrees) {
 
 }  // namespace
 }  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+// Pixels outside the lens' valid field of view (the far corners of this fisheye) and masked
+// pixels stay black: no light, no noise.
+TEST(CameraRenderer, InvalidAndMaskedPixelsStayBlack) {
+  const Scene sc = BuildScene("straight");
+  CameraModel cam;
+  ASSERT_TRUE(CameraModel::Create(DistortionModel::kEquidistant, Eigen::Vector4d(47, 47, 64, 51.2),
+                                  {-0.013211, -0.00988947, 0.0121051, -0.00452971}, 128, 102, &cam)
+                  .ok());
+  Eigen::Vector3d ray;
+  ASSERT_FALSE(cam.Unproject(Eigen::Vector2d(0, 0), &ray));
+  std::vector<uint8_t> mask(128 * 102, 255);
+  mask[51 * 128 + 64] = 0;
+  ASSERT_TRUE(cam.SetMask(128, 102, mask).ok());
+  const Pose T_W_C(Eigen::Matrix3d(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY())),
+                   sc.spine().Position(10.0));
+  CameraRenderConfig rc;
+  rc.noise_sigma = 20;
+  const GrayImage img = RenderCameraImage(sc, cam, T_W_C, rc, 0);
+  EXPECT_EQ(img.at(0, 0), 0);
+  EXPECT_EQ(img.at(127, 101), 0);
+  EXPECT_EQ(img.at(64, 51), 0);
+  EXPECT_GT(img.at(64, 40), 0);
+}
+
+}  // namespace
+}  // namespace tunnelsam
