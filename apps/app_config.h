@@ -8,6 +8,8 @@
 #include "core/map/knot_chain.h"
 #include "datasets/simulator.h"
 #include "frontends/imu/static_initializer.h"
+#include "frontends/lidar/knot_fitter.h"
+#include "frontends/lidar/scan_preprocessor.h"
 
 namespace tunnelsam::app {
 
@@ -17,10 +19,12 @@ struct Config {
   SimulationConfig sim;          // synthetic flights
   ImuPreintegrationConfig imu;   // IMU preintegration
   StaticInitConfig static_init;  // static initialisation
+  LidarPreprocessConfig lidar;   // scan preprocessing
+  KnotFitConfig knots;           // per-scan knot fitting (chord from map.chord)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
-           static_init.IsValid(why);
+           static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -29,6 +33,8 @@ struct Config {
     v.Section("sim", sim);
     v.Section("imu", imu);
     v.Section("static_init", static_init);
+    v.Section("lidar", lidar);
+    v.Section("knots", knots);
   }
 };
 

@@ -19,5 +19,6 @@ struct GlobalOptions {
 void RegisterInfo(CLI::App& app, GlobalOptions& g);
 void RegisterSimulate(CLI::App& app, GlobalOptions& g);
 void RegisterImu(CLI::App& app, GlobalOptions& g);
+void RegisterFit(CLI::App& app, GlobalOptions& g);
 
 }  // namespace tunnelsam::app

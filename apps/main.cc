@@ -34,6 +34,7 @@ int main(int argc, char** argv) {
   app::RegisterInfo(app, g);
   app::RegisterSimulate(app, g);
   app::RegisterImu(app, g);
+  app::RegisterFit(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

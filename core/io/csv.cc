@@ -268,4 +268,20 @@ Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses) 
   return f ? Status::Ok() : Status::Error(path + ": write failed");
 }
 
+bool InterpolateGroundTruth(const std::vector<GroundTruthState>& gt, int64_t t, Pose* out) {
+  if (gt.empty() || t < gt.front().t_ns || t > gt.back().t_ns) return false;
+  const auto it = std::lower_bound(gt.begin(), gt.end(), t,
+                                   [](const GroundTruthState& g, int64_t x) { return g.t_ns < x; });
+  if (it->t_ns == t || it == gt.begin()) {
+    *out = it->T_W_B;
+    return true;
+  }
+  const GroundTruthState& a = *(it - 1);
+  const GroundTruthState& b = *it;
+  const double f = double(t - a.t_ns) / double(b.t_ns - a.t_ns);
+  out->p = (1 - f) * a.T_W_B.p + f * b.T_W_B.p;
+  out->q = a.T_W_B.q.slerp(f, b.T_W_B.q).normalized();
+  return true;
+}
+
 }  // namespace tunnelsam

@@ -47,6 +47,10 @@ struct GroundTruthState {
   Eigen::Vector3d ba = Eigen::Vector3d::Zero();
 };
 
+// Ground-truth pose at t_ns, interpolated (lerp / slerp) between the bracketing states of a
+// time-sorted sequence; false outside its span.
+bool InterpolateGroundTruth(const std::vector<GroundTruthState>& gt, int64_t t_ns, Pose* T_W_B);
+
 // EuRoC header lines and row formatters (shared by the file writers and DatasetWriter).
 inline constexpr const char* kImuCsvHeader =
     "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],"

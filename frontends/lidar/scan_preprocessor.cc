@@ -1,6 +1,7 @@
 #include "frontends/lidar/scan_preprocessor.h"
 
-#include <pcl/features/normal_3d.h>
+#include <pcl/common/centroid.h>
+#include <pcl/common/eigen.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
@@ -32,6 +33,14 @@ Eigen::Matrix3d LidarPointCovariance(const Eigen::Vector3d& p, const LidarCalibr
   const double sa = r * c.angular_noise_sigmas.x(), se = r * c.angular_noise_sigmas.y();
   return c.range_noise_sigma * c.range_noise_sigma * er * er.transpose() +
          sa * sa * eaz * eaz.transpose() + se * se * eel * eel.transpose();
+}
+
+float NormalSigma(float var_along_normal, float smallest, float middle, int k) {
+  // First-order propagation of eq. 6.11/6.16 for noise along the normal: the tilt about the
+  // in-plane axis e_m is sum_j ((p_j - mu).e_m) noise_j / (k (lambda_m - lambda_0)), of
+  // variance sigma^2 lambda_m / (k (lambda_m - lambda_0)^2); e_1 (middle) is the worse axis.
+  const float gap = std::max(middle - smallest, 1e-12f);
+  return std::sqrt(std::max(var_along_normal, 1e-12f) * middle / (k * gap * gap));
 }
 
 Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
@@ -83,36 +92,67 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
   voxel.setLeafSize(c.voxel, c.voxel, c.voxel);
   voxel.filter(*filtered);
   st.after_voxel = filtered->size();
+  // Normals with PCL's kd-tree and covariance/eigen routines (what pcl::NormalEstimation
+  // does internally), looped here because the normal uncertainty needs all three
+  // eigenvalues, which NormalEstimation reduces to the curvature.
+  // Normals are computed at the points of a coarser "feature" voxel grid (the fitter and
+  // the graph use a few thousand points per scan), each from its k nearest neighbours in
+  // the fine cloud, so the support is as dense as before but there are fewer queries.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr features = filtered;
+  if (c.feature_voxel > c.voxel) {
+    features.reset(new pcl::PointCloud<pcl::PointXYZ>);
+    pcl::VoxelGrid<pcl::PointXYZ> coarse;
+    coarse.setInputCloud(filtered);
+    coarse.setLeafSize(c.feature_voxel, c.feature_voxel, c.feature_voxel);
+    coarse.filter(*features);
+  }
   st.ms_voxel = Ms(t0);
   t0 = std::chrono::steady_clock::now();
-  pcl::PointCloud<pcl::Normal> normals;
+  const size_t n = features->size();
+  res.points.reserve(n);
   if (filtered->size() > static_cast<size_t>(c.normal_k)) {
-    pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
-    ne.setInputCloud(filtered);
-    pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
-    ne.setSearchMethod(tree);
-    ne.setKSearch(c.normal_k);
-    ne.setViewPoint(0, 0, 0);  // orient towards the sensor
-    ne.compute(normals);
+    pcl::search::KdTree<pcl::PointXYZ> tree(false);  // unsorted results are enough
+    tree.setInputCloud(filtered);
+    std::vector<int> idx(c.normal_k);
+    std::vector<float> d2(c.normal_k);
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f pi = features->points[i].getVector3fMap();
+      if (pi.norm() > c.max_range) {
+        ++st.out_of_range;  // only there to support its neighbours' normals
+        continue;
+      }
+      if (tree.nearestKSearch(features->points[i], c.normal_k, idx, d2) < 3) {
+        ++st.no_normal;
+        continue;
+      }
+      Eigen::Matrix3f S;
+      Eigen::Vector4f mean;
+      if (pcl::computeMeanAndCovarianceMatrix(*filtered, idx, S, mean) < 3 || !S.allFinite()) {
+        ++st.no_normal;
+        continue;
+      }
+      Eigen::Matrix3f V;
+      Eigen::Vector3f ev;  // ascending
+      pcl::eigen33(S, V, ev);
+      const float sum = ev.sum();
+      if (!(sum > 0) || !(ev[1] > 0)) {
+        ++st.no_normal;
+        continue;
+      }
+      ProcessedPoint q;
+      q.p = pi;
+      q.n = V.col(0).normalized();
+      if (q.n.dot(pi) > 0) q.n = -q.n;  // towards the sensor
+      q.curvature = ev[0] / sum;
+      q.cov = LidarPointCovariance(pi.cast<double>(), calib).cast<float>();
+      q.normal_sigma =
+          NormalSigma(q.n.dot(q.cov * q.n), ev[0], ev[1], static_cast<int>(idx.size()));
+      res.points.push_back(q);
+    }
+  } else {
+    st.no_normal += n;
   }
   st.ms_normals = Ms(t0);
-  res.points.reserve(filtered->size());
-  for (size_t i = 0; i < filtered->size(); ++i) {
-    if (filtered->points[i].getVector3fMap().norm() > c.max_range) {
-      ++st.out_of_range;  // only there to support its neighbours' normals
-      continue;
-    }
-    if (i >= normals.size() || !std::isfinite(normals[i].normal_x)) {
-      ++st.no_normal;
-      continue;
-    }
-    ProcessedPoint q;
-    q.p = filtered->points[i].getVector3fMap();
-    q.n = Eigen::Vector3f(normals[i].normal_x, normals[i].normal_y, normals[i].normal_z);
-    q.curvature = normals[i].curvature;
-    q.cov = LidarPointCovariance(q.p.cast<double>(), calib).cast<float>();
-    res.points.push_back(q);
-  }
   *out = std::move(res);
   return Status::Ok();
 }

@@ -17,14 +17,16 @@
 namespace tunnelsam {
 
 struct LidarPreprocessConfig {
-  double min_range = 0.3;  // closer returns (the robot itself) are dropped [m]
-  double max_range = 8.0;  // range trim [m] (thesis: 5-12 m)
-  double voxel = 0.04;     // voxel filter leaf [m] (thesis: 3-5 cm)
-  int normal_k = 40;       // neighbours for normals and curvature (spans >= 3 VLP-16 rings)
-  bool deskew = true;      // move points to the scan start with the motion estimate
+  double min_range = 0.3;       // closer returns (the robot itself) are dropped [m]
+  double max_range = 8.0;       // range trim [m] (thesis: 5-12 m)
+  double voxel = 0.04;          // voxel filter leaf [m] (thesis: 3-5 cm)
+  double feature_voxel = 0.10;  // output points: one per voxel of this size [m] (<= voxel: all)
+  int normal_k = 40;            // neighbours for normals and curvature (spans >= 3 VLP-16 rings)
+  bool deskew = true;           // move points to the scan start with the motion estimate
 
   bool IsValid(std::string* why) const {
-    if (!(min_range >= 0 && max_range > min_range && voxel > 0 && normal_k >= 3)) {
+    if (!(min_range >= 0 && max_range > min_range && voxel > 0 && feature_voxel >= 0 &&
+          normal_k >= 3)) {
       if (why) *why = "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, normal_k >= 3";
       return false;
     }
@@ -35,6 +37,7 @@ struct LidarPreprocessConfig {
     v("min_range", min_range, "drop closer returns [m]");
     v("max_range", max_range, "range trim [m]");
     v("voxel", voxel, "voxel filter leaf size [m]");
+    v("feature_voxel", feature_voxel, "output (feature) points: one per voxel of this size [m]");
     v("normal_k", normal_k, "nearest neighbours for normals and curvature");
     v("deskew", deskew, "de-skew points to the scan start with the motion estimate");
   }
@@ -53,6 +56,7 @@ struct ProcessedPoint {
   Eigen::Vector3f n = Eigen::Vector3f::Zero();    // unit normal, towards the sensor
   float curvature = 0;                            // smallest eigenvalue / sum (PCL)
   Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();  // measurement covariance of p [m^2]
+  float normal_sigma = 0;                         // angular std of n [rad] (NormalSigma)
 };
 
 struct PreprocessStats {
@@ -71,6 +75,11 @@ struct ProcessedScan {
 // (|p| sigma_el)^2 e_el e_el^T. Thesis eq. 6.8-6.10 write the pixel-frame covariance with
 // a 1/range factor although the text says it grows with range; this is the growing form.
 Eigen::Matrix3d LidarPointCovariance(const Eigen::Vector3d& p, const LidarCalibration& calib);
+
+// Angular standard deviation of a kNN normal (thesis eq. 6.7/6.11 to first order): noise of
+// variance `var_along_normal` on k points whose scatter (normalised by k) has the smallest
+// and middle eigenvalues given [m^2]; the sigma of the worse tilt axis.
+float NormalSigma(float var_along_normal, float smallest, float middle, int k);
 
 // Empty input gives an empty result (not an error). `motion` may be null (no de-skew).
 Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,

@@ -90,10 +90,15 @@ double Density(const Eigen::Vector3d& x, const Eigen::Vector3d& mu, double k) {
 
 double ModeLikelihood(const Eigen::Vector3d& x, const Eigen::Vector3d& mu, double k) {
   if (k >= 0) return Density(x, mu, k);
-  const double c = mu.dot(x);
-  const double q = 0.5 * k * (1 - c * c);  // <= 0
+  const double c = mu.dot(x) / std::max(1e-300, mu.norm() * x.norm());
+  const double q = 0.5 * k * std::max(0.0, 1 - c * c);  // <= 0
   // 2 int_0^pi exp(2q cos^2) dtheta / (4 pi M) = exp(q) I0(q) / (2 M); I0 is even.
-  return std::exp(q) * std::cyl_bessel_i(0.0, -q) / (2 * Kummer(k));
+  // e^-x I0(x) from its asymptotic series for large x (relative error < 1e-7 above 30).
+  const double xb = -q;
+  const double scaled = xb < 30 ? std::exp(q) * std::cyl_bessel_i(0.0, xb)
+                                : (1 + (1.0 / 8 + (9.0 / 128 + 225.0 / 3072 / xb) / xb) / xb) /
+                                      std::sqrt(2 * M_PI * xb);
+  return scaled / (2 * Kummer(k));
 }
 
 Fit FitMaximumLikelihood(const std::vector<Eigen::Vector3d>& x, const std::vector<double>* w) {

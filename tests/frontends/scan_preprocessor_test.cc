@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
+#include <random>
+
 #include "core/geometry/so3.h"
 #include "datasets/lidar_simulator.h"
 #include "datasets/scene.h"
@@ -107,6 +110,38 @@ TEST(ScanPreprocessor, NoisyNormalsAndCovariances) {
   std::printf("noisy scan: %zu -> %zu points, deskew %.1f ms, voxel %.1f ms, normals %.1f ms\n",
               out.stats.input, out.points.size(), out.stats.ms_deskew, out.stats.ms_voxel,
               out.stats.ms_normals);
+}
+
+// The normal's predicted angular sigma against Monte Carlo: k points on an elongated planar
+// patch (the worse tilt axis is the short one) with noise along the normal.
+TEST(ScanPreprocessor, NormalSigmaMatchesMonteCarlo) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> ux(-0.15, 0.15), uy(-0.05, 0.05);
+  std::normal_distribution<double> noise(0, 0.005);  // voxel-averaged 3 cm returns
+  const int k = 40;
+  double sum_sq = 0, sum_pred = 0;
+  const int trials = 2000;
+  for (int t = 0; t < trials; ++t) {
+    std::vector<Eigen::Vector3d> pts(k);
+    for (auto& p : pts) p = Eigen::Vector3d(ux(rng), uy(rng), noise(rng));
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& p : pts) mean += p / k;
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    for (const auto& p : pts) S += (p - mean) * (p - mean).transpose() / k;
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(S);
+    Eigen::Vector3d n = es.eigenvectors().col(0);
+    if (n.z() < 0) n = -n;
+    sum_sq += n.x() * n.x() + n.y() * n.y();  // total tilt, both axes
+    // predicted total tilt variance: sigma^2/k (1/lambda_1 + 1/lambda_2); NormalSigma
+    // gives the worse axis (lambda_1, the middle eigenvalue).
+    const Eigen::Vector3d ev = es.eigenvalues();
+    const double worse = NormalSigma(2.5e-5f, ev[0], ev[1], k);
+    const double other = NormalSigma(2.5e-5f, ev[0], ev[2], k);
+    sum_pred += worse * worse + other * other;
+  }
+  const double rms = std::sqrt(sum_sq / trials), pred = std::sqrt(sum_pred / trials);
+  std::printf("normal tilt rms %.4f rad, predicted %.4f rad\n", rms, pred);
+  EXPECT_NEAR(rms / pred, 1.0, 0.05);  // 2000 trials: ~1.6 % standard error
 }
 
 TEST(ScanPreprocessor, BadInputIsSkippedOrReported) {
