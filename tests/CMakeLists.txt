@@ -30,5 +30,6 @@ tunnelsam_test(imu_preintegration_test core/imu_preintegration_test.cc LIBS tunn
 tunnelsam_test(imu_factor_test factors/imu_factor_test.cc LIBS tunnelsam::factors tunnelsam::datasets)
 tunnelsam_test(static_initializer_test frontends/static_initializer_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(scan_preprocessor_test frontends/scan_preprocessor_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
+tunnelsam_test(knot_fitter_test frontends/knot_fitter_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)
 tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)

@@ -318,6 +318,8 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
     const int dof = static_cast<int>(2 * idx.size()) - (kA + 3);
     const double chi2 = dof > 0 ? 2 * cost_now / dof : 1;
     out.cov = J * C * J.transpose() * std::max(1.0, chi2);
+    const Eigen::Vector3d tu = t->normalized();
+    out.cov.topLeftCorner<3, 3>() += c.chord * c.chord * tu * tu.transpose();
   }
   stats->ms_covariance += Ms(tc);
   out.ok = true;
@@ -715,6 +717,12 @@ Status FitTunnelKnots(const ProcessedScan& scan, const KnotFitConfig& c,
   std::string why;
   if (!c.IsValid(&why)) return Status::Error(why);
   KnotFitResult res;
+  if (!scan.points.empty() && !scan.points.front().has_normal) {
+    res.failure = "planar scan: no normals to fit knots (use its points as cylinder residuals)";
+    res.labels.assign(scan.points.size(), PointLabel::kUnmapped);
+    *out = std::move(res);
+    return Status::Ok();
+  }
   const Cloud cl = Prepare(scan, c);
   if (static_cast<int>(cl.pts.size()) < c.min_points) {
     res.failure = "scan has " + std::to_string(cl.pts.size()) + " points (< min_points)";
@@ -732,8 +740,9 @@ Status FitTunnelKnots(const ProcessedScan& scan, const KnotFitConfig& c,
   res.axis_kappa = g.kappa;
   const Eigen::Vector3d orient = axis_hint ? *axis_hint : Eigen::Vector3d::UnitX();
   if (res.axis.dot(orient) < 0) res.axis = -res.axis;
-  if (!(g.kappa <= c.stop_kappa)) {
-    res.failure = "normals are no girdle (kappa " + std::to_string(g.kappa) + "): no tunnel";
+  if (!(g.kappa <= c.stop_kappa) || !g.well_defined) {
+    res.failure = "normals are no girdle (kappa " + std::to_string(g.kappa) + ", spread " +
+                  std::to_string(g.eigenvalues[1]) + "): no tunnel";
   } else if (c.method == "segments") {
     FitSegments(cl, c, res.axis, &res);
   } else {

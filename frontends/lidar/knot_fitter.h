@@ -40,7 +40,7 @@ struct KnotFitConfig {
   int min_points = 40;          // a knot needs this many points in its slab
   int max_points_per_knot = 150;     // evenly subsampled beyond this (speed)
   double curvature_tau = 0.1;        // point weight exp(-(curvature / tau)^2) (eq. 6.19)
-  double normal_sigma_floor = 0.02;  // [rad] added in quadrature to each normal's sigma
+  double normal_sigma_floor = 0.05;  // [rad] added in quadrature to each normal's sigma
   double range_sigma_floor = 0.005;  // [m] added in quadrature to each point's sigma
   double robust_scale = 2.5;         // Cauchy scale of the radial and normal residuals [sigma]
   int reweight_rounds = 1;           // IRLS rounds (Cauchy weights from the last solution)
@@ -94,7 +94,9 @@ struct FittedKnot {
   int index = 0;  // 0 for the root, +i forward, -i backward
   Knot knot;      // lidar frame; t points along increasing index
   // Covariance in the knot's tangent space [dr (3), dt (2, s2::TangentBasis(t)), drho];
-  // conditional on the previous knot for extensions (as the thesis' eq. 7.38-7.45).
+  // conditional on the previous knot for extensions (as the thesis' eq. 7.38-7.45). Where a
+  // knot sits along the spine is a sampling choice (r0 . t0 = 0, one chord from the
+  // previous knot), not a measurement: r carries a variance of chord^2 along t.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
   int num_points = 0;  // in its slab
   double inlier_fraction = 0;

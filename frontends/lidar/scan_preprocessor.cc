@@ -110,7 +110,22 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
   t0 = std::chrono::steady_clock::now();
   const size_t n = features->size();
   res.points.reserve(n);
-  if (filtered->size() > static_cast<size_t>(c.normal_k)) {
+  if (calib.rings <= 1) {
+    // Planar scanner: the neighbours of a point are collinear, there is no surface normal.
+    // The points still make cylinder residuals against the map.
+    for (size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3f pi = features->points[i].getVector3fMap();
+      if (pi.norm() > c.max_range) {
+        ++st.out_of_range;
+        continue;
+      }
+      ProcessedPoint q;
+      q.p = pi;
+      q.has_normal = false;
+      q.cov = LidarPointCovariance(pi.cast<double>(), calib).cast<float>();
+      res.points.push_back(q);
+    }
+  } else if (filtered->size() > static_cast<size_t>(c.normal_k)) {
     pcl::search::KdTree<pcl::PointXYZ> tree(false);  // unsorted results are enough
     tree.setInputCloud(filtered);
     std::vector<int> idx(c.normal_k);

@@ -2,7 +2,8 @@
 // drop NaN/zero returns, de-skew every point to the scan start with a constant-twist
 // motion estimate and its own time stamp, trim to a range window, voxel-filter, and
 // estimate normals and curvature from k nearest neighbours (PCL), with each point's
-// measurement covariance. PCL stays inside the .cc (slow headers).
+// measurement covariance. Planar (2D) scans (calibration rings = 1) get no normals; their
+// points serve as cylinder residuals only. PCL stays inside the .cc (slow headers).
 #pragma once
 
 #include <Eigen/Core>
@@ -57,6 +58,7 @@ struct ProcessedPoint {
   float curvature = 0;                            // smallest eigenvalue / sum (PCL)
   Eigen::Matrix3f cov = Eigen::Matrix3f::Zero();  // measurement covariance of p [m^2]
   float normal_sigma = 0;                         // angular std of n [rad] (NormalSigma)
+  bool has_normal = true;  // false for planar (2D) scanners: n, curvature are zero
 };
 
 struct PreprocessStats {

@@ -1,0 +1,338 @@
+// Per-scan knot fitting against the simulator's ground truth (the short version of the
+// issue's acceptance on center-hill), the gate stop, obstacle labels, both fitters, bad
+// input, planar scans as cylinder residuals, and PCL's real mug cloud.
+#include "frontends/lidar/knot_fitter.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+
+#include "core/geometry/so3.h"
+#include "core/io/point_cloud.h"
+#include "datasets/lidar_simulator.h"
+#include "datasets/scene.h"
+#include "datasets/simulator.h"
+#include "factors/cylinder_point_factor.h"
+#include "tests/test_util.h"
+
+namespace tunnelsam {
+namespace {
+
+struct Flight {
+  Scene scene;
+  std::unique_ptr<Trajectory> traj;
+  Rig rig;
+  FlightSummary summary;
+};
+
+std::unique_ptr<Flight> MakeFlight(const std::string& preset, double duration) {
+  auto f = std::make_unique<Flight>();
+  SceneConfig sc;
+  EXPECT_TRUE(SceneConfig::FromPreset(preset, &sc).ok());
+  EXPECT_TRUE(Scene::Build(sc, 1, &f->scene).ok());
+  EXPECT_TRUE(
+      PlanFlight(f->scene.spine(), duration, FlightConfig(), 1, &f->traj, &f->summary).ok());
+  EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &f->rig).ok());
+  return f;
+}
+
+Pose LidarPose(const Flight& f, const LidarCalibration& calib, double t) {
+  return f.traj->At(t).T_W_B * calib.T_lidar_imu.Inverse();
+}
+
+ScanMotion TrueMotion(const Flight& f, double t) {
+  const Pose a = LidarPose(f, f.rig.lidar, t), b = LidarPose(f, f.rig.lidar, t + 0.1);
+  const Pose d = a.Inverse() * b;
+  ScanMotion m;
+  m.v_L = d.p / 0.1;
+  m.omega_L = so3::LogQuat(d.q) / 0.1;
+  return m;
+}
+
+struct ScanFit {
+  ProcessedScan scan;
+  KnotFitResult fit;
+  Pose T_W_L;
+};
+
+ScanFit FitAt(const Flight& f, double t, const KnotFitConfig& kc, uint64_t seed,
+              double noise_scale = 1.0) {
+  ScanFit out;
+  LidarSimConfig lc;
+  lc.noise_scale = noise_scale;
+  if (noise_scale == 0) lc.drain_multipath = 0;
+  const LidarScan raw = SimulateLidarScan(f.scene, *f.traj, f.rig.lidar, lc, t, 0, seed);
+  const ScanMotion m = TrueMotion(f, t);
+  EXPECT_TRUE(PreprocessScan(raw, f.rig.lidar, LidarPreprocessConfig(), &m, &out.scan).ok());
+  EXPECT_TRUE(FitTunnelKnots(out.scan, kc, nullptr, &out.fit).ok());
+  out.T_W_L = LidarPose(f, f.rig.lidar, t);
+  return out;
+}
+
+Knot ToWorld(const Pose& T, const Knot& k) {
+  Knot w;
+  w.r = T * k.r;
+  w.t = T.q * k.t;
+  w.rho = k.rho;
+  return w;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return NAN;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+TEST(KnotFitter, ExactStraightTubeIsRecovered) {
+  const auto f = MakeFlight("straight", 20);
+  // At cruise: during manoeuvres the constant-twist de-skew itself leaves up to ~2 cm at
+  // 7 m behind the sensor (measured at t = 10 s), which is not the fitter's error.
+  const double kCruise = 6.0;
+  const ScanFit s = FitAt(*f, kCruise, KnotFitConfig(), 3, 0.0);
+  ASSERT_TRUE(s.fit.failure.empty()) << s.fit.failure;
+  ASSERT_GE(s.fit.knots.size(), 10u);
+  std::printf("stops: %s / %s\n", s.fit.stop_forward.c_str(), s.fit.stop_backward.c_str());
+  const KnotChain& truth = f->scene.spine();
+  std::vector<double> cen, tan;
+  for (const FittedKnot& k : s.fit.knots) {
+    const KnotError e = CompareKnot(ToWorld(s.T_W_L, k.knot), truth);
+    if (e.beyond_end) continue;  // past the tube's open end: nothing to compare with
+    cen.push_back(e.centre);
+    tan.push_back(e.tangent_deg);
+    EXPECT_LT(e.radius_rel, 0.002) << "knot " << k.index;
+    // Covariance: symmetric positive definite.
+    EXPECT_LT((k.covariance - k.covariance.transpose()).norm(), 1e-9);
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> es(k.covariance);
+    EXPECT_GT(es.eigenvalues().minCoeff(), 0) << "knot " << k.index;
+  }
+  // PCA normals of kNN patches on a curved wall sampled along oblique rings tilt slightly
+  // towards the axis, most for the sparse, grazing far slabs (measured: median 0.2 deg,
+  // 0.68 deg / 7 mm at 7.5 m behind). Radial residuals alone remove it (below); with
+  // realistic noise the normals still help (fit-scans: 0.32 vs 0.37 deg median).
+  std::printf("exact data: centre median %.4f m max %.4f m, tangent median %.3f max %.3f deg\n",
+              Median(cen), *std::max_element(cen.begin(), cen.end()), Median(tan),
+              *std::max_element(tan.begin(), tan.end()));
+  EXPECT_LT(Median(cen), 0.002);
+  EXPECT_LT(Median(tan), 0.3);
+  EXPECT_LT(*std::max_element(cen.begin(), cen.end()), 0.01);
+  EXPECT_LT(*std::max_element(tan.begin(), tan.end()), 1.0);
+  // Extensions are exactly one chord apart and ordered along t.
+  for (size_t i = 1; i < s.fit.knots.size(); ++i) {
+    const Knot& a = s.fit.knots[i - 1].knot;
+    const Knot& b = s.fit.knots[i].knot;
+    EXPECT_NEAR((b.r - a.r).norm(), 0.5, 1e-9);
+    EXPECT_GT((b.r - a.r).dot(a.t), 0);
+    EXPECT_EQ(s.fit.knots[i].index, s.fit.knots[i - 1].index + 1);
+  }
+  // The root knot is the spine point closest to the sensor (r0 . t0 = 0).
+  const FittedKnot& root = s.fit.knots[s.fit.root()];
+  EXPECT_NEAR(root.knot.r.dot(root.knot.t), 0, 1e-9);
+  // Radial residuals only (normals and the Watson prior switched off): the bias goes.
+  KnotFitConfig radial;
+  radial.normal_sigma_floor = 100;
+  radial.watson_gamma = 0;
+  const ScanFit r = FitAt(*f, kCruise, radial, 3, 0.0);
+  ASSERT_GE(r.fit.knots.size(), 10u);
+  for (const FittedKnot& k : r.fit.knots) {
+    const KnotError e = CompareKnot(ToWorld(r.T_W_L, k.knot), truth);
+    if (e.beyond_end) continue;
+    EXPECT_LT(e.tangent_deg, 0.2) << "radial only, knot " << k.index;
+    // (centres: up to 7 mm at 8 m behind, from the constant-twist de-skew, not the fit)
+    EXPECT_LT(e.centre, 0.01) << "radial only, knot " << k.index;
+  }
+}
+
+// The acceptance on center-hill with realistic noise, on scans spread over a 60 s
+// flight (level section, people, bend, incline, gate hover, return).
+TEST(KnotFitter, CenterHillAccuracyBothFitters) {
+  const auto f = MakeFlight("center-hill", 60);
+  const KnotChain& truth = f->scene.spine();
+  for (const std::string method : {"knots", "segments"}) {
+    KnotFitConfig kc;
+    kc.method = method;
+    std::vector<double> rad, tan, cen;
+    size_t beyond = 0;
+    for (int i = 0; i < 12; ++i) {
+      const double t = 4.0 + 4.5 * i;
+      const ScanFit s = FitAt(*f, t, kc, 100 + i);
+      EXPECT_TRUE(s.fit.failure.empty()) << method << " t " << t << ": " << s.fit.failure;
+      for (const FittedKnot& k : s.fit.knots) {
+        const KnotError e = CompareKnot(ToWorld(s.T_W_L, k.knot), truth);
+        if (e.beyond_end) {
+          ++beyond;
+          continue;
+        }
+        rad.push_back(100 * e.radius_rel);
+        tan.push_back(e.tangent_deg);
+        cen.push_back(100 * e.centre);
+      }
+    }
+    std::printf(
+        "%-8s %zu knots: median radius %.3f %%, tangent %.3f deg, centre %.3f cm; %zu "
+        "beyond the gate\n",
+        method.c_str(), rad.size(), Median(rad), Median(tan), Median(cen), beyond);
+    EXPECT_GT(rad.size(), 150u);
+    if (method == "knots") {  // the thresholds apply to the default fitter
+      EXPECT_LE(Median(rad), 1.0);
+      EXPECT_LE(Median(tan), 0.5);
+      EXPECT_LE(Median(cen), 2.0);
+      EXPECT_EQ(beyond, 0u);
+    }
+  }
+}
+
+// Hovering in front of the gate: the chain must end before it, with sane tangents, while
+// the chapter-6 fitter (no stop rule but "too few points") runs into it.
+TEST(KnotFitter, ChainStopsAtTheGate) {
+  const auto f = MakeFlight("center-hill", 60);
+  const KnotChain& truth = f->scene.spine();
+  // Closest approach to the gate.
+  double t_gate = 0, best = 1e9;
+  for (double t = 0; t < 60; t += 0.25) {
+    const double d = truth.s_back() - truth.ClosestPoint(f->traj->At(t).T_W_B.p).s;
+    if (d < best) best = d, t_gate = t;
+  }
+  std::printf("closest approach to the gate: %.2f m at t = %.2f s\n", best, t_gate);
+  ASSERT_LT(best, 4.0);
+  double worst_knots = 0, worst_segments = 0;
+  for (const std::string method : {"knots", "segments"}) {
+    KnotFitConfig kc;
+    kc.method = method;
+    const ScanFit s = FitAt(*f, t_gate, kc, 7);
+    ASSERT_FALSE(s.fit.knots.empty());
+    double worst = 0;
+    size_t beyond = 0;
+    for (const FittedKnot& k : s.fit.knots) {
+      const KnotError e = CompareKnot(ToWorld(s.T_W_L, k.knot), truth);
+      beyond += e.beyond_end;
+      worst = std::max(worst, e.tangent_deg);
+    }
+    std::printf("%-8s at the gate: %zu knots, worst tangent %.2f deg, %zu beyond, stop: %s\n",
+                method.c_str(), s.fit.knots.size(), worst, beyond, s.fit.stop_forward.c_str());
+    if (method == "knots") {
+      EXPECT_EQ(beyond, 0u);
+      EXPECT_LT(worst, 5.0);
+      // the gate's points are not wall: unmapped or obstacle
+      EXPECT_GT(s.fit.CountLabel(PointLabel::kUnmapped) + s.fit.CountLabel(PointLabel::kObstacle),
+                50u);
+      worst_knots = worst;
+    } else {
+      worst_segments = worst;
+    }
+  }
+  EXPECT_LT(worst_knots, worst_segments);
+}
+
+// People and scaffolding (more than 15 cm off the true wall) are labelled obstacles; wall
+// points are not.
+TEST(KnotFitter, ObstaclesAreFlagged) {
+  const auto f = MakeFlight("center-hill", 60);
+  const KnotChain& truth = f->scene.spine();
+  size_t obst = 0, obst_flagged = 0, wall = 0, wall_flagged = 0;
+  for (double t = 3.0; t < 20.0; t += 1.5) {
+    const ScanFit s = FitAt(*f, t, KnotFitConfig(), 11);
+    for (size_t i = 0; i < s.scan.points.size(); ++i) {
+      if (s.fit.labels[i] == PointLabel::kUnmapped) continue;
+      const SpinePoint sp = truth.ClosestPoint(s.T_W_L * s.scan.points[i].p.cast<double>());
+      if (sp.beyond_end) continue;
+      const double off = std::abs(sp.distance - sp.radius);
+      const bool flagged = s.fit.labels[i] == PointLabel::kObstacle;
+      if (off > 0.15) {
+        ++obst;
+        obst_flagged += flagged;
+      } else if (off < 0.05) {
+        ++wall;
+        wall_flagged += flagged;
+      }
+    }
+  }
+  std::printf("obstacles: %zu of %zu flagged; wall: %zu of %zu flagged\n", obst_flagged, obst,
+              wall_flagged, wall);
+  ASSERT_GT(obst, 100u);  // the flight passes people and scaffolding
+  EXPECT_GE(double(obst_flagged) / obst, 0.95);
+  EXPECT_LE(double(wall_flagged) / wall, 0.01);
+}
+
+TEST(KnotFitter, BadInputGivesAReasonNotACrash) {
+  ProcessedScan empty;
+  KnotFitResult r;
+  ASSERT_TRUE(FitTunnelKnots(empty, KnotFitConfig(), nullptr, &r).ok());
+  EXPECT_TRUE(r.knots.empty());
+  EXPECT_FALSE(r.failure.empty());
+  // A flat floor (all normals parallel) is no tunnel.
+  ProcessedScan plane;
+  for (int i = 0; i < 400; ++i) {
+    ProcessedPoint p;
+    p.p = Eigen::Vector3f(0.1f * (i % 20) - 1, 0.1f * (i / 20) - 1, -1);
+    p.n = Eigen::Vector3f::UnitZ();
+    p.cov = Eigen::Matrix3f::Identity() * 1e-4f;
+    p.normal_sigma = 0.01f;
+    plane.points.push_back(p);
+  }
+  ASSERT_TRUE(FitTunnelKnots(plane, KnotFitConfig(), nullptr, &r).ok());
+  EXPECT_TRUE(r.knots.empty());
+  EXPECT_NE(r.failure.find("no tunnel"), std::string::npos) << r.failure;
+  EXPECT_EQ(r.labels.size(), plane.points.size());
+  // NaN normals and points are survived (no knots from garbage, no crash).
+  ProcessedScan junk = plane;
+  for (size_t i = 0; i < junk.points.size(); i += 3) junk.points[i].n.setConstant(NAN);
+  for (size_t i = 1; i < junk.points.size(); i += 3) junk.points[i].p.setConstant(NAN);
+  EXPECT_TRUE(FitTunnelKnots(junk, KnotFitConfig(), nullptr, &r).ok());
+  EXPECT_EQ(r.labels.size(), junk.points.size());
+  KnotFitConfig bad;
+  bad.method = "ransac";
+  EXPECT_FALSE(FitTunnelKnots(plane, bad, nullptr, &r).ok());
+  bad = KnotFitConfig();
+  bad.chord = 0;
+  EXPECT_FALSE(FitTunnelKnots(plane, bad, nullptr, &r).ok());
+}
+
+// Planar (2D) scanners give no normals (no knots) but their points are cylinder residuals:
+// at the true pose and map they are within the range noise of the surface.
+TEST(KnotFitter, PlanarScansMakeCylinderResiduals) {
+  const auto f = MakeFlight("center-hill", 60);
+  ASSERT_FALSE(f->rig.planar_lidars.empty());
+  const KnotChain& truth = f->scene.spine();
+  for (const LidarCalibration& calib : f->rig.planar_lidars) {
+    LidarSimConfig lc;
+    lc.azimuth_step_deg = 0.25;
+    lc.drain_multipath = 0;  // long reflected returns are real outliers; not this test's topic
+    const double t = 9.0;
+    const LidarScan raw = SimulateLidarScan(f->scene, *f->traj, calib, lc, t, 0, 5);
+    ProcessedScan scan;
+    ASSERT_TRUE(PreprocessScan(raw, calib, LidarPreprocessConfig(), nullptr, &scan).ok());
+    ASSERT_GT(scan.points.size(), 50u) << calib.name;
+    EXPECT_FALSE(scan.points.front().has_normal);
+    KnotFitResult r;
+    ASSERT_TRUE(FitTunnelKnots(scan, KnotFitConfig(), nullptr, &r).ok());
+    EXPECT_TRUE(r.knots.empty());
+    EXPECT_NE(r.failure.find("planar"), std::string::npos);
+    const Pose T_W_B = f->traj->At(t).T_W_B;
+    const Pose T_B_L = calib.T_lidar_imu.Inverse();
+    double pose[7] = {T_W_B.p.x(), T_W_B.p.y(), T_W_B.p.z(), T_W_B.q.x(),
+                      T_W_B.q.y(), T_W_B.q.z(), T_W_B.q.w()};
+    std::vector<double> res;
+    for (const ProcessedPoint& p : scan.points) {
+      const SpinePoint sp = truth.ClosestPoint(T_W_B * (T_B_L * p.p.cast<double>()));
+      if (sp.beyond_end || sp.u >= truth.back_id()) continue;
+      const int a = static_cast<int>(std::floor(sp.u));
+      const Knot& ka = truth.knot(a);
+      const Knot& kb = truth.knot(a + 1);
+      double A[7] = {ka.r.x(), ka.r.y(), ka.r.z(), ka.t.x(), ka.t.y(), ka.t.z(), ka.rho};
+      double B[7] = {kb.r.x(), kb.r.y(), kb.r.z(), kb.t.x(), kb.t.y(), kb.t.z(), kb.rho};
+      const CylinderPointFactor factor(p.p.cast<double>(), T_B_L, calib.range_noise_sigma);
+      double r = 0;
+      ASSERT_TRUE(factor(pose, A, B, &r));
+      res.push_back(std::abs(r));
+    }
+    std::sort(res.begin(), res.end());
+    std::printf("%s: %zu points, |residual| median %.2f sigma, p90 %.2f sigma\n",
+                calib.name.c_str(), res.size(), res[res.size() / 2], res[res.size() * 9 / 10]);
+    EXPECT_LT(res[res.size() / 2], 1.0);  // |N(0,1)| median 0.67 (obstacles in the tail)
+  }
+}
+
+}  // namespace
+}  // namespace tunnelsam
