@@ -65,6 +65,7 @@ nlohmann::json KnotsJson(const KnotFitResult& r, const ProcessedScan& p) {
                     {"knots", r.stats.ms_knots},
                     {"labels", r.stats.ms_labels},
                     {"knot_covariances", r.stats.ms_covariance}};
+  j["solves"] = r.stats.solves;
   return j;
 }
 

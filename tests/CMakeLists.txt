@@ -33,3 +33,7 @@ tunnelsam_test(scan_preprocessor_test frontends/scan_preprocessor_test.cc LIBS t
 tunnelsam_test(knot_fitter_test frontends/knot_fitter_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)
 tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
+find_package(PCL 1.10 REQUIRED COMPONENTS common search segmentation sample_consensus)
+tunnelsam_test(mug_cylinder_test frontends/mug_cylinder_test.cc
+  LIBS tunnelsam::frontends ${PCL_LIBRARIES})
+target_include_directories(mug_cylinder_test SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})

@@ -11,10 +11,16 @@
 #include "core/geometry/manifolds.h"
 #include "core/geometry/s2.h"
 #include "factors/watson_tangent_prior.h"
+#include "frontends/lidar/slab_cost.h"
 #include "frontends/lidar/watson.h"
 
 namespace tunnelsam {
 namespace {
+
+using knot_fit::ChordPosition;
+using knot_fit::PlaneBasis;
+using knot_fit::RootPosition;
+using knot_fit::SlabPoint;
 
 using Clock = std::chrono::steady_clock;
 double Ms(Clock::time_point a) {
@@ -24,13 +30,6 @@ double Deg(double rad) { return rad * 180.0 / M_PI; }
 double AngleBetween(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b));
 }
-
-struct SlabPoint {
-  Eigen::Vector3d p, n;
-  double w = 1;        // curvature weight (eq. 6.19)
-  double sigma_r = 1;  // of the radial residual [m]
-  double sigma_n = 1;  // of n . t [rad]
-};
 
 // Points prepared once per scan.
 struct Cloud {
@@ -106,67 +105,6 @@ SlabGirdle SlabWatson(const Cloud& cl, const std::vector<int>& idx, double min_s
   return g;
 }
 
-// Orthonormal basis of the plane perpendicular to t, continuous in t near a fixed `ref`.
-template <typename T>
-void PlaneBasis(const Eigen::Vector3d& ref, const Eigen::Matrix<T, 3, 1>& t,
-                Eigen::Matrix<T, 3, 1>* e1, Eigen::Matrix<T, 3, 1>* e2) {
-  const Eigen::Matrix<T, 3, 1> rf = ref.cast<T>();
-  *e1 = (rf - t * t.dot(rf)).normalized();
-  *e2 = t.cross(*e1);
-}
-
-// Root knot position r = s0 t + a e1(t) + b e2(t): r . t = s0 holds exactly (s0 = 0 puts
-// the knot at the spine point closest to the sensor, the thesis' r0 . t0 = 0).
-struct RootPosition {
-  static constexpr int kDim = 2;
-  Eigen::Vector3d ref;
-  double s0 = 0;
-  template <typename T>
-  Eigen::Matrix<T, 3, 1> operator()(const T* ab, const Eigen::Matrix<T, 3, 1>& t) const {
-    Eigen::Matrix<T, 3, 1> e1, e2;
-    PlaneBasis(ref, t, &e1, &e2);
-    return t * T(s0) + e1 * ab[0] + e2 * ab[1];
-  }
-};
-
-// Extension knot r = r_prev + sign l d^, d^ on S^2 (eq. 7.33).
-struct ChordPosition {
-  static constexpr int kDim = 3;
-  Eigen::Vector3d prev;
-  double signed_chord = 1;
-  template <typename T>
-  Eigen::Matrix<T, 3, 1> operator()(const T* d, const Eigen::Matrix<T, 3, 1>&) const {
-    return prev.cast<T>() + Eigen::Matrix<T, 3, 1>(d[0], d[1], d[2]).normalized() * T(signed_chord);
-  }
-};
-
-// C_r + C_t of one knot's slab (eq. 7.27-7.28) as 2 residuals per point, weighted by
-// sqrt(curvature weight x robust weight). One residual block per knot keeps Ceres'
-// per-block overhead out of the loop; robust weights are refreshed between solves (IRLS)
-// because a Ceres loss would act on the whole block.
-template <class Position>
-struct SlabCost {
-  const std::vector<SlabPoint>* pts;
-  const std::vector<int>* idx;
-  const std::vector<double>* robust;
-  Position pos;
-  template <typename T>
-  bool operator()(const T* a, const T* t_raw, const T* rho, T* res) const {
-    using Vec3 = Eigen::Matrix<T, 3, 1>;
-    const Vec3 t = Vec3(t_raw[0], t_raw[1], t_raw[2]).normalized();
-    const Vec3 r = pos(a, t);
-    for (size_t k = 0; k < idx->size(); ++k) {
-      const SlabPoint& s = (*pts)[(*idx)[k]];
-      const double sw = std::sqrt(s.w * (*robust)[k]);
-      const Vec3 d = s.p.cast<T>() - r;
-      const Vec3 dp = d - t * t.dot(d);
-      res[2 * k] = (dp.norm() - rho[0]) * T(sw / s.sigma_r);
-      res[2 * k + 1] = s.n.cast<T>().dot(t) * T(sw / s.sigma_n);
-    }
-    return true;
-  }
-};
-
 // C_W (eq. 7.29) on a bare tangent block.
 struct TangentWatsonPrior {
   WatsonTangentPrior prior;
@@ -184,8 +122,6 @@ struct KnotSolution {
   bool ok = false;
 };
 
-double CauchyWeight(double e, double c) { return 1.0 / (1.0 + (e / c) * (e / c)); }
-
 // Solves one knot from its slab; `a` is the position block (size Position::kDim), t and rho
 // are initial values, updated in place.
 template <class Position>
@@ -193,14 +129,11 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
                        const SlabGirdle& wf, const KnotFitConfig& c, double* a, Eigen::Vector3d* t,
                        double* rho, KnotFitStats* stats) {
   KnotSolution out;
-  std::vector<double> robust(idx.size(), 1.0);
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   UnitVectorManifold unit;
-  auto* cost =
-      new ceres::AutoDiffCostFunction<SlabCost<Position>, ceres::DYNAMIC, Position::kDim, 3, 1>(
-          new SlabCost<Position>{&cl.pts, &idx, &robust, pos}, static_cast<int>(2 * idx.size()));
+  auto* cost = new knot_fit::SlabCostAnalytic<Position>(&cl.pts, &idx, c.robust_scale, pos);
   problem.AddResidualBlock(cost, nullptr, a, t->data(), rho);
   if (c.watson_gamma > 0 && wf.well_defined && wf.kappa < 0) {
     problem.AddResidualBlock(
@@ -211,11 +144,12 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
   problem.SetManifold(t->data(), &unit);
   if (Position::kDim == 3) problem.SetManifold(a, &unit);
   ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_QR;
+  so.linear_solver_type =
+      ceres::DENSE_NORMAL_CHOLESKY;  // 5x5 normal equations: far cheaper than QR of 2N x 5
   so.max_num_iterations = c.max_iterations;
   so.num_threads = 1;
-  so.function_tolerance = 1e-8;
-  so.parameter_tolerance = 1e-9;
+  so.function_tolerance = 1e-6;
+  so.parameter_tolerance = 1e-7;  // ~0.1 mm on a 1 m scale
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary sum;
   auto residuals = [&](std::vector<double>* er, std::vector<double>* en) {
@@ -231,17 +165,9 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
     }
   };
   std::vector<double> er, en;
-  for (int round = 0; round <= std::max(0, c.reweight_rounds); ++round) {
-    if (round > 0) {
-      residuals(&er, &en);
-      for (size_t k = 0; k < idx.size(); ++k) {
-        robust[k] = CauchyWeight(er[k], c.robust_scale) * CauchyWeight(en[k], c.robust_scale);
-      }
-    }
-    ceres::Solve(so, &problem, &sum);
-    ++stats->solves;
-    if (!sum.IsSolutionUsable()) return out;
-  }
+  ceres::Solve(so, &problem, &sum);
+  ++stats->solves;
+  if (!sum.IsSolutionUsable()) return out;
   t->normalize();
   residuals(&er, &en);
   double wsum = 0, sq = 0;
@@ -468,8 +394,9 @@ void FitChain(const Cloud& cl, const KnotFitConfig& c, const Eigen::Vector3d& ax
       KnotSolution ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats);
       // Re-select the slab around the solved knot and solve again when it moved enough to
       // change the slab noticeably.
-      if (ks.ok && ((ks.knot.r - r_pred).norm() > 0.05 * c.chord ||
-                    AngleBetween(ti, prev.t) > 1.0 * M_PI / 180)) {
+      if (ks.ok && c.reselect &&
+          ((ks.knot.r - r_pred).norm() > 0.05 * c.chord ||
+           AngleBetween(ti, prev.t) > 1.0 * M_PI / 180)) {
         idx = SelectSlab(cl, ks.knot.r, ti, half, c.max_points_per_knot, &total);
         if (total >= c.min_points) ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats);
       }
@@ -687,8 +614,8 @@ bool KnotFitConfig::IsValid(std::string* why) const {
   if (!(curvature_tau > 0 && normal_sigma_floor > 0 && range_sigma_floor > 0 && robust_scale > 0)) {
     return fail("curvature_tau, sigma floors and robust_scale must be > 0");
   }
-  if (reweight_rounds < 0 || max_iterations < 1 || segment_iterations < 1) {
-    return fail("need reweight_rounds >= 0, max_iterations >= 1, segment_iterations >= 1");
+  if (max_iterations < 1 || segment_iterations < 1) {
+    return fail("need max_iterations >= 1, segment_iterations >= 1");
   }
   if (!(watson_gamma >= 0 && min_mode_ratio >= 0 && min_mode_ratio < 1 &&
         max_tangent_jump_deg > 0 && max_radius_jump > 0 && min_inlier_fraction >= 0 &&

@@ -8,8 +8,8 @@
 //    minimises C_r + C_t + C_W (eq. 7.26-7.29) over the points of its slab (eq. 7.25) with
 //    Ceres on manifolds: radial residuals |(I - t t^T)(p - r)| - rho over each point's range
 //    sigma, normal residuals n . t over each normal's sigma, and the Watson tangent prior of
-//    the slab's normals; curvature weights (eq. 6.19) and iteratively re-weighted Cauchy
-//    weights stand in for eq. 7.22's weights and reject people and scaffolding. rho is a
+//    the slab's normals; curvature weights (eq. 6.19) and a Cauchy loss on every residual
+//    stand in for eq. 7.22's weights and reject people and scaffolding. rho is a
 //    parameter (its optimum is the weighted mean radius of eq. 7.30). The extension in one
 //    direction stops on any of: few points, Watson concentration above stop_kappa
 //    (eq. 7.17: no girdle), low mode likelihood of the tangent, a tangent or radius jump,
@@ -37,16 +37,16 @@ struct KnotFitConfig {
   double chord = 0.5;           // knot spacing l [m]; not a YAML key: callers copy MapConfig::chord
   double slab = 1.0;            // knot point set |t.(p - r)| <= slab * l (eq. 7.25)
   int max_knots_per_side = 16;  // forward and backward extensions at most
-  int min_points = 40;          // a knot needs this many points in its slab
+  int min_points = 60;          // a knot needs this many points in its slab
   int max_points_per_knot = 150;     // evenly subsampled beyond this (speed)
   double curvature_tau = 0.1;        // point weight exp(-(curvature / tau)^2) (eq. 6.19)
   double normal_sigma_floor = 0.05;  // [rad] added in quadrature to each normal's sigma
   double range_sigma_floor = 0.005;  // [m] added in quadrature to each point's sigma
   double robust_scale = 2.5;         // Cauchy scale of the radial and normal residuals [sigma]
-  int reweight_rounds = 1;           // IRLS rounds (Cauchy weights from the last solution)
-  int max_iterations = 6;            // Ceres iterations per solve
-  double watson_gamma = 1.0;         // weight of C_W (eq. 7.29)
-  double min_girdle_spread = 0.1;    // C_W only when the normals' middle eigenvalue is this
+  bool reselect = true;            // re-select an extension's slab around its solution, solve again
+  int max_iterations = 6;          // Ceres iterations per solve
+  double watson_gamma = 1.0;       // weight of C_W (eq. 7.29)
+  double min_girdle_spread = 0.1;  // C_W only when the normals' middle eigenvalue is this
   // Stop rules of §7.4 (per direction).
   double stop_kappa = -5;        // girdle concentration of the slab's normals about t above this
   double min_mode_ratio = 0.05;  // W_m(t) / W_m(mu) below this
@@ -73,7 +73,7 @@ struct KnotFitConfig {
     v("normal_sigma_floor", normal_sigma_floor, "added to each normal's sigma [rad]");
     v("range_sigma_floor", range_sigma_floor, "added to each point's sigma [m]");
     v("robust_scale", robust_scale, "Cauchy scale of radial and normal residuals [sigma]");
-    v("reweight_rounds", reweight_rounds, "iteratively re-weighted solves per knot");
+    v("reselect", reselect, "re-select an extension knot's slab after solving and re-solve");
     v("max_iterations", max_iterations, "Ceres iterations per solve");
     v("watson_gamma", watson_gamma, "weight of the Watson tangent prior (eq. 7.29)");
     v("min_girdle_spread", min_girdle_spread, "C_W only if the normals' middle eigenvalue >= this");

@@ -6,6 +6,7 @@
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
 
+#include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
 
@@ -15,6 +16,41 @@ namespace tunnelsam {
 namespace {
 
 constexpr double kNormalMargin = 1.0;  // [m]
+// A neighbourhood whose middle eigenvalue is below this fraction of the largest is a line.
+constexpr double kMinSpread = 0.05;
+
+// Open-addressing hash table from a voxel key to a cell index (power-of-two size, linear
+// probing, Fibonacci hashing). The 27-neighbour moment sums make ~10^5 lookups per scan;
+// std::unordered_map's node chasing made them half the preprocessing time (lidar_bench).
+class CellTable {
+ public:
+  explicit CellTable(size_t expected) {
+    size_t n = 16;
+    while (n < 2 * expected) n <<= 1;
+    keys_.assign(n, kEmpty);
+    values_.assign(n, -1);
+    mask_ = n - 1;
+  }
+  int& FindOrInsert(uint64_t key) {
+    size_t i = Slot(key);
+    while (keys_[i] != kEmpty && keys_[i] != key) i = (i + 1) & mask_;
+    keys_[i] = key;
+    return values_[i];
+  }
+  int Find(uint64_t key) const {
+    for (size_t i = Slot(key); keys_[i] != kEmpty; i = (i + 1) & mask_) {
+      if (keys_[i] == key) return values_[i];
+    }
+    return -1;
+  }
+
+ private:
+  static constexpr uint64_t kEmpty = ~uint64_t(0);
+  size_t Slot(uint64_t key) const { return (key * 0x9E3779B97F4A7C15ull >> 20) & mask_; }
+  std::vector<uint64_t> keys_;
+  std::vector<int> values_;
+  size_t mask_ = 0;
+};
 
 double Ms(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
@@ -92,80 +128,150 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
   voxel.setLeafSize(c.voxel, c.voxel, c.voxel);
   voxel.filter(*filtered);
   st.after_voxel = filtered->size();
-  // Normals with PCL's kd-tree and covariance/eigen routines (what pcl::NormalEstimation
-  // does internally), looped here because the normal uncertainty needs all three
-  // eigenvalues, which NormalEstimation reduces to the curvature.
-  // Normals are computed at the points of a coarser "feature" voxel grid (the fitter and
-  // the graph use a few thousand points per scan), each from its k nearest neighbours in
-  // the fine cloud, so the support is as dense as before but there are fewer queries.
-  pcl::PointCloud<pcl::PointXYZ>::Ptr features = filtered;
-  if (c.feature_voxel > c.voxel) {
-    features.reset(new pcl::PointCloud<pcl::PointXYZ>);
-    pcl::VoxelGrid<pcl::PointXYZ> coarse;
-    coarse.setInputCloud(filtered);
-    coarse.setLeafSize(c.feature_voxel, c.feature_voxel, c.feature_voxel);
-    coarse.filter(*features);
-  }
-  st.ms_voxel = Ms(t0);
-  t0 = std::chrono::steady_clock::now();
-  const size_t n = features->size();
-  res.points.reserve(n);
-  if (calib.rings <= 1) {
-    // Planar scanner: the neighbours of a point are collinear, there is no surface normal.
-    // The points still make cylinder residuals against the map.
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f pi = features->points[i].getVector3fMap();
-      if (pi.norm() > c.max_range) {
-        ++st.out_of_range;
-        continue;
-      }
-      ProcessedPoint q;
-      q.p = pi;
-      q.has_normal = false;
-      q.cov = LidarPointCovariance(pi.cast<double>(), calib).cast<float>();
-      res.points.push_back(q);
+  const size_t n_fine = filtered->size();
+  // One output point with its normal from a neighbourhood scatter S (normalised by its k
+  // points, mean removed).
+  auto emit = [&](const Eigen::Vector3f& pi, const Eigen::Matrix3f& S, int k) {
+    Eigen::Matrix3f V;
+    Eigen::Vector3f ev;  // ascending
+    pcl::eigen33(S, V, ev);
+    const float sum = ev.sum();
+    if (!S.allFinite() || !(sum > 0) || !(ev[1] > 0)) {
+      ++st.no_normal;
+      return;
     }
-  } else if (filtered->size() > static_cast<size_t>(c.normal_k)) {
-    pcl::search::KdTree<pcl::PointXYZ> tree(false);  // unsorted results are enough
-    tree.setInputCloud(filtered);
-    std::vector<int> idx(c.normal_k);
-    std::vector<float> d2(c.normal_k);
-    for (size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3f pi = features->points[i].getVector3fMap();
+    ProcessedPoint q;
+    q.p = pi;
+    q.n = V.col(0).normalized();
+    if (q.n.dot(pi) > 0) q.n = -q.n;  // towards the sensor
+    q.curvature = ev[0] / sum;
+    q.cov = LidarPointCovariance(pi.cast<double>(), calib).cast<float>();
+    q.normal_sigma = NormalSigma(q.n.dot(q.cov * q.n), ev[0], ev[1], k);
+    res.points.push_back(q);
+  };
+  if (c.normal_method == "grid" || calib.rings <= 1) {
+    // Moment grid: count, sum and outer-product sum of the fine points per feature voxel;
+    // a feature point is its voxel's centroid, its normal the PCA of the 3x3x3 voxels
+    // around it (5x5x5 if those hold fewer than grid_min_points). PCL has this only for
+    // organised clouds (IntegralImageNormalEstimation); for voxelised scans it is ~3x
+    // faster than the kNN queries (lidar_bench) at the same knot accuracy (fit-scans), but
+    // its fixed blocks give worse normals at long range (see normal_method).
+    const double fv = std::max(c.feature_voxel, c.voxel);
+    struct Moments {
+      int n = 0;
+      Eigen::Vector3d s = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d ss = Eigen::Matrix3d::Zero();
+    };
+    auto key = [](int64_t x, int64_t y, int64_t z) {
+      return (uint64_t(x + (1 << 20)) << 42) | (uint64_t(y + (1 << 20)) << 21) |
+             uint64_t(z + (1 << 20));
+    };
+    CellTable cell_of(n_fine);
+    std::vector<Moments> cells;
+    std::vector<Eigen::Vector3i> coords;
+    for (const pcl::PointXYZ& fp : filtered->points) {
+      const Eigen::Vector3d q(fp.x, fp.y, fp.z);
+      const Eigen::Vector3i ci((q / fv).array().floor().cast<int>());
+      int& slot = cell_of.FindOrInsert(key(ci.x(), ci.y(), ci.z()));
+      if (slot < 0) {
+        slot = static_cast<int>(cells.size());
+        cells.emplace_back();
+        coords.push_back(ci);
+      }
+      Moments& m = cells[slot];
+      ++m.n;
+      m.s += q;
+      m.ss.noalias() += q * q.transpose();
+    }
+    st.ms_voxel = Ms(t0);
+    t0 = std::chrono::steady_clock::now();
+    res.points.reserve(cells.size());
+    for (size_t ci = 0; ci < cells.size(); ++ci) {
+      const Eigen::Vector3f pi = (cells[ci].s / cells[ci].n).cast<float>();
       if (pi.norm() > c.max_range) {
         ++st.out_of_range;  // only there to support its neighbours' normals
         continue;
       }
-      if (tree.nearestKSearch(features->points[i], c.normal_k, idx, d2) < 3) {
+      if (calib.rings <= 1) {
+        // Planar scanner: the neighbours of a point are collinear, there is no surface
+        // normal. The points still make cylinder residuals against the map.
+        ProcessedPoint q;
+        q.p = pi;
+        q.has_normal = false;
+        q.cov = LidarPointCovariance(pi.cast<double>(), calib).cast<float>();
+        res.points.push_back(q);
+        continue;
+      }
+      Moments sum;
+      Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+      for (int reach = 1; reach <= 2; ++reach) {
+        sum = Moments();
+        const Eigen::Vector3i& o = coords[ci];
+        for (int dx = -reach; dx <= reach; ++dx) {
+          for (int dy = -reach; dy <= reach; ++dy) {
+            for (int dz = -reach; dz <= reach; ++dz) {
+              const int cell = cell_of.Find(key(o.x() + dx, o.y() + dy, o.z() + dz));
+              if (cell < 0) continue;
+              const Moments& m = cells[cell];
+              sum.n += m.n;
+              sum.s += m.s;
+              sum.ss += m.ss;
+            }
+          }
+        }
+        if (sum.n < 3) continue;
+        const Eigen::Vector3d mean = sum.s / sum.n;
+        S = sum.ss / sum.n - mean * mean.transpose();
+        // Widen when the block holds too few points or only one ring (a line: its normal
+        // is free to spin about the ring), which kNN avoids by reaching further.
+        const Eigen::Vector3d ev =
+            Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S, Eigen::EigenvaluesOnly).eigenvalues();
+        if (sum.n >= c.grid_min_points && ev[1] >= kMinSpread * ev[2]) break;
+      }
+      if (sum.n < 3) {
         ++st.no_normal;
         continue;
       }
-      Eigen::Matrix3f S;
-      Eigen::Vector4f mean;
-      if (pcl::computeMeanAndCovarianceMatrix(*filtered, idx, S, mean) < 3 || !S.allFinite()) {
-        ++st.no_normal;
-        continue;
-      }
-      Eigen::Matrix3f V;
-      Eigen::Vector3f ev;  // ascending
-      pcl::eigen33(S, V, ev);
-      const float sum = ev.sum();
-      if (!(sum > 0) || !(ev[1] > 0)) {
-        ++st.no_normal;
-        continue;
-      }
-      ProcessedPoint q;
-      q.p = pi;
-      q.n = V.col(0).normalized();
-      if (q.n.dot(pi) > 0) q.n = -q.n;  // towards the sensor
-      q.curvature = ev[0] / sum;
-      q.cov = LidarPointCovariance(pi.cast<double>(), calib).cast<float>();
-      q.normal_sigma =
-          NormalSigma(q.n.dot(q.cov * q.n), ev[0], ev[1], static_cast<int>(idx.size()));
-      res.points.push_back(q);
+      emit(pi, S.cast<float>(), sum.n);
     }
   } else {
-    st.no_normal += n;
+    // kNN: normals at the points of a coarser feature voxel grid, each from its k nearest
+    // neighbours in the fine cloud (PCL kd-tree and covariance, as pcl::NormalEstimation
+    // does; looped here because the normal sigma needs all three eigenvalues).
+    pcl::PointCloud<pcl::PointXYZ>::Ptr features = filtered;
+    if (c.feature_voxel > c.voxel) {
+      features.reset(new pcl::PointCloud<pcl::PointXYZ>);
+      pcl::VoxelGrid<pcl::PointXYZ> coarse;
+      coarse.setInputCloud(filtered);
+      coarse.setLeafSize(c.feature_voxel, c.feature_voxel, c.feature_voxel);
+      coarse.filter(*features);
+    }
+    st.ms_voxel = Ms(t0);
+    t0 = std::chrono::steady_clock::now();
+    res.points.reserve(features->size());
+    if (n_fine > static_cast<size_t>(c.normal_k)) {
+      pcl::search::KdTree<pcl::PointXYZ> tree(false);  // unsorted results are enough
+      tree.setInputCloud(filtered);
+      std::vector<int> idx(c.normal_k);
+      std::vector<float> d2(c.normal_k);
+      for (const pcl::PointXYZ& fp : features->points) {
+        const Eigen::Vector3f pi = fp.getVector3fMap();
+        if (pi.norm() > c.max_range) {
+          ++st.out_of_range;
+          continue;
+        }
+        Eigen::Matrix3f S;
+        Eigen::Vector4f mean;
+        if (tree.nearestKSearch(fp, c.normal_k, idx, d2) < 3 ||
+            pcl::computeMeanAndCovarianceMatrix(*filtered, idx, S, mean) < 3) {
+          ++st.no_normal;
+          continue;
+        }
+        emit(pi, S, static_cast<int>(idx.size()));
+      }
+    } else {
+      st.no_normal += features->size();
+    }
   }
   st.ms_normals = Ms(t0);
   *out = std::move(res);

@@ -20,15 +20,25 @@ namespace tunnelsam {
 struct LidarPreprocessConfig {
   double min_range = 0.3;       // closer returns (the robot itself) are dropped [m]
   double max_range = 8.0;       // range trim [m] (thesis: 5-12 m)
-  double voxel = 0.04;          // voxel filter leaf [m] (thesis: 3-5 cm)
+  double voxel = 0.05;          // voxel filter leaf [m] (thesis: 3-5 cm)
   double feature_voxel = 0.10;  // output points: one per voxel of this size [m] (<= voxel: all)
-  int normal_k = 40;            // neighbours for normals and curvature (spans >= 3 VLP-16 rings)
-  bool deskew = true;           // move points to the scan start with the motion estimate
+  // "grid" (moment grid over the feature voxels; ~3x faster than kNN, same knot accuracy,
+  // but normals rotate about the axis where a block holds two nearly parallel ring
+  // segments: p95 16 vs 5 deg from radial on exact scans) or "knn" (PCL kd-tree, k nearest).
+  // See docs/LIDAR_FRONTEND.md.
+  std::string normal_method = "grid";
+  int normal_k = 40;         // knn: neighbours (spans >= 3 VLP-16 rings)
+  int grid_min_points = 12;  // grid: fewer fine points in the 3x3x3 block: use 5x5x5
+  bool deskew = true;        // move points to the scan start with the motion estimate
 
   bool IsValid(std::string* why) const {
     if (!(min_range >= 0 && max_range > min_range && voxel > 0 && feature_voxel >= 0 &&
-          normal_k >= 3)) {
-      if (why) *why = "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, normal_k >= 3";
+          normal_k >= 3 && grid_min_points >= 3 &&
+          (normal_method == "grid" || normal_method == "knn"))) {
+      if (why)
+        *why =
+            "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, normal_k >= 3, "
+            "normal_method grid or knn";
       return false;
     }
     return true;
@@ -39,6 +49,8 @@ struct LidarPreprocessConfig {
     v("max_range", max_range, "range trim [m]");
     v("voxel", voxel, "voxel filter leaf size [m]");
     v("feature_voxel", feature_voxel, "output (feature) points: one per voxel of this size [m]");
+    v("normal_method", normal_method, "grid (3x3x3 feature voxels) or knn (PCL kd-tree)");
+    v("grid_min_points", grid_min_points, "grid: widen the 3x3x3 support below this count");
     v("normal_k", normal_k, "nearest neighbours for normals and curvature");
     v("deskew", deskew, "de-skew points to the scan start with the motion estimate");
   }

@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "core/geometry/so3.h"
 #include "core/io/point_cloud.h"
@@ -101,6 +102,11 @@ TEST(KnotFitter, ExactStraightTubeIsRecovered) {
     if (e.beyond_end) continue;  // past the tube's open end: nothing to compare with
     cen.push_back(e.centre);
     tan.push_back(e.tangent_deg);
+    if (e.tangent_deg > 0.5 || e.centre > 0.005) {
+      std::printf("  knot %d: %d points, centre %.4f m, tangent %.2f deg, sigma_t %.2f deg\n",
+                  k.index, k.num_points, e.centre, e.tangent_deg,
+                  std::sqrt(k.covariance(3, 3)) * 180 / M_PI);
+    }
     EXPECT_LT(e.radius_rel, 0.002) << "knot " << k.index;
     // Covariance: symmetric positive definite.
     EXPECT_LT((k.covariance - k.covariance.transpose()).norm(), 1e-9);
@@ -332,6 +338,65 @@ TEST(KnotFitter, PlanarScansMakeCylinderResiduals) {
                 calib.name.c_str(), res.size(), res[res.size() / 2], res[res.size() * 9 / 10]);
     EXPECT_LT(res[res.size() / 2], 1.0);  // |N(0,1)| median 0.67 (obstacles in the tail)
   }
+}
+
+}  // namespace
+}  // namespace tunnelsam
+
+#include <ceres/autodiff_cost_function.h>
+
+#include "frontends/lidar/slab_cost.h"
+
+namespace tunnelsam {
+namespace {
+
+// The analytic slab cost equals the autodiff functor, residuals and Jacobians, for both
+// position parametrisations, including points far out in the Cauchy tail.
+template <class Position>
+void CompareSlabCosts(const Position& pos, std::vector<double> a) {
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0, 1);
+  std::vector<knot_fit::SlabPoint> pts;
+  std::vector<int> idx;
+  for (int i = 0; i < 40; ++i) {
+    knot_fit::SlabPoint s;
+    const double ang = 0.4 * i;
+    s.p = Eigen::Vector3d(0.3 * g(rng), 1.5 * std::cos(ang), 1.5 * std::sin(ang)) +
+          0.05 * Eigen::Vector3d(g(rng), g(rng), g(rng)) * (i % 7 == 0 ? 10 : 1);
+    s.n = -Eigen::Vector3d(0.1 * g(rng), std::cos(ang), std::sin(ang)).normalized();
+    s.w = 0.5 + 0.5 * (i % 3);
+    s.sigma_r = 0.03;
+    s.sigma_n = 0.05;
+    pts.push_back(s);
+    idx.push_back(i);
+  }
+  const int n = static_cast<int>(2 * idx.size());
+  ceres::AutoDiffCostFunction<knot_fit::SlabCost<Position>, ceres::DYNAMIC, Position::kDim, 3, 1>
+      autodiff(new knot_fit::SlabCost<Position>{&pts, &idx, 2.5, pos}, n);
+  const knot_fit::SlabCostAnalytic<Position> analytic(&pts, &idx, 2.5, pos);
+  double t[3] = {1.1, 0.05, -0.08}, rho[1] = {1.45};
+  const double* params[3] = {a.data(), t, rho};
+  std::vector<double> r1(n), r2(n), j1a(n * Position::kDim), j2a(n * Position::kDim), j1t(n * 3),
+      j2t(n * 3), j1r(n), j2r(n);
+  double* jac1[3] = {j1a.data(), j1t.data(), j1r.data()};
+  double* jac2[3] = {j2a.data(), j2t.data(), j2r.data()};
+  ASSERT_TRUE(autodiff.Evaluate(params, r1.data(), jac1));
+  ASSERT_TRUE(analytic.Evaluate(params, r2.data(), jac2));
+  auto max_diff = [](const std::vector<double>& x, const std::vector<double>& y) {
+    double m = 0;
+    for (size_t i = 0; i < x.size(); ++i) m = std::max(m, std::abs(x[i] - y[i]));
+    return m;
+  };
+  EXPECT_LT(max_diff(r1, r2), 1e-12);
+  EXPECT_LT(max_diff(j1a, j2a), 1e-9);
+  EXPECT_LT(max_diff(j1t, j2t), 1e-9);
+  EXPECT_LT(max_diff(j1r, j2r), 1e-9);
+}
+
+TEST(SlabCost, AnalyticJacobiansMatchAutodiff) {
+  CompareSlabCosts(knot_fit::RootPosition{Eigen::Vector3d::UnitY(), 0.2}, {0.03, -0.02});
+  CompareSlabCosts(knot_fit::ChordPosition{Eigen::Vector3d(-0.5, 0.01, 0.02), 0.5},
+                   {0.98, 0.02, 0.03});
 }
 
 }  // namespace

@@ -55,6 +55,7 @@ TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
   const double t = 6.4;  // cruising at ~3 m/s: 30 cm of motion during the sweep
   const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, 1);
   LidarPreprocessConfig cfg;
+  cfg.normal_method = "knn";  // the normal-quality bounds below are kNN's; grid: below
   ProcessedScan raw, fixed;
   ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, nullptr, &raw).ok());
   const ScanMotion m = TrueMotion(s, t);
@@ -180,21 +181,72 @@ TEST(ScanPreprocessor, WatsonGirdleOfScanNormalsIsTheTunnelAxis) {
   const LidarScan scan =
       SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), t, 0, 3);
   const ScanMotion m = TrueMotion(s, t);
+  for (const char* method : {"knn", "grid"}) {
+    LidarPreprocessConfig cfg;
+    cfg.normal_method = method;
+    ProcessedScan out;
+    ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, &m, &out).ok());
+    std::vector<Eigen::Vector3d> normals;
+    for (const ProcessedPoint& p : out.points) normals.push_back(p.n.cast<double>());
+    const watson::Fit f = watson::FitMaximumLikelihood(normals);
+    const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
+    const Eigen::Vector3d axis_L = T_W_L.q.conjugate() * s.scene.spine().Tangent(0.0);
+    const double err = std::acos(std::min(1.0, std::abs(f.mode.dot(axis_L)))) * 180 / M_PI;
+    std::printf("%s: girdle fit of %zu noisy normals: axis error %.3f deg, kappa %.1f\n", method,
+                normals.size(), err, f.kappa);
+    EXPECT_EQ(f.shape, watson::Shape::kGirdle);
+    EXPECT_LT(f.kappa, -5);  // the thesis' stop rule says: a tunnel
+    // kNN (k = 40): measured 0.15 deg; with k = 20 the neighbourhoods span too few rings
+    // and the normals tilt systematically. The grid's ill-defined far normals (next test),
+    // unweighted here, give 3.6 deg; the knot fitter weights them by their sigma and
+    // refines the axis per knot, and there grid and kNN give the same tangents (fit-scans).
+    EXPECT_LT(err, std::string(method) == "knn" ? 1.0 : 4.0);
+  }
+}
+
+// The grid normals on exact data: good at short range, poor where a block holds only two
+// nearly parallel ring segments (long range, rings running along the axis): the PCA plane is
+// ill-defined there (measured: 4.5 % of the normals more than 3 deg off perpendicular to the
+// axis, p95 9.4 deg). NormalSigma sees it only partly (their median sigma is 2x the rest);
+// the knot fitter copes through the sigma floor, the Cauchy loss and the radial residuals
+// (its exact-data tangents: 0.2 deg worst with grid, 0.7 deg with kNN).
+TEST(ScanPreprocessor, GridNormalsOnExactDataAndTheirSigmas) {
+  const SimSetup s = Make();
+  LidarSimConfig lc;
+  lc.noise_scale = 0;
+  const double t = 6.4;
+  const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, 1);
+  const ScanMotion m = TrueMotion(s, t);
+  LidarPreprocessConfig cfg;
+  cfg.normal_method = "grid";
   ProcessedScan out;
-  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, LidarPreprocessConfig(), &m, &out).ok());
-  std::vector<Eigen::Vector3d> normals;
-  for (const ProcessedPoint& p : out.points) normals.push_back(p.n.cast<double>());
-  const watson::Fit f = watson::FitMaximumLikelihood(normals);
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, &m, &out).ok());
   const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
-  const Eigen::Vector3d axis_L = T_W_L.q.conjugate() * s.scene.spine().Tangent(0.0);
-  const double err = std::acos(std::min(1.0, std::abs(f.mode.dot(axis_L)))) * 180 / M_PI;
-  std::printf("girdle fit of %zu noisy normals: axis error %.3f deg, kappa %.1f\n", normals.size(),
-              err, f.kappa);
-  EXPECT_EQ(f.shape, watson::Shape::kGirdle);
-  // Measured 0.67 deg with k = 40 neighbours; with k = 20 the neighbourhoods span too few
-  // rings and the normals tilt systematically (3.9 deg, 2.1 deg even without noise).
-  EXPECT_LT(err, 1.0);
-  EXPECT_LT(f.kappa, -5);  // the thesis' stop rule says: a tunnel
+  const Eigen::Vector3d axis = s.scene.spine().Tangent(0.0);
+  std::vector<double> radial, axial, sigma_bad, sigma_good;
+  for (const ProcessedPoint& p : out.points) {
+    const Eigen::Vector3d q = T_W_L * p.p.cast<double>();
+    const SpinePoint c = s.scene.spine().ClosestPoint(q);
+    const Eigen::Vector3d n = T_W_L.q * p.n.cast<double>();
+    radial.push_back(std::acos(std::min(1.0, std::abs(n.dot((c.position - q).normalized())))));
+    axial.push_back(std::asin(std::min(1.0, std::abs(n.dot(axis)))));
+    (axial.back() > 3 * M_PI / 180 ? sigma_bad : sigma_good).push_back(p.normal_sigma);
+  }
+  auto q = [](std::vector<double> v, double f) {
+    std::sort(v.begin(), v.end());
+    return v[static_cast<size_t>(f * (v.size() - 1))];
+  };
+  const double k = 180 / M_PI;
+  std::printf(
+      "grid normals: vs radial median %.2f p95 %.2f deg; n.t angle median %.3f p95 %.3f deg; "
+      "sigma median %.3f rad where n.t > 3 deg (%zu), %.3f rad elsewhere\n",
+      k * q(radial, 0.5), k * q(radial, 0.95), k * q(axial, 0.5), k * q(axial, 0.95),
+      q(sigma_bad, 0.5), sigma_bad.size(), q(sigma_good, 0.5));
+  EXPECT_LT(k * q(radial, 0.5), 2.0);
+  EXPECT_LT(k * q(axial, 0.5), 0.5);
+  ASSERT_FALSE(sigma_bad.empty());
+  EXPECT_LT(double(sigma_bad.size()) / axial.size(), 0.08);
+  EXPECT_GT(q(sigma_bad, 0.5), 1.5 * q(sigma_good, 0.5));
 }
 
 }  // namespace
