@@ -617,9 +617,10 @@ bool KnotFitConfig::IsValid(std::string* why) const {
   if (max_iterations < 1 || segment_iterations < 1) {
     return fail("need max_iterations >= 1, segment_iterations >= 1");
   }
-  if (!(watson_gamma >= 0 && min_mode_ratio >= 0 && min_mode_ratio < 1 &&
-        max_tangent_jump_deg > 0 && max_radius_jump > 0 && min_inlier_fraction >= 0 &&
-        min_inlier_fraction <= 1 && outlier_distance > 0)) {
+  if (!(watson_gamma >= 0 && min_scan_spread >= 0 && min_girdle_spread >= 0 &&
+        min_mode_ratio >= 0 && min_mode_ratio < 1 && max_tangent_jump_deg > 0 &&
+        max_radius_jump > 0 && min_inlier_fraction >= 0 && min_inlier_fraction <= 1 &&
+        outlier_distance > 0)) {
     return fail("stop thresholds out of range");
   }
   if (!(segment_normal_tau > 0 && segment_normal_tau < 1 && segment_radius_tau > 0)) {
@@ -667,7 +668,7 @@ Status FitTunnelKnots(const ProcessedScan& scan, const KnotFitConfig& c,
   res.axis_kappa = g.kappa;
   const Eigen::Vector3d orient = axis_hint ? *axis_hint : Eigen::Vector3d::UnitX();
   if (res.axis.dot(orient) < 0) res.axis = -res.axis;
-  if (!(g.kappa <= c.stop_kappa) || !g.well_defined) {
+  if (!(g.kappa <= c.stop_kappa) || !(g.eigenvalues[1] >= c.min_scan_spread)) {
     res.failure = "normals are no girdle (kappa " + std::to_string(g.kappa) + ", spread " +
                   std::to_string(g.eigenvalues[1]) + "): no tunnel";
   } else if (c.method == "segments") {

@@ -47,6 +47,7 @@ struct KnotFitConfig {
   int max_iterations = 6;          // Ceres iterations per solve
   double watson_gamma = 1.0;       // weight of C_W (eq. 7.29)
   double min_girdle_spread = 0.1;  // C_W only when the normals' middle eigenvalue is this
+  double min_scan_spread = 0.02;   // a scan whose normals' middle eigenvalue is below: no tunnel
   // Stop rules of §7.4 (per direction).
   double stop_kappa = -5;        // girdle concentration of the slab's normals about t above this
   double min_mode_ratio = 0.05;  // W_m(t) / W_m(mu) below this
@@ -76,6 +77,7 @@ struct KnotFitConfig {
     v("reselect", reselect, "re-select an extension knot's slab after solving and re-solve");
     v("max_iterations", max_iterations, "Ceres iterations per solve");
     v("watson_gamma", watson_gamma, "weight of the Watson tangent prior (eq. 7.29)");
+    v("min_scan_spread", min_scan_spread, "no tunnel if the scan's normals spread less");
     v("min_girdle_spread", min_girdle_spread, "C_W only if the normals' middle eigenvalue >= this");
     v("stop_kappa", stop_kappa, "stop when the slab's Watson concentration exceeds this");
     v("min_mode_ratio", min_mode_ratio, "stop when W_m(t)/W_m(mu) falls below this");

@@ -95,6 +95,38 @@ TEST(Cli, SimulateThenInfo) {
   r = Exec("imu init " + dir);
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("vs ground truth"), std::string::npos) << r.out;
+  // Knot fitting: one scan to JSON (+ labelled PLY), then every 30th scan against truth.
+  const std::string pcd = dir + "/mav0/lidar0/data/9900000000.pcd";  // cruising
+  r = Exec("fit-scan " + pcd + " --ply " + top + "/scan.ply");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto fj = nlohmann::json::parse(r.out.substr(r.out.find("{\n")));
+  EXPECT_GE(fj["knots"].size(), 3u) << fj.dump();
+  for (const char* k : {"r", "t", "rho", "covariance", "points", "kappa"}) {
+    EXPECT_TRUE(fj["knots"][0].contains(k)) << k;
+  }
+  for (const char* k : {"voxel", "normals", "watson", "knots", "total"}) {
+    EXPECT_TRUE(fj["timing_ms"].contains(k)) << k;
+  }
+  EXPECT_NEAR(fj["knots"][0]["rho"].get<double>(), 1.5, 0.05);  // the straight preset's radius
+  EXPECT_TRUE(std::filesystem::exists(top + "/scan.ply"));
+  r = Exec("fit-scans " + dir + " --every 30 --method both --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto sj = nlohmann::json::parse(r.out.substr(r.out.find("{\n")));
+  EXPECT_EQ(sj["scans"], 6);
+  for (const char* m : {"knots", "segments"}) {
+    EXPECT_LT(sj[m]["radius_error_pct"]["median"].get<double>(), 2.0) << sj.dump();
+    EXPECT_LT(sj[m]["centre_error_cm"]["median"].get<double>(), 3.0) << sj.dump();
+  }
+  // A corrupted scan: fit-scan fails naming the file, fit-scans logs a skip and goes on.
+  std::ofstream(pcd) << "# .PCD v0.7\nFIELDS x y z\nSIZE 4 4\n";
+  r = Exec("fit-scan " + pcd);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find(pcd), std::string::npos) << r.out;
+  r = Exec("fit-scans " + dir + " --every 1 --max-scans 400 --method knots --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("skipping scan"), std::string::npos) << r.out.substr(0, 2000);
+  EXPECT_NE(r.out.find("9900000000.pcd"), std::string::npos);
+  EXPECT_EQ(nlohmann::json::parse(r.out.substr(r.out.find("{\n")))["skipped"], 1);
   // A corrupted image is found by --deep.
   for (const auto& e : std::filesystem::directory_iterator(dir + "/mav0/cam0/data")) {
     std::ofstream(e.path()) << "not a png";
