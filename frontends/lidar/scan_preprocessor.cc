@@ -6,7 +6,6 @@
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
 
-#include <Eigen/Eigenvalues>
 #include <chrono>
 #include <cmath>
 
@@ -224,9 +223,10 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
         S = sum.ss / sum.n - mean * mean.transpose();
         // Widen when the block holds too few points or only one ring (a line: its normal
         // is free to spin about the ring), which kNN avoids by reaching further.
-        const Eigen::Vector3d ev =
-            Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S, Eigen::EigenvaluesOnly).eigenvalues();
-        if (sum.n >= c.grid_min_points && ev[1] >= kMinSpread * ev[2]) break;
+        if (sum.n < c.grid_min_points) continue;
+        Eigen::Vector3f ev;  // ascending (closed form)
+        pcl::eigen33(Eigen::Matrix3f(S.cast<float>()), ev);
+        if (ev[1] >= kMinSpread * ev[2]) break;
       }
       if (sum.n < 3) {
         ++st.no_normal;
