@@ -27,6 +27,10 @@ double Ms(Clock::time_point a) {
   return std::chrono::duration<double, std::milli>(Clock::now() - a).count();
 }
 double Deg(double rad) { return rad * 180.0 / M_PI; }
+// A knot's slab is re-selected around its solution (and solved again) when the solution
+// moved more than this from the slab's prediction.
+constexpr double kReselectShift = 0.1;               // [chords]
+constexpr double kReselectAngle = 2.0 * M_PI / 180;  // [rad]
 double AngleBetween(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b));
 }
@@ -340,9 +344,10 @@ void FitChain(const Cloud& cl, const KnotFitConfig& c, const Eigen::Vector3d& ax
   RootPosition rp{ref, s0};
   t0c = Clock::now();
   KnotSolution root = SolveKnot(cl, idx, rp, wf, c, ab, &t, &rho, &res->stats);
-  // Re-select the slab with the solved knot and solve again (the global axis may be off
-  // in a bend).
-  if (root.ok) {
+  // Re-select the slab with the solved knot and solve again when it moved (the global axis
+  // may be off in a bend).
+  if (root.ok && (AngleBetween(t, axis) > kReselectAngle ||
+                  (root.knot.r - t * s0).norm() > kReselectShift * c.chord)) {
     if (!c.root_at_sensor) rp.s0 = t.dot(root.knot.r);
     idx = SelectSlab(cl, root.knot.r, t, half, c.max_points_per_knot, &total);
     if (total >= c.min_points) root = SolveKnot(cl, idx, rp, wf, c, ab, &t, &rho, &res->stats);
@@ -395,8 +400,8 @@ void FitChain(const Cloud& cl, const KnotFitConfig& c, const Eigen::Vector3d& ax
       // Re-select the slab around the solved knot and solve again when it moved enough to
       // change the slab noticeably.
       if (ks.ok && c.reselect &&
-          ((ks.knot.r - r_pred).norm() > 0.05 * c.chord ||
-           AngleBetween(ti, prev.t) > 1.0 * M_PI / 180)) {
+          ((ks.knot.r - r_pred).norm() > kReselectShift * c.chord ||
+           AngleBetween(ti, prev.t) > kReselectAngle)) {
         idx = SelectSlab(cl, ks.knot.r, ti, half, c.max_points_per_knot, &total);
         if (total >= c.min_points) ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats);
       }
