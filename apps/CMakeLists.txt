@@ -1,9 +1,12 @@
 add_library(tunnelsam_app_lib STATIC config_yaml.cc cmd_info.cc cmd_simulate.cc cmd_imu.cc
-  cmd_fit.cc)
+  cmd_fit.cc cmd_evaluate.cc evaluation.cc)
 target_link_libraries(tunnelsam_app_lib PUBLIC tunnelsam::core tunnelsam::datasets
   tunnelsam::solvers tunnelsam::frontends yaml-cpp CLI11::CLI11 spdlog::spdlog
   nlohmann_json::nlohmann_json)
 target_include_directories(tunnelsam_app_lib PUBLIC ${PROJECT_SOURCE_DIR})
+# evaluate's plotting script (scripts/plot_evaluation.py) from the source tree.
+target_compile_definitions(tunnelsam_app_lib PRIVATE
+  TUNNELSAM_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
 
 add_executable(tunnelsam main.cc)
 target_link_libraries(tunnelsam PRIVATE tunnelsam_app_lib)

@@ -20,5 +20,6 @@ void RegisterInfo(CLI::App& app, GlobalOptions& g);
 void RegisterSimulate(CLI::App& app, GlobalOptions& g);
 void RegisterImu(CLI::App& app, GlobalOptions& g);
 void RegisterFit(CLI::App& app, GlobalOptions& g);
+void RegisterEvaluate(CLI::App& app, GlobalOptions& g);
 
 }  // namespace tunnelsam::app

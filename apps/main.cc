@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
   app::RegisterSimulate(app, g);
   app::RegisterImu(app, g);
   app::RegisterFit(app, g);
+  app::RegisterEvaluate(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

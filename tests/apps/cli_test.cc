@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <vector>
 
 #include "tests/test_util.h"
 
@@ -117,6 +119,38 @@ TEST(Cli, SimulateThenInfo) {
     EXPECT_LT(sj[m]["radius_error_pct"]["median"].get<double>(), 2.0) << sj.dump();
     EXPECT_LT(sj[m]["centre_error_cm"]["median"].get<double>(), 3.0) << sj.dump();
   }
+  // evaluate: the ground truth itself (every 10th state, as TUM) has no error; the report,
+  // summary and plots are written.
+  {
+    std::filesystem::create_directories(top + "/est");
+    std::ifstream gt(dir + "/mav0/state_groundtruth_estimate0/data.csv");
+    std::ofstream tum(top + "/est/trajectory.tum");
+    std::string line;
+    std::getline(gt, line);
+    for (int i = 0; std::getline(gt, line); ++i) {
+      if (i % 10) continue;
+      std::stringstream ls(line);
+      std::vector<std::string> c;
+      for (std::string x; std::getline(ls, x, ',');) c.push_back(x);
+      tum << std::stod(c[0]) * 1e-9 << " " << c[1] << " " << c[2] << " " << c[3] << " " << c[5]
+          << " " << c[6] << " " << c[7] << " " << c[4] << "\n";
+    }
+  }
+  std::ofstream(top + "/est/timing.csv") << "t_ns,total_ms\n1,10.5\n2,12.5\n";
+  r = Exec("evaluate " + top + "/est --gt " + dir + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto ej = nlohmann::json::parse(r.out.substr(r.out.find("{\n")));
+  EXPECT_LT(ej["ate_se3_m"]["max"].get<double>(), 1e-4) << ej.dump();
+  EXPECT_LT(ej["cross_section_y_m"]["rmse"].get<double>(), 1e-4);
+  EXPECT_LT(ej["yaw_deg"]["max"].get<double>(), 0.01);
+  EXPECT_NEAR(ej["latency_ms"]["median"].get<double>(), 12.5, 1e-9);
+  for (const char* f : {"summary.json", "errors.csv", "report.md", "errors.png", "attitude.png"}) {
+    EXPECT_TRUE(std::filesystem::exists(top + "/est/evaluation/" + f)) << f;
+  }
+  std::ofstream(top + "/est/timing.csv") << "t_ns,total_ms\n1,abc\n";
+  r = Exec("evaluate " + top + "/est --gt " + dir);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("timing.csv:2"), std::string::npos) << r.out;
   // A corrupted scan: fit-scan fails naming the file, fit-scans logs a skip and goes on.
   std::ofstream(pcd) << "# .PCD v0.7\nFIELDS x y z\nSIZE 4 4\n";
   r = Exec("fit-scan " + pcd);

@@ -1,0 +1,227 @@
+// `tunnelsam evaluate <out> --gt <dataset>`: an estimator's output folder (trajectory.tum,
+// optional map.yaml and timing.csv) against a dataset's ground truth; writes
+// <out>/evaluation/{summary.json, errors.csv, report.md} and PNG plots
+// (scripts/plot_evaluation.py, Debian's python3-matplotlib).
+#include <spdlog/spdlog.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "apps/commands.h"
+#include "apps/evaluation.h"
+#include "core/io/dataset.h"
+#include "core/io/map_io.h"
+
+#ifndef TUNNELSAM_SCRIPTS_DIR
+#define TUNNELSAM_SCRIPTS_DIR "scripts"
+#endif
+
+namespace tunnelsam::app {
+namespace {
+
+struct EvaluateOptions {
+  std::string out, gt;
+  std::string align = "4dof";
+  bool json = false, plots = true;
+};
+
+nlohmann::json QJson(const Quantiles& q) {
+  return {{"rmse", q.rmse}, {"median", q.median}, {"p95", q.p95}, {"max", q.max}, {"n", q.n}};
+}
+
+// Latency column `total_ms` of timing.csv (header row names the columns).
+Status ReadLatencies(const std::string& path, std::vector<double>* ms) {
+  std::ifstream f(path);
+  if (!f) return Status::Error(path + ": cannot open");
+  std::string line;
+  if (!std::getline(f, line)) return Status::Error(path + ": empty");
+  int col = -1, k = 0;
+  std::stringstream hs(line);
+  for (std::string c; std::getline(hs, c, ',');) {
+    if (c == "total_ms") col = k;
+    ++k;
+  }
+  if (col < 0) return Status::Error(path + ": no total_ms column");
+  for (int row = 2; std::getline(f, line); ++row) {
+    std::stringstream ls(line);
+    std::string c;
+    for (int i = 0; i <= col && std::getline(ls, c, ','); ++i) {
+    }
+    char* end = nullptr;
+    const double v = std::strtod(c.c_str(), &end);
+    if (end == c.c_str() || !std::isfinite(v)) {
+      return Status::Error(path + ":" + std::to_string(row) + ": bad total_ms '" + c + "'");
+    }
+    ms->push_back(v);
+  }
+  return Status::Ok();
+}
+
+int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
+  EvaluationConfig ec;
+  if (Status st = ParseAlignment(o.align, &ec.tunnel_alignment); !st.ok()) {
+    return spdlog::error("{}", st.message()), 2;
+  }
+  std::vector<StampedPose> est;
+  const std::string tum = o.out + "/trajectory.tum";
+  if (Status st = ReadTum(tum, &est); !st.ok()) return spdlog::error("{}", st.message()), 2;
+  Dataset d;
+  if (Status st = OpenDataset(o.gt, &d); !st.ok()) return spdlog::error("{}", st.message()), 2;
+  if (d.groundtruth.empty() || !d.groundtruth_map) {
+    spdlog::error("{}: needs ground-truth states and groundtruth/map.yaml", o.gt);
+    return 2;
+  }
+  KnotChain truth(cfg.map);
+  if (Status st = ChainFromMap(*d.groundtruth_map, cfg.map, &truth); !st.ok()) {
+    return spdlog::error("{}: ground-truth map: {}", o.gt, st.message()), 2;
+  }
+  TrajectoryEvaluation ev;
+  if (Status st = EvaluateTrajectory(est, d.groundtruth, truth, ec, &ev); !st.ok()) {
+    return spdlog::error("{}: {}", tum, st.message()), 2;
+  }
+  if (ev.unmatched) spdlog::warn("{}: {} poses outside the ground truth's span", tum, ev.unmatched);
+  nlohmann::json j;
+  j["estimate"] = o.out;
+  j["ground_truth"] = o.gt;
+  j["poses"] = {{"matched", ev.matched}, {"unmatched", ev.unmatched}};
+  j["distance_m"] = ev.distance;
+  j["ate_se3_m"] = QJson(ev.ate_se3);
+  j["ate_4dof_m"] = QJson(ev.ate_4dof);
+  for (const RpeStat& r : ev.rpe) {
+    j["rpe"][fmt::format("{:g}m", r.segment)] = {{"translation_m", QJson(r.translation)},
+                                                 {"rotation_deg", QJson(r.rotation_deg)}};
+  }
+  j["tunnel_alignment"] = o.align;
+  j["axial_m"] = QJson(ev.axial);
+  j["axial_drift_pct"] = ev.axial_drift_pct;
+  j["max_axial_drift_pct_beyond_5m"] = ev.max_axial_drift_pct;
+  j["cross_section_y_m"] = QJson(ev.y);
+  j["cross_section_z_m"] = QJson(ev.z);
+  j["roll_deg"] = QJson(ev.roll_deg);
+  j["pitch_deg"] = QJson(ev.pitch_deg);
+  j["yaw_deg"] = QJson(ev.yaw_deg);
+  const std::string map_path = o.out + "/map.yaml";
+  if (std::filesystem::exists(map_path)) {
+    MapFile mf;
+    if (Status st = ReadMapYaml(map_path, &mf); !st.ok()) {
+      return spdlog::error("{}", st.message()), 2;
+    }
+    std::vector<Knot> knots;
+    for (const MapKnotRecord& k : mf.knots) knots.push_back(k.knot);
+    const MapEvaluation me = EvaluateMap(knots, ev.alignment, truth);
+    j["map"] = {{"knots", me.knots},
+                {"outside_truth", me.outside},
+                {"radius_pct", QJson(me.radius_pct)},
+                {"spine_distance_m", QJson(me.spine_distance)},
+                {"inclination_deg", QJson(me.inclination_deg)}};
+  }
+  const std::string timing = o.out + "/timing.csv";
+  if (std::filesystem::exists(timing)) {
+    std::vector<double> ms;
+    if (Status st = ReadLatencies(timing, &ms); !st.ok()) {
+      return spdlog::error("{}", st.message()), 2;
+    }
+    j["latency_ms"] = QJson(Summarise(ms));
+    std::sort(ms.begin(), ms.end());
+    if (!ms.empty()) j["latency_ms"]["p99"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+  }
+  // Files: summary, per-pose errors, report; then the plots.
+  const std::string dir = o.out + "/evaluation";
+  std::error_code ec_fs;
+  std::filesystem::create_directories(dir, ec_fs);
+  if (ec_fs) return spdlog::error("{}: {}", dir, ec_fs.message()), 2;
+  std::ofstream(dir + "/summary.json") << j.dump(2) << "\n";
+  {
+    std::ofstream csv(dir + "/errors.csv");
+    csv << "t,distance,s_true,axial,y,z,roll_deg,pitch_deg,yaw_deg,position\n";
+    for (const PoseError& e : ev.errors) {
+      csv << fmt::format("{:.6f},{:.4f},{:.4f},{:.5f},{:.5f},{:.5f},{:.4f},{:.4f},{:.4f},{:.5f}\n",
+                         e.t, e.distance, e.s_true, e.axial, e.y, e.z, e.roll * 180 / M_PI,
+                         e.pitch * 180 / M_PI, e.yaw * 180 / M_PI, e.position);
+    }
+    if (!csv) return spdlog::error("{}/errors.csv: write failed", dir), 2;
+  }
+  std::string report = fmt::format(
+      "# Evaluation of {}\n\nAgainst `{}`: {} poses over {:.1f} m ({} outside the truth's "
+      "span).\n\n| metric | RMSE | median | p95 | max |\n|---|---|---|---|---|\n",
+      o.out, o.gt, ev.matched, ev.distance, ev.unmatched);
+  auto row = [&](const char* name, const Quantiles& q, double k, const char* unit) {
+    report += fmt::format("| {} [{}] | {:.4g} | {:.4g} | {:.4g} | {:.4g} |\n", name, unit,
+                          k * q.rmse, k * q.median, k * q.p95, k * q.max);
+  };
+  row("ATE, SE(3) aligned", ev.ate_se3, 100, "cm");
+  row("ATE, 4-DoF aligned", ev.ate_4dof, 100, "cm");
+  for (const RpeStat& r : ev.rpe) {
+    row(fmt::format("RPE translation over {:g} m", r.segment).c_str(), r.translation, 100, "cm");
+    row(fmt::format("RPE rotation over {:g} m", r.segment).c_str(), r.rotation_deg, 1, "deg");
+  }
+  row("axial error", ev.axial, 100, "cm");
+  row("cross-section y in A(s)", ev.y, 100, "cm");
+  row("cross-section z in A(s)", ev.z, 100, "cm");
+  row("roll in G(s)", ev.roll_deg, 1, "deg");
+  row("pitch in G(s)", ev.pitch_deg, 1, "deg");
+  row("yaw in G(s)", ev.yaw_deg, 1, "deg");
+  report += fmt::format(
+      "\nAxial drift: {:.3f} % of distance at the end, {:.3f} % at worst (beyond 5 m). "
+      "Tunnel-frame metrics after `{}` alignment.\n",
+      ev.axial_drift_pct, ev.max_axial_drift_pct, o.align);
+  if (j.contains("map")) {
+    report += fmt::format(
+        "\nMap: {} knots ({} beyond the truth); radius error RMSE {:.3f} %, spine distance "
+        "RMSE {:.2f} cm, inclination RMSE {:.3f} deg.\n",
+        j["map"]["knots"].get<size_t>(), j["map"]["outside_truth"].get<size_t>(),
+        j["map"]["radius_pct"]["rmse"].get<double>(),
+        100 * j["map"]["spine_distance_m"]["rmse"].get<double>(),
+        j["map"]["inclination_deg"]["rmse"].get<double>());
+  }
+  if (j.contains("latency_ms")) {
+    report +=
+        fmt::format("\nLatency per update: median {:.2f} ms, p99 {:.2f} ms.\n",
+                    j["latency_ms"]["median"].get<double>(), j["latency_ms"]["p99"].get<double>());
+  }
+  if (o.plots) {
+    const std::string script = std::string(TUNNELSAM_SCRIPTS_DIR) + "/plot_evaluation.py";
+    // Debian's interpreter first: python3-matplotlib installs there, while a PATH python3
+    // may be a pyenv/venv one without it.
+    const std::string python =
+        std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+    const std::string cmd = python + " '" + script + "' '" + dir + "' 2>&1";
+    const int rc = std::system(cmd.c_str());
+    if (rc != 0) {
+      spdlog::warn("plots skipped: '{}' failed (python3-matplotlib installed?)", cmd);
+    } else {
+      report += "\n![tunnel-frame errors](errors.png)\n\n![attitude errors](attitude.png)\n";
+    }
+  }
+  std::ofstream(dir + "/report.md") << report;
+  if (o.json) {
+    std::cout << j.dump(2) << std::endl;
+  } else {
+    std::cout << report << "\nwrote " << dir << "/{summary.json,errors.csv,report.md}"
+              << (o.plots ? " and plots" : "") << std::endl;
+  }
+  return 0;
+}
+
+}  // namespace
+
+void RegisterEvaluate(CLI::App& app, GlobalOptions& g) {
+  auto o = std::make_shared<EvaluateOptions>();
+  CLI::App* c = app.add_subcommand(
+      "evaluate", "Trajectory and map errors of an estimator output against ground truth");
+  c->add_option("out", o->out, "estimator output folder (trajectory.tum [map.yaml timing.csv])")
+      ->required();
+  c->add_option("--gt", o->gt, "dataset with ground truth")->required();
+  c->add_option("--align", o->align, "tunnel-frame alignment: 4dof, se3, first or none")
+      ->check(CLI::IsMember({"4dof", "se3", "first", "none"}));
+  c->add_flag("--json", o->json, "print the summary as JSON");
+  c->add_flag("!--no-plots", o->plots, "do not run the plotting script");
+  c->callback([o, &g] { g.exit_code = RunEvaluate(*o, g.config); });
+}
+
+}  // namespace tunnelsam::app

@@ -1,0 +1,229 @@
+#include "apps/evaluation.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+
+#include "core/geometry/so3.h"
+
+namespace tunnelsam::app {
+namespace {
+
+double Wrap(double a) { return std::remainder(a, 2 * M_PI); }
+double Deg(double r) { return r * 180 / M_PI; }
+
+std::vector<double> Abs(std::vector<double> v) {
+  for (double& x : v) x = std::abs(x);
+  return v;
+}
+
+}  // namespace
+
+Status ParseAlignment(const std::string& n, Alignment* out) {
+  if (n == "none") {
+    *out = Alignment::kNone;
+  } else if (n == "first") {
+    *out = Alignment::kFirstPose;
+  } else if (n == "4dof") {
+    *out = Alignment::kFourDof;
+  } else if (n == "se3") {
+    *out = Alignment::kSe3;
+  } else {
+    return Status::Error("alignment '" + n + "': expected none, first, 4dof or se3");
+  }
+  return Status::Ok();
+}
+
+Quantiles Summarise(const std::vector<double>& v) {
+  Quantiles q;
+  q.n = v.size();
+  if (v.empty()) return q;
+  std::vector<double> a = Abs(v);
+  double sq = 0;
+  for (double x : a) sq += x * x;
+  q.rmse = std::sqrt(sq / a.size());
+  std::sort(a.begin(), a.end());
+  q.median = a[a.size() / 2];
+  q.p95 = a[std::min(a.size() - 1, a.size() * 95 / 100)];
+  q.max = a.back();
+  return q;
+}
+
+Pose AlignSe3(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& tr) {
+  Pose T;
+  if (est.size() < 3) return T;
+  Eigen::Matrix3Xd a(3, est.size()), b(3, tr.size());
+  for (size_t i = 0; i < est.size(); ++i) a.col(i) = est[i], b.col(i) = tr[i];
+  const Eigen::Matrix4d M = Eigen::umeyama(a, b, false);
+  T.q = Eigen::Quaterniond(Eigen::Matrix3d(M.topLeftCorner<3, 3>())).normalized();
+  T.p = M.topRightCorner<3, 1>();
+  return T;
+}
+
+Pose AlignFourDof(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& tr) {
+  // Yaw maximising sum (R_z(psi) a_i) . b_i over centred points: psi = atan2(S_xy - S_yx,
+  // S_xx + S_yy) with S = sum a_i b_i^T in the horizontal plane; translation from the means.
+  Pose T;
+  if (est.empty()) return T;
+  Eigen::Vector3d ma = Eigen::Vector3d::Zero(), mb = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < est.size(); ++i) ma += est[i], mb += tr[i];
+  ma /= est.size();
+  mb /= est.size();
+  double sxx = 0, syy = 0, sxy = 0, syx = 0;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const Eigen::Vector3d a = est[i] - ma, b = tr[i] - mb;
+    sxx += a.x() * b.x();
+    syy += a.y() * b.y();
+    sxy += a.x() * b.y();
+    syx += a.y() * b.x();
+  }
+  const double psi = est.size() >= 2 ? std::atan2(sxy - syx, sxx + syy) : 0.0;
+  T.q = Eigen::Quaterniond(Eigen::AngleAxisd(psi, Eigen::Vector3d::UnitZ()));
+  T.p = mb - T.q * ma;
+  return T;
+}
+
+Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
+                          const std::vector<GroundTruthState>& truth, const KnotChain& map,
+                          const EvaluationConfig& cfg, TrajectoryEvaluation* out) {
+  TrajectoryEvaluation ev;
+  if (map.size() < 2) return Status::Error("evaluate: the true map has fewer than 2 knots");
+  std::vector<Pose> est, tru;
+  std::vector<double> times;
+  for (const StampedPose& e : estimate) {
+    Pose g;
+    if (!e.T_W_B.p.allFinite() || !e.T_W_B.q.coeffs().allFinite() ||
+        !InterpolateGroundTruth(truth, static_cast<int64_t>(std::llround(e.t * 1e9)), &g)) {
+      ++ev.unmatched;
+      continue;
+    }
+    if (!times.empty() && e.t <= times.back()) {
+      return Status::Error(
+          "evaluate: estimate time stamps not increasing at t = " + std::to_string(e.t) + " s");
+    }
+    est.push_back(e.T_W_B);
+    tru.push_back(g);
+    times.push_back(e.t);
+  }
+  ev.matched = est.size();
+  if (est.size() < 3) return Status::Error("evaluate: fewer than 3 poses matched ground truth");
+  std::vector<Eigen::Vector3d> pe, pt;
+  for (size_t i = 0; i < est.size(); ++i) pe.push_back(est[i].p), pt.push_back(tru[i].p);
+  std::vector<double> dist(est.size(), 0.0);
+  for (size_t i = 1; i < est.size(); ++i) dist[i] = dist[i - 1] + (pt[i] - pt[i - 1]).norm();
+  ev.distance = dist.back();
+  auto ate = [&](const Pose& A) {
+    std::vector<double> e;
+    for (size_t i = 0; i < est.size(); ++i) e.push_back((A * pe[i] - pt[i]).norm());
+    return Summarise(e);
+  };
+  const Pose se3 = AlignSe3(pe, pt), four = AlignFourDof(pe, pt);
+  ev.ate_se3 = ate(se3);
+  ev.ate_4dof = ate(four);
+  switch (cfg.tunnel_alignment) {
+    case Alignment::kNone:
+      ev.alignment = Pose();
+      break;
+    case Alignment::kFirstPose:
+      ev.alignment = tru.front() * est.front().Inverse();
+      break;
+    case Alignment::kFourDof:
+      ev.alignment = four;
+      break;
+    case Alignment::kSe3:
+      ev.alignment = se3;
+      break;
+  }
+  // Tunnel-frame errors.
+  std::vector<double> ax, ys, zs, rs, ps, ws;
+  std::optional<double> hint;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const Pose E = ev.alignment * est[i];
+    ClosestPointQuery q;
+    q.u_hint = hint;
+    const SpinePoint sp = map.ClosestPoint(tru[i].p, q);
+    hint = sp.u;
+    ClosestPointQuery qe;
+    qe.u_hint = sp.u;
+    const SpinePoint se = map.ClosestPoint(E.p, qe);
+    const Eigen::Matrix3d A = map.FrameA(sp.u);
+    const Eigen::Vector3d d = A.transpose() * (E.p - tru[i].p);
+    PoseError pe_i;
+    pe_i.t = times[i];
+    pe_i.s_true = sp.s;
+    pe_i.distance = dist[i];
+    pe_i.axial = se.s - sp.s;
+    pe_i.y = d.y();
+    pe_i.z = d.z();
+    const Eigen::Vector3d re = map.LocalAttitude(sp.s, E.q.toRotationMatrix());
+    const Eigen::Vector3d rt = map.LocalAttitude(sp.s, tru[i].q.toRotationMatrix());
+    pe_i.roll = Wrap(re.x() - rt.x());
+    pe_i.pitch = Wrap(re.y() - rt.y());
+    pe_i.yaw = Wrap(re.z() - rt.z());
+    pe_i.position = (E.p - tru[i].p).norm();
+    ax.push_back(pe_i.axial);
+    ys.push_back(pe_i.y);
+    zs.push_back(pe_i.z);
+    rs.push_back(Deg(pe_i.roll));
+    ps.push_back(Deg(pe_i.pitch));
+    ws.push_back(Deg(pe_i.yaw));
+    if (dist[i] > 5.0) {
+      ev.max_axial_drift_pct =
+          std::max(ev.max_axial_drift_pct, 100 * std::abs(ax.back()) / dist[i]);
+    }
+    ev.errors.push_back(pe_i);
+  }
+  ev.axial = Summarise(ax);
+  ev.y = Summarise(ys);
+  ev.z = Summarise(zs);
+  ev.roll_deg = Summarise(rs);
+  ev.pitch_deg = Summarise(ps);
+  ev.yaw_deg = Summarise(ws);
+  ev.axial_drift_pct = ev.distance > 0 ? 100 * std::abs(ax.back()) / ev.distance : 0;
+  // RPE over travelled distance (alignment-free).
+  for (double seg : cfg.rpe_segments) {
+    RpeStat r;
+    r.segment = seg;
+    std::vector<double> et, er;
+    size_t j = 0;
+    for (size_t i = 0; i < est.size(); ++i) {
+      j = std::max(j, i + 1);
+      while (j < est.size() && dist[j] - dist[i] < seg) ++j;
+      if (j >= est.size()) break;
+      const Pose dt = tru[i].Inverse() * tru[j], de = est[i].Inverse() * est[j];
+      const Pose e = dt.Inverse() * de;
+      et.push_back(e.p.norm());
+      er.push_back(Deg(so3::LogQuat(e.q).norm()));
+    }
+    r.translation = Summarise(et);
+    r.rotation_deg = Summarise(er);
+    ev.rpe.push_back(r);
+  }
+  *out = std::move(ev);
+  return Status::Ok();
+}
+
+MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& A, const KnotChain& truth) {
+  MapEvaluation m;
+  m.knots = knots.size();
+  std::vector<double> rad, dist, inc;
+  for (const Knot& k : knots) {
+    const Eigen::Vector3d r = A * k.r, t = (A.q * k.t).normalized();
+    const SpinePoint sp = truth.ClosestPoint(r);
+    if (sp.beyond_end) {
+      ++m.outside;
+      continue;
+    }
+    rad.push_back(100 * (k.rho - sp.radius) / sp.radius);
+    dist.push_back(sp.distance);
+    const double sign = t.dot(sp.tangent) < 0 ? -1.0 : 1.0;  // a knot may point backwards
+    inc.push_back(Deg(std::asin(std::clamp(sign * t.z(), -1.0, 1.0)) -
+                      std::asin(std::clamp(sp.tangent.z(), -1.0, 1.0))));
+  }
+  m.radius_pct = Summarise(rad);
+  m.spine_distance = Summarise(dist);
+  m.inclination_deg = Summarise(inc);
+  return m;
+}
+
+}  // namespace tunnelsam::app

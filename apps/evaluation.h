@@ -1,0 +1,79 @@
+// Trajectory and map evaluation against ground truth (issue 6's `tunnelsam evaluate`):
+// ATE after SE(3) and 4-DoF (yaw + translation) alignment, RPE over travelled distance,
+// axial drift in % of distance, cross-section (y, z) errors in the true tunnel frame A(s),
+// roll/pitch/yaw errors in G(s), map errors (radius, spine distance, inclination) and
+// latency percentiles. Pure computation; the command writes files and plots.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/io/csv.h"
+#include "core/map/knot_chain.h"
+
+namespace tunnelsam::app {
+
+enum class Alignment { kNone, kFirstPose, kFourDof, kSe3 };
+Status ParseAlignment(const std::string& name, Alignment* out);
+
+struct Quantiles {
+  double rmse = 0, median = 0, p95 = 0, max = 0;
+  size_t n = 0;
+};
+Quantiles Summarise(const std::vector<double>& v);  // of |v| for median/p95/max
+
+// Per estimated pose (ground truth interpolated at its time; poses outside the truth's
+// span are unmatched).
+struct PoseError {
+  double t = 0;
+  double s_true = 0;                    // arc length of the true position along the true spine [m]
+  double distance = 0;                  // travelled (true) distance since the first pose [m]
+  double axial = 0;                     // s_est - s_true [m]
+  double y = 0, z = 0;                  // cross-section error in A(s_true) [m]
+  double roll = 0, pitch = 0, yaw = 0;  // in G(s_true) [rad]
+  double position = 0;                  // |p_est - p_true| after the tunnel-metric alignment [m]
+};
+
+struct RpeStat {
+  double segment = 0;  // [m]
+  Quantiles translation, rotation_deg;
+};
+
+struct TrajectoryEvaluation {
+  size_t matched = 0, unmatched = 0;
+  double distance = 0;          // true path length over the matched poses [m]
+  Quantiles ate_se3, ate_4dof;  // position errors after each alignment [m]
+  std::vector<RpeStat> rpe;
+  Quantiles axial, y, z, roll_deg, pitch_deg, yaw_deg;
+  double axial_drift_pct = 0;      // |axial error at the end| / distance * 100
+  double max_axial_drift_pct = 0;  // max over poses beyond 5 m of |axial| / distance
+  std::vector<PoseError> errors;
+  Pose alignment;  // applied to the estimate for the tunnel metrics
+};
+
+struct MapEvaluation {
+  size_t knots = 0, outside = 0;  // outside: beyond the true map's ends
+  Quantiles radius_pct, spine_distance, inclination_deg;
+};
+
+struct EvaluationConfig {
+  Alignment tunnel_alignment = Alignment::kFourDof;  // for the tunnel-frame metrics
+  std::vector<double> rpe_segments{1, 5, 10};        // [m]
+};
+
+// Best rigid alignments estimate -> truth of matched positions (Eigen::umeyama for SE(3);
+// closed-form yaw for 4-DoF, gravity being observable).
+Pose AlignSe3(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& truth);
+Pose AlignFourDof(const std::vector<Eigen::Vector3d>& est,
+                  const std::vector<Eigen::Vector3d>& truth);
+
+Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
+                          const std::vector<GroundTruthState>& truth, const KnotChain& map,
+                          const EvaluationConfig& config, TrajectoryEvaluation* out);
+
+// Knots of an estimated map (already in the truth's frame via `alignment`).
+MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& alignment,
+                          const KnotChain& truth);
+
+}  // namespace tunnelsam::app

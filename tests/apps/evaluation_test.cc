@@ -1,0 +1,192 @@
+// The evaluation metrics against constructed errors: exact truth, rigid transforms (removed
+// by the alignments), known cross-section / yaw offsets, a 1 % axial scale error, map errors,
+// RPE of a pure yaw drift, bad input.
+#include "apps/evaluation.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+
+#include "core/geometry/so3.h"
+#include "datasets/scene.h"
+#include "datasets/trajectory.h"
+
+namespace tunnelsam::app {
+namespace {
+
+struct Fixture {
+  Scene scene;
+  std::vector<GroundTruthState> truth;
+  std::vector<StampedPose> estimate;  // = truth at 10 Hz
+};
+
+Fixture Make() {
+  Fixture f;
+  SceneConfig sc;
+  EXPECT_TRUE(SceneConfig::FromPreset("center-hill", &sc).ok());
+  EXPECT_TRUE(Scene::Build(sc, 1, &f.scene).ok());
+  std::unique_ptr<Trajectory> traj;
+  FlightSummary sum;
+  EXPECT_TRUE(PlanFlight(f.scene.spine(), 40, FlightConfig(), 1, &traj, &sum).ok());
+  for (int i = 0; i <= 40 * 100; ++i) {
+    GroundTruthState g;
+    g.t_ns = int64_t(i) * 10000000;
+    g.T_W_B = traj->At(i * 0.01).T_W_B;
+    f.truth.push_back(g);
+  }
+  for (int i = 0; i < 400; ++i) {
+    StampedPose p;
+    p.t = 0.1 * i + 0.05;
+    p.T_W_B = traj->At(p.t).T_W_B;
+    f.estimate.push_back(p);
+  }
+  return f;
+}
+
+TEST(Evaluation, TruthHasNoErrorAndRigidMotionsAreAlignedAway) {
+  const Fixture f = Make();
+  EvaluationConfig cfg;
+  TrajectoryEvaluation ev;
+  ASSERT_TRUE(EvaluateTrajectory(f.estimate, f.truth, f.scene.spine(), cfg, &ev).ok());
+  EXPECT_EQ(ev.matched, 400u);
+  EXPECT_GT(ev.distance, 30);
+  EXPECT_LT(ev.ate_se3.max, 1e-4);  // linear interpolation of the 100 Hz truth
+  EXPECT_LT(ev.y.max, 1e-4);
+  EXPECT_LT(ev.yaw_deg.max, 0.01);
+  EXPECT_LT(ev.rpe[0].translation.max, 1e-4);
+  // A yaw + translation of the whole estimate: 4-DoF and SE(3) alignment remove it.
+  Pose T;
+  T.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitZ()));
+  T.p = Eigen::Vector3d(5, -2, 1);
+  std::vector<StampedPose> moved = f.estimate;
+  for (StampedPose& p : moved) p.T_W_B = T * p.T_W_B;
+  ASSERT_TRUE(EvaluateTrajectory(moved, f.truth, f.scene.spine(), cfg, &ev).ok());
+  EXPECT_LT(ev.ate_4dof.max, 1e-4);
+  EXPECT_LT(ev.ate_se3.max, 1e-4);
+  EXPECT_LT(ev.y.max, 1e-4);
+  EXPECT_LT(ev.yaw_deg.max, 0.01);
+  EXPECT_LT(ev.rpe[1].translation.max, 1e-4);  // RPE needs no alignment
+  cfg.tunnel_alignment = Alignment::kNone;
+  ASSERT_TRUE(EvaluateTrajectory(moved, f.truth, f.scene.spine(), cfg, &ev).ok());
+  EXPECT_LT(ev.ate_4dof.max, 1e-4);  // the ATE is always aligned
+  EXPECT_GT(ev.yaw_deg.median, 17.0);    // 0.3 rad
+}
+
+TEST(Evaluation, KnownTunnelFrameErrorsAreMeasured) {
+  const Fixture f = Make();
+  const KnotChain& map = f.scene.spine();
+  // +2 cm along A_y, -1 cm along A_z, 0.5 deg about the local vertical, 1 % axial scale.
+  std::vector<StampedPose> est = f.estimate;
+  std::optional<double> hint;
+  for (StampedPose& p : est) {
+    ClosestPointQuery q;
+    q.u_hint = hint;
+    const SpinePoint sp = map.ClosestPoint(p.T_W_B.p, q);
+    hint = sp.u;
+    const Eigen::Matrix3d A = map.FrameA(sp.u);
+    const Eigen::Matrix3d G = map.FrameG(sp.u);
+    p.T_W_B.p += 0.02 * A.col(1) - 0.01 * A.col(2);
+    p.T_W_B.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.5 * M_PI / 180, G.col(2))) * p.T_W_B.q;
+  }
+  EvaluationConfig cfg;
+  cfg.tunnel_alignment = Alignment::kNone;
+  TrajectoryEvaluation ev;
+  ASSERT_TRUE(EvaluateTrajectory(est, f.truth, map, cfg, &ev).ok());
+  EXPECT_NEAR(ev.y.rmse, 0.02, 1e-4);
+  EXPECT_NEAR(ev.z.rmse, 0.01, 1e-4);
+  EXPECT_NEAR(ev.yaw_deg.median, 0.5, 0.01);
+  EXPECT_LT(ev.roll_deg.max, 0.01);
+  EXPECT_LT(ev.pitch_deg.max, 0.01);
+  EXPECT_LT(ev.axial.max, 0.005);
+  // Axial scale error: each estimate 1 % further along the spine from the first pose.
+  std::vector<StampedPose> scaled = f.estimate;
+  const double s0 = map.ClosestPoint(f.estimate.front().T_W_B.p).s;
+  hint.reset();
+  for (StampedPose& p : scaled) {
+    ClosestPointQuery q;
+    q.u_hint = hint;
+    const LocalPosition lp = map.ToLocal(p.T_W_B.p, q);
+    hint = map.ParameterAtArcLength(lp.s);
+    p.T_W_B.p = map.FromLocal(s0 + 1.01 * (lp.s - s0), lp.y, lp.z);
+  }
+  ASSERT_TRUE(EvaluateTrajectory(scaled, f.truth, map, cfg, &ev).ok());
+  double worst = 0;
+  for (const PoseError& e : ev.errors) {
+    worst = std::max(worst, std::abs(e.axial - 0.01 * (e.s_true - s0)));
+  }
+  std::printf("axial error vs 1 %% of (s - s0): worst deviation %.2e m; drift %.3f %% at worst\n",
+              worst, ev.max_axial_drift_pct);
+  EXPECT_LT(worst, 1e-3);
+  EXPECT_GT(ev.max_axial_drift_pct, 0.9);  // flying away from the start: 1 % of distance
+  EXPECT_LE(ev.max_axial_drift_pct, 1.0 + 1e-3);
+  EXPECT_LT(ev.y.max, 0.002);
+}
+
+TEST(Evaluation, RpeOfAYawDriftAndMapErrors) {
+  const Fixture f = Make();
+  // Yaw drifting at 1 deg per metre travelled (a growing rotation about the world vertical,
+  // applied on the left): a pair's relative rotation is off by exactly its distance in deg.
+  std::vector<StampedPose> est = f.estimate;
+  double dist = 0;
+  for (size_t i = 0; i < est.size(); ++i) {
+    if (i > 0) dist += (f.estimate[i].T_W_B.p - f.estimate[i - 1].T_W_B.p).norm();
+    est[i].T_W_B.q =
+        Eigen::Quaterniond(Eigen::AngleAxisd(dist * M_PI / 180, Eigen::Vector3d::UnitZ())) *
+        est[i].T_W_B.q;
+  }
+  TrajectoryEvaluation ev;
+  ASSERT_TRUE(EvaluateTrajectory(est, f.truth, f.scene.spine(), EvaluationConfig(), &ev).ok());
+  ASSERT_EQ(ev.rpe.size(), 3u);
+  // The expected error of each pair is its own travelled distance in degrees (pairs start
+  // at every pose and end at the first pose at least one segment further).
+  for (size_t k = 0; k < 3; ++k) {
+    std::vector<double> expected;
+    std::vector<double> d(est.size(), 0.0);
+    for (size_t i = 1; i < est.size(); ++i) {
+      d[i] = d[i - 1] + (f.estimate[i].T_W_B.p - f.estimate[i - 1].T_W_B.p).norm();
+    }
+    for (size_t i = 0, j = 1; i < est.size(); ++i) {
+      j = std::max(j, i + 1);
+      while (j < est.size() && d[j] - d[i] < ev.rpe[k].segment) ++j;
+      if (j >= est.size()) break;
+      expected.push_back(d[j] - d[i]);
+    }
+    std::sort(expected.begin(), expected.end());
+    EXPECT_NEAR(ev.rpe[k].rotation_deg.median, expected[expected.size() / 2], 1e-6)
+        << ev.rpe[k].segment << " m";
+  }
+  // Map: the true knots with 2 % larger radii and 1 cm offsets.
+  std::vector<Knot> knots(f.scene.spine().knots().begin(), f.scene.spine().knots().end());
+  for (Knot& k : knots) {
+    k.rho *= 1.02;
+    const Eigen::Vector3d side = k.t.cross(Eigen::Vector3d::UnitZ()).normalized();
+    k.r += 0.01 * side;
+  }
+  const MapEvaluation me = EvaluateMap(knots, Pose(), f.scene.spine());
+  EXPECT_NEAR(me.radius_pct.median, 2.0, 0.01);
+  EXPECT_NEAR(me.spine_distance.median, 0.01, 1e-4);
+  EXPECT_LT(me.inclination_deg.max, 0.05);
+}
+
+TEST(Evaluation, BadInput) {
+  const Fixture f = Make();
+  TrajectoryEvaluation ev;
+  std::vector<StampedPose> est = f.estimate;
+  std::swap(est[10], est[11]);
+  Status st = EvaluateTrajectory(est, f.truth, f.scene.spine(), EvaluationConfig(), &ev);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("not increasing"), std::string::npos);
+  est = f.estimate;
+  for (StampedPose& p : est) p.t += 1000;  // outside the truth
+  st = EvaluateTrajectory(est, f.truth, f.scene.spine(), EvaluationConfig(), &ev);
+  EXPECT_FALSE(st.ok());
+  est = f.estimate;
+  est[5].T_W_B.p.x() = NAN;  // skipped, counted
+  ASSERT_TRUE(EvaluateTrajectory(est, f.truth, f.scene.spine(), EvaluationConfig(), &ev).ok());
+  EXPECT_EQ(ev.unmatched, 1u);
+  Alignment a;
+  EXPECT_FALSE(ParseAlignment("sim3", &a).ok());
+}
+
+}  // namespace
+}  // namespace tunnelsam::app
