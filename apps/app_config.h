@@ -10,6 +10,7 @@
 #include "frontends/imu/static_initializer.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
+#include "solvers/factor_config.h"
 
 namespace tunnelsam::app {
 
@@ -21,10 +22,12 @@ struct Config {
   StaticInitConfig static_init;  // static initialisation
   LidarPreprocessConfig lidar;   // scan preprocessing
   KnotFitConfig knots;           // per-scan knot fitting (chord from map.chord)
+  FactorsConfig factors;         // factor families of the graph (switches for ablations)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
-           static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why);
+           static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
+           factors.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -35,6 +38,7 @@ struct Config {
     v.Section("static_init", static_init);
     v.Section("lidar", lidar);
     v.Section("knots", knots);
+    v.Section("factors", factors);
   }
 };
 

@@ -1,0 +1,65 @@
+// Per-family switches of the factor graph (issue 6: ablations depend on them): every factor
+// family can be disabled, reweighted and given a robust loss in config, as
+// `factors.<family>.{enabled, weight, loss, loss_scale}`. The factor builder asks a family's
+// config for the Ceres loss of each residual block it adds.
+#pragma once
+
+#include <ceres/loss_function.h>
+
+#include <string>
+
+namespace tunnelsam {
+
+struct FactorFamilyConfig {
+  bool enabled = true;
+  double weight = 1.0;        // multiplies the whitened residual's square (information)
+  std::string loss = "none";  // none | huber | cauchy | soft_l1 | arctan | tukey
+  double loss_scale = 1.0;    // where the loss bends, in whitened units (sigmas)
+
+  FactorFamilyConfig() = default;
+  FactorFamilyConfig(bool on, std::string l, double scale)
+      : enabled(on), loss(std::move(l)), loss_scale(scale) {}
+
+  bool IsValid(const std::string& family, std::string* why) const;
+  // A new loss for one residual block (Ceres takes ownership), nullptr for plain least
+  // squares with weight 1; weight != 1 wraps the loss in ceres::ScaledLoss.
+  ceres::LossFunction* MakeLoss() const;
+
+  template <class V>
+  void Visit(V& v) {
+    v("enabled", enabled, "add this factor family to the graph");
+    v("weight", weight, "scales the family's information (1 = as modelled)");
+    v("loss", loss, "robust loss: none, huber, cauchy, soft_l1, arctan, tukey");
+    v("loss_scale", loss_scale, "robust loss scale in sigmas");
+  }
+};
+
+// The families of DESIGN's graph. Flow and tags arrive with their issues; they are listed so
+// configs and ablation scripts can name them already (disabled until implemented).
+struct FactorsConfig {
+  FactorFamilyConfig imu;                                   // ImuFactor
+  FactorFamilyConfig bias;                                  // BiasRandomWalkFactor
+  FactorFamilyConfig cylinder{true, "cauchy", 2.5};         // CylinderPointFactor
+  FactorFamilyConfig normal_tangent{false, "cauchy", 2.5};  // NormalTangentFactor
+  FactorFamilyConfig knot_chain;                            // KnotChainFactor
+  FactorFamilyConfig watson{false, "none", 1.0};            // WatsonTangentPrior
+  FactorFamilyConfig prior;                                 // marginalisation / initial priors
+  FactorFamilyConfig flow{false, "huber", 1.0};             // flow speed (issue 6+)
+  FactorFamilyConfig tags{false, "huber", 1.5};             // AprilTag corners (issue 7)
+
+  bool IsValid(std::string* why) const;
+  template <class V>
+  void Visit(V& v) {
+    v.Section("imu", imu);
+    v.Section("bias", bias);
+    v.Section("cylinder", cylinder);
+    v.Section("normal_tangent", normal_tangent);
+    v.Section("knot_chain", knot_chain);
+    v.Section("watson", watson);
+    v.Section("prior", prior);
+    v.Section("flow", flow);
+    v.Section("tags", tags);
+  }
+};
+
+}  // namespace tunnelsam
