@@ -42,20 +42,36 @@ void KnotState::Set(const Knot& k) {
   block[6] = k.rho;
 }
 
+namespace {
+
+// A new heap block under `key` (nullptr if the key exists) and a lookup, shared by both maps.
+template <class K, class T>
+T* Emplace(std::map<K, std::unique_ptr<T>>* m, K key) {
+  auto [it, inserted] = m->try_emplace(key);
+  if (!inserted) return nullptr;
+  it->second = std::make_unique<T>();
+  return it->second.get();
+}
+
+template <class K, class T>
+T* Find(const std::map<K, std::unique_ptr<T>>& m, K key) {
+  const auto it = m.find(key);
+  return it == m.end() ? nullptr : it->second.get();
+}
+
+}  // namespace
+
 Status StateStore::AddKeyframe(int64_t t_ns, KeyframeState** out) {
-  auto [it, inserted] = kf_.try_emplace(t_ns);
-  if (!inserted)
+  KeyframeState* kf = Emplace(&kf_, t_ns);
+  if (!kf) {
     return Status::Error("state store: keyframe at " + std::to_string(t_ns) + " ns exists already");
-  it->second = std::make_unique<KeyframeState>();
-  it->second->t_ns = t_ns;
-  if (out) *out = it->second.get();
+  }
+  kf->t_ns = t_ns;
+  if (out) *out = kf;
   return Status::Ok();
 }
 
-KeyframeState* StateStore::keyframe(int64_t t_ns) {
-  const auto it = kf_.find(t_ns);
-  return it == kf_.end() ? nullptr : it->second.get();
-}
+KeyframeState* StateStore::keyframe(int64_t t_ns) { return Find(kf_, t_ns); }
 
 bool StateStore::RemoveKeyframe(int64_t t_ns) { return kf_.erase(t_ns) > 0; }
 
@@ -64,19 +80,15 @@ Status StateStore::AddKnot(int id, const Knot& k, KnotState** out) {
     return Status::Error("state store: knot " + std::to_string(id) +
                          " needs a finite position, a unit tangent and a positive radius");
   }
-  auto [it, inserted] = knots_.try_emplace(id);
-  if (!inserted) return Status::Error("state store: knot " + std::to_string(id) + " exists");
-  it->second = std::make_unique<KnotState>();
-  it->second->id = id;
-  it->second->Set(k);
-  if (out) *out = it->second.get();
+  KnotState* ks = Emplace(&knots_, id);
+  if (!ks) return Status::Error("state store: knot " + std::to_string(id) + " exists");
+  ks->id = id;
+  ks->Set(k);
+  if (out) *out = ks;
   return Status::Ok();
 }
 
-KnotState* StateStore::knot(int id) {
-  const auto it = knots_.find(id);
-  return it == knots_.end() ? nullptr : it->second.get();
-}
+KnotState* StateStore::knot(int id) { return Find(knots_, id); }
 
 bool StateStore::RemoveKnot(int id) { return knots_.erase(id) > 0; }
 
