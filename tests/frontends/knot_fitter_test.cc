@@ -401,3 +401,63 @@ TEST(SlabCost, AnalyticJacobiansMatchAutodiff) {
 
 }  // namespace
 }  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+// Garbage in: random, degenerate and extreme clouds through the preprocessor and both
+// fitters never crash, and whatever comes out is finite.
+TEST(KnotFitter, RandomAndDegenerateCloudsNeverCrash) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> u(-1, 1);
+  LidarCalibration calib;
+  for (int trial = 0; trial < 60; ++trial) {
+    LidarScan scan;
+    const int n = (trial % 6) * 400;
+    const int kind = trial % 5;
+    for (int i = 0; i < n; ++i) {
+      LidarPoint p;
+      switch (kind) {
+        case 0:
+          p.p = Eigen::Vector3f(u(rng), u(rng), u(rng)) * 6;
+          break;  // blob
+        case 1:
+          p.p = Eigen::Vector3f(1, 2, 0.5f);
+          break;  // one point
+        case 2:
+          p.p = Eigen::Vector3f(0.01f * i, 1, 0);
+          break;  // a line
+        case 3:
+          p.p = Eigen::Vector3f(u(rng) * 5, u(rng) * 5, -1);
+          break;  // a floor
+        default:
+          p.p = Eigen::Vector3f(u(rng), u(rng), u(rng)) * (i % 2 ? 1e-3f : 1e6f);
+      }
+      p.t = 0.1f * i / std::max(1, n);
+      scan.points.push_back(p);
+    }
+    ProcessedScan ps;
+    ScanMotion m;
+    m.v_L = Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3;
+    for (const char* nm : {"grid", "knn"}) {
+      LidarPreprocessConfig pc;
+      pc.normal_method = nm;
+      ASSERT_TRUE(PreprocessScan(scan, calib, pc, &m, &ps).ok());
+      for (const char* method : {"knots", "segments"}) {
+        KnotFitConfig kc;
+        kc.method = method;
+        KnotFitResult r;
+        ASSERT_TRUE(FitTunnelKnots(ps, kc, nullptr, &r).ok());
+        EXPECT_EQ(r.labels.size(), ps.points.size());
+        for (const FittedKnot& k : r.knots) {
+          EXPECT_TRUE(k.knot.r.allFinite() && k.knot.t.allFinite() && std::isfinite(k.knot.rho))
+              << "trial " << trial << " " << nm << " " << method;
+          EXPECT_TRUE(k.covariance.allFinite());
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace tunnelsam
