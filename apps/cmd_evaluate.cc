@@ -48,9 +48,14 @@ Status ReadLatencies(const std::string& path, std::vector<double>* ms) {
   }
   if (col < 0) return Status::Error(path + ": no total_ms column");
   for (int row = 2; std::getline(f, line); ++row) {
+    if (line.empty()) continue;
     std::stringstream ls(line);
     std::string c;
-    for (int i = 0; i <= col && std::getline(ls, c, ','); ++i) {
+    int i = 0;
+    while (i <= col && std::getline(ls, c, ',')) ++i;
+    if (i <= col) {
+      return Status::Error(path + ":" + std::to_string(row) + ": fewer than " +
+                           std::to_string(col + 1) + " columns");
     }
     char* end = nullptr;
     const double v = std::strtod(c.c_str(), &end);
