@@ -1,5 +1,7 @@
 #include "solvers/factor_config.h"
 
+#include <ceres/loss_function.h>
+
 #include <cmath>
 
 namespace tunnelsam {

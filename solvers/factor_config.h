@@ -4,9 +4,11 @@
 // config for the Ceres loss of each residual block it adds.
 #pragma once
 
-#include <ceres/loss_function.h>
-
 #include <string>
+
+namespace ceres {
+class LossFunction;  // ceres/loss_function.h stays out of the config headers
+}  // namespace ceres
 
 namespace tunnelsam {
 

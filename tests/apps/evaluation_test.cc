@@ -68,8 +68,8 @@ TEST(Evaluation, TruthHasNoErrorAndRigidMotionsAreAlignedAway) {
   EXPECT_LT(ev.rpe[1].translation.max, 1e-4);  // RPE needs no alignment
   cfg.tunnel_alignment = Alignment::kNone;
   ASSERT_TRUE(EvaluateTrajectory(moved, f.truth, f.scene.spine(), cfg, &ev).ok());
-  EXPECT_LT(ev.ate_4dof.max, 1e-4);  // the ATE is always aligned
-  EXPECT_GT(ev.yaw_deg.median, 17.0);    // 0.3 rad
+  EXPECT_LT(ev.ate_4dof.max, 1e-4);    // the ATE is always aligned
+  EXPECT_GT(ev.yaw_deg.median, 17.0);  // 0.3 rad
 }
 
 TEST(Evaluation, KnownTunnelFrameErrorsAreMeasured) {

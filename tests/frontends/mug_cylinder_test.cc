@@ -20,7 +20,8 @@ namespace tunnelsam {
 namespace {
 
 TEST(MugCylinder, RadiusNearFourCentimetres) {
-  const std::string path = test::SharedDataDir() + "/pcl_mug_cylinder/table_scene_mug_stereo_textured.pcd";
+  const std::string path =
+      test::SharedDataDir() + "/pcl_mug_cylinder/table_scene_mug_stereo_textured.pcd";
   LidarScan scan;
   PcdReadReport rep;
   ASSERT_TRUE(ReadLidarPcd(path, &scan, &rep).ok());  // binary_compressed, organised, NaNs
