@@ -260,20 +260,18 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
 // y^2 + z^2 + f1 y + f2 z + f3 = 0, centre -f/2, radius sqrt(|f12|^2 / 4 - f3). (Eq. 6.29
 // prints |f12|^2 / 16, which does not follow from eq. 6.28.) Returns false if degenerate.
 bool CircleFit(const Cloud& cl, const std::vector<int>& idx, const Eigen::Vector3d& origin,
-               const Eigen::Vector3d& e1, const Eigen::Vector3d& e2, const std::vector<double>* w,
-               Eigen::Vector2d* centre, double* radius, Eigen::Matrix3d* cov_cr = nullptr) {
+               const Eigen::Vector3d& e1, const Eigen::Vector3d& e2, Eigen::Vector2d* centre,
+               double* radius, Eigen::Matrix3d* cov_cr = nullptr) {
   Eigen::Matrix3d AtA = Eigen::Matrix3d::Zero();
   Eigen::Vector3d Atb = Eigen::Vector3d::Zero();
-  double wsum = 0;
-  for (size_t k = 0; k < idx.size(); ++k) {
-    const double wk = w ? (*w)[k] : 1.0;
-    const Eigen::Vector3d d = cl.pts[idx[k]].p - origin;
+  for (int i : idx) {
+    const Eigen::Vector3d d = cl.pts[i].p - origin;
     const Eigen::Vector3d row(d.dot(e1), d.dot(e2), 1);
-    AtA += wk * row * row.transpose();
-    Atb += wk * row * -(row[0] * row[0] + row[1] * row[1]);
-    wsum += wk;
+    AtA += row * row.transpose();
+    Atb += row * -(row[0] * row[0] + row[1] * row[1]);
   }
-  if (!(wsum > 0)) return false;
+  const double wsum = static_cast<double>(idx.size());
+  if (!(wsum > 3)) return false;
   const Eigen::LDLT<Eigen::Matrix3d> ldlt(AtA);
   if (ldlt.info() != Eigen::Success) return false;
   const Eigen::Vector3d f = ldlt.solve(Atb);
@@ -284,10 +282,10 @@ bool CircleFit(const Cloud& cl, const std::vector<int>& idx, const Eigen::Vector
   if (cov_cr) {
     // Geometric residual variance -> (centre, radius) through the algebraic fit.
     double sq = 0;
-    for (size_t k = 0; k < idx.size(); ++k) {
-      const Eigen::Vector3d d = cl.pts[idx[k]].p - origin;
+    for (int i : idx) {
+      const Eigen::Vector3d d = cl.pts[i].p - origin;
       const double e = (Eigen::Vector2d(d.dot(e1), d.dot(e2)) - *centre).norm() - *radius;
-      sq += (w ? (*w)[k] : 1.0) * e * e;
+      sq += e * e;
     }
     const double var_geo = sq / std::max(1.0, wsum - 3);
     // algebraic residual ~ 2 rho x geometric residual
@@ -336,7 +334,7 @@ void FitChain(const Cloud& cl, const KnotFitConfig& c, const Eigen::Vector3d& ax
   PlaneBasis(ref, t, &e1, &e2);
   Eigen::Vector2d cyz;
   double rho = 0;
-  if (!CircleFit(cl, idx, t * s0, e1, e2, nullptr, &cyz, &rho)) {
+  if (!CircleFit(cl, idx, t * s0, e1, e2, &cyz, &rho)) {
     res->failure = "root slab: degenerate circle fit";
     return;
   }
@@ -497,7 +495,7 @@ void FitSegments(const Cloud& cl, const KnotFitConfig& c, const Eigen::Vector3d&
         Eigen::Vector3d e1, e2;
         PlaneBasis(Perpendicular(s->a), s->a, &e1, &e2);
         Eigen::Vector2d cyz;
-        if (!CircleFit(cl, idx, s->O, e1, e2, nullptr, &cyz, &s->rho, &cov_cr)) return false;
+        if (!CircleFit(cl, idx, s->O, e1, e2, &cyz, &s->rho, &cov_cr)) return false;
         s->O += e1 * cyz[0] + e2 * cyz[1];  // eq. 6.30
         const size_t before = idx.size();
         idx.erase(std::remove_if(idx.begin(), idx.end(),

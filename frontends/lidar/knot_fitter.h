@@ -98,7 +98,8 @@ struct FittedKnot {
   // Covariance in the knot's tangent space [dr (3), dt (2, s2::TangentBasis(t)), drho];
   // conditional on the previous knot for extensions (as the thesis' eq. 7.38-7.45). Where a
   // knot sits along the spine is a sampling choice (r0 . t0 = 0, one chord from the
-  // previous knot), not a measurement: r carries a variance of chord^2 along t.
+  // previous knot), not a measurement: r carries a variance of chord^2 along t. Identity
+  // (uninformative) if the knot's Hessian was singular.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Identity();
   int num_points = 0;  // in its slab
   double inlier_fraction = 0;
