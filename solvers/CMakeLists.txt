@@ -1,5 +1,6 @@
-# Sliding-window smoother and full batch (issue 6). So far: the state store and the per-family
-# factor configuration; the factor builder, window and batch arrive with the rest of issue 6.
+# Sliding-window smoother and full batch (issue 6). So far: the state store, the per-family
+# factor configuration and the factor builder; the window and the batch driver arrive with
+# the rest of issue 6.
 tunnelsam_library(solvers
-  SOURCES factor_config.cc state_store.cc
-  PUBLIC_DEPS tunnelsam::factors)
+  SOURCES factor_config.cc state_store.cc factor_builder.cc
+  PUBLIC_DEPS tunnelsam::frontends)

@@ -16,27 +16,15 @@
 #include "datasets/scene.h"
 #include "datasets/simulator.h"
 #include "factors/cylinder_point_factor.h"
+#include "tests/sim_flight.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
 namespace {
 
-struct Flight {
-  Scene scene;
-  std::unique_ptr<Trajectory> traj;
-  Rig rig;
-  FlightSummary summary;
-};
-
+using Flight = test::SimFlight;
 std::unique_ptr<Flight> MakeFlight(const std::string& preset, double duration) {
-  auto f = std::make_unique<Flight>();
-  SceneConfig sc;
-  EXPECT_TRUE(SceneConfig::FromPreset(preset, &sc).ok());
-  EXPECT_TRUE(Scene::Build(sc, 1, &f->scene).ok());
-  EXPECT_TRUE(
-      PlanFlight(f->scene.spine(), duration, FlightConfig(), 1, &f->traj, &f->summary).ok());
-  EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &f->rig).ok());
-  return f;
+  return test::MakeSimFlight(preset, duration);
 }
 
 Pose LidarPose(const Flight& f, const LidarCalibration& calib, double t) {
