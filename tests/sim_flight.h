@@ -6,9 +6,11 @@
 #include <memory>
 #include <string>
 
+#include "core/geometry/so3.h"
 #include "datasets/scene.h"
 #include "datasets/simulator.h"
 #include "datasets/trajectory.h"
+#include "frontends/lidar/scan_preprocessor.h"
 
 namespace tunnelsam::test {
 
@@ -28,6 +30,16 @@ inline std::unique_ptr<SimFlight> MakeSimFlight(const std::string& preset, doubl
       PlanFlight(f->scene.spine(), duration, FlightConfig(), 1, &f->traj, &f->summary).ok());
   EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &f->rig).ok());
   return f;
+}
+
+// The lidar's true constant twist over [t, t + 0.1 s], in its frame at t (what de-skew needs).
+inline ScanMotion TrueScanMotion(const Trajectory& traj, const LidarCalibration& lidar, double t) {
+  const Pose T_B_L = lidar.T_lidar_imu.Inverse();
+  const Pose d = (traj.At(t).T_W_B * T_B_L).Inverse() * (traj.At(t + 0.1).T_W_B * T_B_L);
+  ScanMotion m;
+  m.v_L = d.p / 0.1;
+  m.omega_L = so3::LogQuat(d.q) / 0.1;
+  return m;
 }
 
 }  // namespace tunnelsam::test

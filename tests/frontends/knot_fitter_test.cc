@@ -31,15 +31,6 @@ Pose LidarPose(const Flight& f, const LidarCalibration& calib, double t) {
   return f.traj->At(t).T_W_B * calib.T_lidar_imu.Inverse();
 }
 
-ScanMotion TrueMotion(const Flight& f, double t) {
-  const Pose a = LidarPose(f, f.rig.lidar, t), b = LidarPose(f, f.rig.lidar, t + 0.1);
-  const Pose d = a.Inverse() * b;
-  ScanMotion m;
-  m.v_L = d.p / 0.1;
-  m.omega_L = so3::LogQuat(d.q) / 0.1;
-  return m;
-}
-
 struct ScanFit {
   ProcessedScan scan;
   KnotFitResult fit;
@@ -53,7 +44,7 @@ ScanFit FitAt(const Flight& f, double t, const KnotFitConfig& kc, uint64_t seed,
   lc.noise_scale = noise_scale;
   if (noise_scale == 0) lc.drain_multipath = 0;
   const LidarScan raw = SimulateLidarScan(f.scene, *f.traj, f.rig.lidar, lc, t, 0, seed);
-  const ScanMotion m = TrueMotion(f, t);
+  const ScanMotion m = test::TrueScanMotion(*f.traj, f.rig.lidar, t);
   EXPECT_TRUE(PreprocessScan(raw, f.rig.lidar, LidarPreprocessConfig(), &m, &out.scan).ok());
   EXPECT_TRUE(FitTunnelKnots(out.scan, kc, nullptr, &out.fit).ok());
   out.T_W_L = LidarPose(f, f.rig.lidar, t);

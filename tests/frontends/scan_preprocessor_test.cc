@@ -9,6 +9,7 @@
 #include "datasets/lidar_simulator.h"
 #include "datasets/scene.h"
 #include "datasets/simulator.h"
+#include "tests/sim_flight.h"
 
 namespace tunnelsam {
 namespace {
@@ -30,17 +31,6 @@ SimSetup Make() {
   return s;
 }
 
-// The lidar's constant twist over [t, t + 0.1 s] from the trajectory, in the start frame.
-ScanMotion TrueMotion(const SimSetup& s, double t) {
-  const Pose T_B_L = s.rig.lidar.T_lidar_imu.Inverse();
-  const Pose a = s.traj->At(t).T_W_B * T_B_L, b = s.traj->At(t + 0.1).T_W_B * T_B_L;
-  const Pose d = a.Inverse() * b;
-  ScanMotion m;
-  m.v_L = d.p / 0.1;
-  m.omega_L = so3::LogQuat(d.q) / 0.1;
-  return m;
-}
-
 // Distance of a point given in the lidar frame at scan start to the (straight) wall.
 double WallDistance(const SimSetup& s, double t, const Eigen::Vector3f& p) {
   const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
@@ -58,7 +48,7 @@ TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
   cfg.normal_method = "knn";  // the normal-quality bounds below are kNN's; grid: below
   ProcessedScan raw, fixed;
   ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, nullptr, &raw).ok());
-  const ScanMotion m = TrueMotion(s, t);
+  const ScanMotion m = test::TrueScanMotion(*s.traj, s.rig.lidar, t);
   EXPECT_GT(m.v_L.norm(), 1.0);
   ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, &m, &fixed).ok());
   ASSERT_GT(fixed.points.size(), 2000u);
@@ -101,7 +91,7 @@ TEST(ScanPreprocessor, NoisyNormalsAndCovariances) {
   const LidarScan scan =
       SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), t, 0, 2);
   ProcessedScan out;
-  const ScanMotion m = TrueMotion(s, t);
+  const ScanMotion m = test::TrueScanMotion(*s.traj, s.rig.lidar, t);
   ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, LidarPreprocessConfig(), &m, &out).ok());
   ASSERT_GT(out.points.size(), 1000u);
   // Covariance: 3 cm along the beam.
@@ -180,7 +170,7 @@ TEST(ScanPreprocessor, WatsonGirdleOfScanNormalsIsTheTunnelAxis) {
   const double t = 6.4;
   const LidarScan scan =
       SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), t, 0, 3);
-  const ScanMotion m = TrueMotion(s, t);
+  const ScanMotion m = test::TrueScanMotion(*s.traj, s.rig.lidar, t);
   for (const char* method : {"knn", "grid"}) {
     LidarPreprocessConfig cfg;
     cfg.normal_method = method;
@@ -216,7 +206,7 @@ TEST(ScanPreprocessor, GridNormalsOnExactDataAndTheirSigmas) {
   lc.noise_scale = 0;
   const double t = 6.4;
   const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, 1);
-  const ScanMotion m = TrueMotion(s, t);
+  const ScanMotion m = test::TrueScanMotion(*s.traj, s.rig.lidar, t);
   LidarPreprocessConfig cfg;
   cfg.normal_method = "grid";
   ProcessedScan out;

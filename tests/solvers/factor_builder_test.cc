@@ -41,12 +41,7 @@ const Flight& TheFlight() {
       const double t = 5.0 + 0.1 * k;
       const LidarScan raw = SimulateLidarScan(sf.scene, *sf.traj, sf.rig.lidar, lc, t,
                                               int64_t(std::llround(t * 1e9)), 10 + k);
-      const Pose T_B_L = sf.rig.lidar.T_lidar_imu.Inverse();
-      const Pose a = sf.traj->At(t).T_W_B * T_B_L, b = sf.traj->At(t + 0.1).T_W_B * T_B_L;
-      const Pose d = a.Inverse() * b;
-      ScanMotion m;
-      m.v_L = d.p / 0.1;
-      m.omega_L = so3::LogQuat(d.q) / 0.1;
+      const ScanMotion m = test::TrueScanMotion(*sf.traj, sf.rig.lidar, t);
       ProcessedScan p;
       EXPECT_TRUE(PreprocessScan(raw, sf.rig.lidar, LidarPreprocessConfig(), &m, &p).ok());
       fl->scans.push_back(std::move(p));
