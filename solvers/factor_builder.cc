@@ -51,7 +51,8 @@ int FactorBuilder::AddImu(ceres::Problem* problem, KeyframeState* a, KeyframeSta
 
 ScanAssociationStats FactorBuilder::AddScan(ceres::Problem* problem, KeyframeState* kf,
                                             const ProcessedScan& scan, StateStore* store,
-                                            int max_points) const {
+                                            int max_points,
+                                            const std::vector<PointLabel>* labels) const {
   ScanAssociationStats st;
   if (!factors_.cylinder.enabled || scan.points.empty()) return st;
   // The chain at the current estimate; chain index i is store id first + i.
@@ -74,7 +75,12 @@ ScanAssociationStats FactorBuilder::AddScan(ceres::Problem* problem, KeyframeSta
   const size_t stride =
       max_points > 0 && n > static_cast<size_t>(max_points) ? (n + max_points - 1) / max_points : 1;
   std::optional<double> hint;
+  const bool use_labels = labels && labels->size() == n;
   for (size_t i = 0; i < n; i += stride) {
+    if (use_labels && (*labels)[i] != PointLabel::kWall) {
+      ++st.not_wall;
+      continue;
+    }
     const ProcessedPoint& p = scan.points[i];
     const Eigen::Vector3d p_L = p.p.cast<double>();
     const Eigen::Vector3d p_W = T_W_L * p_L;

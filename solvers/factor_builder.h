@@ -12,6 +12,7 @@
 #include "core/geometry/se3.h"
 #include "core/imu/preintegration.h"
 #include "factors/knot_chain_factor.h"
+#include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
 #include "solvers/factor_config.h"
 #include "solvers/state_store.h"
@@ -24,7 +25,7 @@ class Problem;
 namespace tunnelsam {
 
 struct ScanAssociationStats {
-  int added = 0, beyond_map = 0, ambiguous = 0, no_knots = 0;
+  int added = 0, beyond_map = 0, ambiguous = 0, no_knots = 0, not_wall = 0;
 };
 
 class FactorBuilder {
@@ -44,9 +45,13 @@ class FactorBuilder {
   // associated at the current estimate with the chain segment it projects onto and becomes
   // a CylinderPointFactor on (pose, knot a, knot b), its sigma the point covariance along
   // the tunnel normal there. Points beyond the chain's ends or with ambiguous closest points
-  // are skipped (counted). The store's knots must have consecutive ids.
+  // are skipped (counted), and with `labels` (FitTunnelKnots' labels of the same scan) every
+  // point that is not wall (obstacles, the tube's ends: not on the modelled surface).
+  // Associations hold for one solve; re-associate by rebuilding after the estimate moved.
+  // The store's knots must have consecutive ids.
   ScanAssociationStats AddScan(ceres::Problem* problem, KeyframeState* kf,
-                               const ProcessedScan& scan, StateStore* store, int max_points) const;
+                               const ProcessedScan& scan, StateStore* store, int max_points,
+                               const std::vector<PointLabel>* labels = nullptr) const;
   // factors.knot_chain: KnotChainFactor between consecutive knots of the store.
   int AddKnotChain(ceres::Problem* problem, StateStore* store, const KnotChainSigmas& sigmas) const;
 

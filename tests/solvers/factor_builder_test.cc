@@ -12,6 +12,7 @@
 #include "datasets/lidar_simulator.h"
 #include "datasets/scene.h"
 #include "datasets/simulator.h"
+#include "frontends/lidar/knot_fitter.h"
 #include "tests/sim_flight.h"
 
 namespace tunnelsam {
@@ -20,7 +21,8 @@ namespace {
 struct Flight {
   std::unique_ptr<test::SimFlight> sim;
   std::vector<ImuSample> imu;
-  std::vector<ProcessedScan> scans;  // one per keyframe
+  std::vector<ProcessedScan> scans;             // one per keyframe
+  std::vector<std::vector<PointLabel>> labels;  // the knot fitter's, per scan
   std::vector<double> times;
 };
 
@@ -44,6 +46,9 @@ const Flight& TheFlight() {
       const ScanMotion m = test::TrueScanMotion(*sf.traj, sf.rig.lidar, t);
       ProcessedScan p;
       EXPECT_TRUE(PreprocessScan(raw, sf.rig.lidar, LidarPreprocessConfig(), &m, &p).ok());
+      KnotFitResult r;
+      EXPECT_TRUE(FitTunnelKnots(p, KnotFitConfig(), nullptr, &r).ok());
+      fl->labels.push_back(r.labels);
       fl->scans.push_back(std::move(p));
       fl->times.push_back(t);
     }
@@ -62,7 +67,7 @@ ImuNoise NoiseOf(const ImuCalibration& c) {
 }
 
 struct Errors {
-  double lateral = 0, vertical = 0, yaw_deg = 0, roll_deg = 0, axial = 0;  // worst
+  double lateral = 0, vertical = 0, yaw_deg = 0, roll_deg = 0, pitch_deg = 0, axial = 0;  // worst
 };
 
 Errors SolveBatch(const FactorsConfig& fc, int* cylinder_blocks) {
@@ -107,7 +112,8 @@ Errors SolveBatch(const FactorsConfig& fc, int* cylinder_blocks) {
       EXPECT_TRUE(pim.IntegrateInterval(f.imu, kfs[k - 1]->t_ns, kfs[k]->t_ns).ok());
       builder.AddImu(&problem, kfs[k - 1], kfs[k], pim);
     }
-    const ScanAssociationStats st = builder.AddScan(&problem, kfs[k], f.scans[k], &store, 300);
+    const ScanAssociationStats st =
+        builder.AddScan(&problem, kfs[k], f.scans[k], &store, 300, &f.labels[k]);
     *cylinder_blocks += st.added;
   }
   ceres::Solver::Options so;
@@ -129,14 +135,16 @@ Errors SolveBatch(const FactorsConfig& fc, int* cylinder_blocks) {
     e.vertical = std::max(e.vertical, std::abs(d.z()));
     e.roll_deg =
         std::max(e.roll_deg, std::abs(std::remainder(re.x() - rt.x(), 2 * M_PI)) * 180 / M_PI);
+    e.pitch_deg =
+        std::max(e.pitch_deg, std::abs(std::remainder(re.y() - rt.y(), 2 * M_PI)) * 180 / M_PI);
     e.yaw_deg =
         std::max(e.yaw_deg, std::abs(std::remainder(re.z() - rt.z(), 2 * M_PI)) * 180 / M_PI);
   }
   std::printf(
       "%s: %d cylinder residuals, %s\n  worst: lateral %.2f cm, vertical %.2f cm, axial "
-      "%.2f cm, yaw %.3f deg, roll %.3f deg\n",
+      "%.2f cm, yaw %.3f deg, roll %.3f deg, pitch %.3f deg\n",
       fc.cylinder.enabled ? "lidar + IMU" : "IMU only", *cylinder_blocks, sum.BriefReport().c_str(),
-      100 * e.lateral, 100 * e.vertical, 100 * e.axial, e.yaw_deg, e.roll_deg);
+      100 * e.lateral, 100 * e.vertical, 100 * e.axial, e.yaw_deg, e.roll_deg, e.pitch_deg);
   return e;
 }
 
@@ -148,7 +156,11 @@ TEST(FactorBuilder, BatchRecoversTheCrossSectionAndAttitude) {
   EXPECT_LT(e.vertical, 0.01);
   EXPECT_LT(e.yaw_deg, 0.3);
   EXPECT_LT(e.roll_deg, 0.3);
-  EXPECT_LT(e.axial, 0.05);  // from the IMU alone, over 3 s
+  EXPECT_LT(e.pitch_deg, 0.3);
+  // The lidar has no axial information in a straight tube: the axial position follows the
+  // IMU, and the IMU's double integration sees the remaining pitch error as gravity
+  // leakage, 0.5 g sin(0.11 deg) (3 s)^2 = 8.5 cm at worst (measured 4.2 cm).
+  EXPECT_LT(e.axial, 0.05);
 }
 
 TEST(FactorBuilder, SwitchingTheCylinderFamilyOffRemovesItsInformation) {
