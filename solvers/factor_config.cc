@@ -3,6 +3,7 @@
 #include <ceres/loss_function.h>
 
 #include <cmath>
+#include <utility>
 
 namespace tunnelsam {
 
@@ -39,6 +40,15 @@ ceres::LossFunction* FactorFamilyConfig::MakeLoss() const {
 }
 
 bool FactorsConfig::IsValid(std::string* why) const {
+  // Families named for configs and ablation scripts whose factors do not exist yet: enabling
+  // one must not silently change nothing.
+  for (const auto& [name, family] :
+       {std::pair<const char*, const FactorFamilyConfig*>{"flow", &flow}, {"tags", &tags}}) {
+    if (family->enabled) {
+      if (why) *why = std::string("factors.") + name + ".enabled: not implemented yet";
+      return false;
+    }
+  }
   return imu.IsValid("imu", why) && bias.IsValid("bias", why) &&
          cylinder.IsValid("cylinder", why) && normal_tangent.IsValid("normal_tangent", why) &&
          knot_chain.IsValid("knot_chain", why) && watson.IsValid("watson", why) &&

@@ -37,7 +37,7 @@ struct FactorFamilyConfig {
 };
 
 // The families of DESIGN's graph. Flow and tags arrive with their issues; they are listed so
-// configs and ablation scripts can name them already (disabled until implemented).
+// configs and ablation scripts can name them already (enabling them is an error until then).
 struct FactorsConfig {
   FactorFamilyConfig imu;                                   // ImuFactor
   FactorFamilyConfig bias;                                  // BiasRandomWalkFactor

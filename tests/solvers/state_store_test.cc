@@ -113,6 +113,9 @@ TEST(FactorConfig, LossesAndWeights) {
   EXPECT_TRUE(all.IsValid(&why)) << why;
   EXPECT_FALSE(all.flow.enabled);
   EXPECT_TRUE(all.cylinder.enabled);
+  all.tags.enabled = true;  // not implemented yet: an error, not a silent no-op
+  EXPECT_FALSE(all.IsValid(&why));
+  EXPECT_NE(why.find("factors.tags.enabled"), std::string::npos) << why;
 }
 
 }  // namespace
