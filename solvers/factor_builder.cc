@@ -7,6 +7,7 @@
 #include "core/geometry/manifolds.h"
 #include "factors/bias_random_walk_factor.h"
 #include "factors/cylinder_point_factor.h"
+#include "factors/gauge_prior_factor.h"
 #include "factors/imu_factor.h"
 #include "factors/knot_manifold.h"
 
@@ -109,6 +110,14 @@ ScanAssociationStats FactorBuilder::AddScan(ceres::Problem* problem, KeyframeSta
     ++st.added;
   }
   return st;
+}
+
+int FactorBuilder::AddGaugePrior(ceres::Problem* problem, KeyframeState* kf, double sigma_position,
+                                 double sigma_yaw) const {
+  if (!factors_.prior.enabled) return 0;
+  problem->AddResidualBlock(GaugePriorFactor::Create(kf->T_W_B(), sigma_position, sigma_yaw),
+                            factors_.prior.MakeLoss(), kf->pose);
+  return 1;
 }
 
 int FactorBuilder::AddKnotChain(ceres::Problem* problem, StateStore* store,

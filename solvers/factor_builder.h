@@ -52,6 +52,10 @@ class FactorBuilder {
   ScanAssociationStats AddScan(ceres::Problem* problem, KeyframeState* kf,
                                const ProcessedScan& scan, StateStore* store, int max_points,
                                const std::vector<PointLabel>* labels = nullptr) const;
+  // factors.prior: the gauge, position and world yaw of one keyframe held at its current
+  // value (GaugePriorFactor; roll and pitch stay with gravity).
+  int AddGaugePrior(ceres::Problem* problem, KeyframeState* kf, double sigma_position = 1e-3,
+                    double sigma_yaw = 1e-4) const;
   // factors.knot_chain: KnotChainFactor between consecutive knots of the store.
   int AddKnotChain(ceres::Problem* problem, StateStore* store, const KnotChainSigmas& sigmas) const;
 

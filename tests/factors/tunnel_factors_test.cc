@@ -191,3 +191,40 @@ TEST(WatsonTangentPrior, CostIsTheModeLogLikelihoodAndJacobiansMatch) {
 
 }  // namespace
 }  // namespace tunnelsam
+
+#include "factors/gauge_prior_factor.h"
+
+namespace tunnelsam {
+namespace {
+
+// The gauge prior constrains position and world yaw, is blind to world roll and pitch
+// (a world-frame tilt leaves it at zero), and its Jacobian matches numeric differentiation.
+TEST(GaugePriorFactor, PositionAndYawOnly) {
+  std::mt19937_64 rng(4);
+  const Pose T0(test::RandomQuaternion(rng), Eigen::Vector3d(1, -2, 3));
+  std::unique_ptr<ceres::CostFunction> f(GaugePriorFactor::Create(T0, 0.01, 0.001));
+  PoseManifold pm;
+  auto eval = [&](const Pose& T) {
+    double x[7] = {T.p.x(), T.p.y(), T.p.z(), T.q.x(), T.q.y(), T.q.z(), T.q.w()};
+    const double* px[1] = {x};
+    Eigen::Vector4d r;
+    EXPECT_TRUE(f->Evaluate(px, r.data(), nullptr));
+    return r;
+  };
+  EXPECT_LT(eval(T0).norm(), 1e-12);
+  for (const Eigen::Vector3d axis : {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY()}) {
+    const Pose tilted(Eigen::Quaterniond(Eigen::AngleAxisd(0.2, axis)) * T0.q, T0.p);
+    EXPECT_LT(eval(tilted).norm(), 1e-12);  // roll / pitch in W: no information
+  }
+  const Pose yawed(Eigen::Quaterniond(Eigen::AngleAxisd(0.002, Eigen::Vector3d::UnitZ())) * T0.q,
+                   T0.p + Eigen::Vector3d(0.01, 0, 0));
+  const Eigen::Vector4d r = eval(yawed);
+  EXPECT_NEAR(r[0], 1.0, 1e-9);
+  EXPECT_NEAR(r[3], 2.0, 1e-9);
+  double x[7] = {1.1, -2, 3.2, 0, 0, 0, 1};
+  Eigen::Map<Eigen::Vector4d>(x + 3) = test::RandomQuaternion(rng).coeffs();
+  EXPECT_LT(test::TangentJacobianError(*f, {x}, {&pm}), 1e-6);
+}
+
+}  // namespace
+}  // namespace tunnelsam

@@ -1,7 +1,8 @@
 // The factor builder on a simulated flight: keyframes per lidar scan, IMU between them,
 // cylinder residuals against the true (held) map. From perturbed initial poses a batch
 // solve (SuiteSparse) recovers the cross-section position and attitude; with the cylinder
-// family switched off it does not (the ablation switch acts). The first pose is the gauge.
+// family switched off it does not (the ablation switch acts). The gauge is a position + yaw
+// prior on the first keyframe.
 #include "solvers/factor_builder.h"
 
 #include <ceres/ceres.h>
