@@ -1,0 +1,94 @@
+#include "solvers/map_builder.h"
+
+#include <cmath>
+
+namespace tunnelsam {
+namespace {
+
+double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
+  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180 / M_PI;
+}
+
+}  // namespace
+
+bool MapBuilderConfig::IsValid(std::string* why) const {
+  if (!(max_tangent_jump_deg > 0 && max_radius_jump > 0 && max_end_offset > 0 && max_range > 0 &&
+        max_new_knots_per_scan >= 1)) {
+    if (why) *why = "map builder: limits must be > 0 and max_new_knots_per_scan >= 1";
+    return false;
+  }
+  return true;
+}
+
+Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderConfig& c,
+                 KnotChain* map, MapUpdate* up) {
+  std::string why;
+  if (!c.IsValid(&why)) return Status::Error(why);
+  *up = MapUpdate();
+  if (fit.knots.size() < 2) {
+    up->skipped = fit.knots.empty() ? "scan has no knots" : "scan has one knot";
+    return Status::Ok();
+  }
+  // The scan's chain in W (the fitter spaces its knots by one chord, ordered along t).
+  KnotChain scan_chain(map->config());
+  for (const FittedKnot& f : fit.knots) {
+    Knot k;
+    k.r = T_W_L * f.knot.r;
+    k.t = (T_W_L.q * f.knot.t).normalized();
+    k.rho = f.knot.rho;
+    if (Status st = scan_chain.PushBack(k); !st.ok()) {
+      up->skipped = "scan knots are no chain: " + st.message();
+      return Status::Ok();
+    }
+  }
+  if (map->empty()) {  // the scan's knots within max_range of the sensor (contiguous)
+    for (const Knot& k : scan_chain.knots()) {
+      if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
+    }
+    up->initialised = !map->empty();
+    if (!up->initialised) up->skipped = "no scan knot within max_range";
+    return Status::Ok();
+  }
+  // Orient the scan chain like the map (a scan may fit its chain pointing backwards).
+  const SpinePoint mid =
+      map->ClosestPoint(scan_chain.Position(scan_chain.front_id() + 0.5 * (scan_chain.size() - 1)));
+  const bool flipped =
+      mid.tangent.dot(scan_chain.Tangent(scan_chain.front_id() + 0.5 * (scan_chain.size() - 1))) <
+      0;
+  auto extend = [&](bool at_back) {
+    int added = 0;
+    for (int n = 0; n < c.max_new_knots_per_scan; ++n) {
+      const Knot& end = at_back ? map->knot(map->back_id()) : map->knot(map->front_id());
+      const SpinePoint sp = scan_chain.ClosestPoint(end.r);
+      if (sp.beyond_end || sp.distance > c.max_end_offset) break;
+      // One chord further along the map's direction, on the scan's chain.
+      const bool forward_in_scan = at_back != flipped;
+      const double s_new = sp.s + (forward_in_scan ? 1 : -1) * map->chord();
+      if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
+      const SpinePoint q = scan_chain.AtArcLength(s_new);
+      Knot k;
+      k.r = q.position;
+      const double h = 0.5 * map->chord();
+      const Eigen::Vector3d ahead =
+          scan_chain.AtArcLength(std::min(s_new + h, scan_chain.s_back())).position;
+      const Eigen::Vector3d behind =
+          scan_chain.AtArcLength(std::max(s_new - h, scan_chain.s_front())).position;
+      k.t = (flipped ? -1.0 : 1.0) * (ahead - behind).normalized();
+      k.rho = q.radius;
+      if ((k.r - T_W_L.p).norm() > c.max_range) break;  // a closer scan will add it
+      if (AngleDeg(k.t, end.t) > c.max_tangent_jump_deg ||
+          std::abs(k.rho / end.rho - 1) > c.max_radius_jump) {
+        break;
+      }
+      if (!(at_back ? map->PushBack(k) : map->PushFront(k)).ok()) break;
+      ++added;
+    }
+    return added;
+  };
+  up->added_back = extend(true);
+  up->added_front = extend(false);
+  if (up->added_back + up->added_front == 0) up->skipped = "nothing beyond the map's ends";
+  return Status::Ok();
+}
+
+}  // namespace tunnelsam
