@@ -11,6 +11,7 @@
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
 #include "solvers/factor_config.h"
+#include "solvers/map_builder.h"
 
 namespace tunnelsam::app {
 
@@ -23,11 +24,12 @@ struct Config {
   LidarPreprocessConfig lidar;   // scan preprocessing
   KnotFitConfig knots;           // per-scan knot fitting (chord from map.chord)
   FactorsConfig factors;         // factor families of the graph (switches for ablations)
+  MapBuilderConfig map_builder;  // growing the world map from per-scan knots
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
-           factors.IsValid(why);
+           factors.IsValid(why) && map_builder.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -39,6 +41,7 @@ struct Config {
     v.Section("lidar", lidar);
     v.Section("knots", knots);
     v.Section("factors", factors);
+    v.Section("map_builder", map_builder);
   }
 };
 
