@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "apps/evaluation.h"
 #include "core/common/progress.h"
 #include "core/geometry/s2.h"
 #include "core/geometry/so3.h"
@@ -136,21 +137,6 @@ struct FitScansOptions {
   bool json = false;
 };
 
-struct Quantiles {
-  double median = 0, p95 = 0, max = 0;
-  size_t n = 0;
-};
-Quantiles Quant(std::vector<double> v) {
-  Quantiles q;
-  q.n = v.size();
-  if (v.empty()) return q;
-  std::sort(v.begin(), v.end());
-  q.median = v[v.size() / 2];
-  q.p95 = v[std::min(v.size() - 1, v.size() * 95 / 100)];
-  q.max = v.back();
-  return q;
-}
-
 // Everything fit-scans accumulates for one fitter.
 struct MethodSummary {
   std::vector<double> radius_pct, tangent_deg, centre_cm;  // all knots
@@ -164,7 +150,7 @@ struct MethodSummary {
 };
 
 nlohmann::json QuantJson(const std::vector<double>& v) {
-  const Quantiles q = Quant(v);
+  const Quantiles q = Summarise(v);
   return {{"median", q.median}, {"p95", q.p95}, {"max", q.max}, {"n", q.n}};
 }
 
@@ -338,7 +324,7 @@ int RunFitScans(const FitScansOptions& o, const Config& cfg) {
         }
       }
       if (csv) {
-        auto med = [](const std::vector<double>& v) { return Quant(v).median; };
+        auto med = [](const std::vector<double>& v) { return Summarise(v).median; };
         csv << methods[m] << "," << i << "," << scan.t_ns << "," << r.knots.size() << ","
             << (have_root ? 100 * root_err.radius_rel : NAN) << ","
             << (have_root ? root_err.tangent_deg : NAN) << ","
@@ -392,7 +378,7 @@ int RunFitScans(const FitScansOptions& o, const Config& cfg) {
   auto row = [&](const char* name, auto get) {
     std::printf("%-38s", name);
     for (const MethodSummary& S : sums) {
-      const Quantiles q = Quant(get(S));
+      const Quantiles q = Summarise(get(S));
       std::printf("   %9.3f / %9.3f   ", q.median, q.p95);
     }
     std::printf("\n");
