@@ -2,5 +2,5 @@
 # factor configuration and the factor builder; the window and the batch driver arrive with
 # the rest of issue 6.
 tunnelsam_library(solvers
-  SOURCES factor_config.cc state_store.cc factor_builder.cc map_builder.cc
+  SOURCES factor_config.cc state_store.cc factor_builder.cc map_builder.cc marginalizer.cc
   PUBLIC_DEPS tunnelsam::frontends)

@@ -10,8 +10,34 @@
 #include "factors/gauge_prior_factor.h"
 #include "factors/imu_factor.h"
 #include "factors/knot_manifold.h"
+#include "factors/vector_prior_factor.h"
 
 namespace tunnelsam {
+
+void ProblemSink::Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
+                      const std::vector<double*>& blocks) {
+  problem_->AddResidualBlock(cost, loss, blocks);
+}
+
+bool ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
+                    int* id_offset) {
+  *chain = KnotChain(map);
+  const auto& knots = store.knots();
+  if (knots.size() < 2) return false;
+  const int first = knots.begin()->first, last = knots.rbegin()->first;
+  if (last - first + 1 != static_cast<int>(knots.size())) return false;  // not consecutive
+  // A chain numbers its first knot 0 and counts down with PushFront: keep the store's ids
+  // when they contain 0 (the estimator's map grows from 0 in both directions).
+  const int offset = first <= 0 && last >= 0 ? 0 : first;
+  if (id_offset) *id_offset = offset;
+  for (int id = offset; id <= last; ++id) {
+    if (!chain->PushBack(knots.at(id)->ToKnot()).ok()) return false;
+  }
+  for (int id = offset - 1; id >= first; --id) {
+    if (!chain->PushFront(knots.at(id)->ToKnot()).ok()) return false;
+  }
+  return true;
+}
 
 FactorBuilder::FactorBuilder(const FactorsConfig& factors, const ImuNoise& imu_noise,
                              const Pose& T_B_L, const MapConfig& map)
@@ -34,66 +60,72 @@ void FactorBuilder::AddKnotBlock(ceres::Problem* problem, KnotState* knot) const
   problem->AddParameterBlock(knot->block, 7, knot_manifold_.get());
 }
 
-int FactorBuilder::AddImu(ceres::Problem* problem, KeyframeState* a, KeyframeState* b,
+int FactorBuilder::AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,
                           const ImuPreintegration& pim) const {
   int n = 0;
   if (factors_.imu.enabled) {
-    problem->AddResidualBlock(ImuFactor::Create(pim), factors_.imu.MakeLoss(), a->pose, a->velocity,
-                              a->bias, b->pose, b->velocity);
+    sink->Add(ImuFactor::Create(pim), factors_.imu.MakeLoss(),
+              {a->pose, a->velocity, a->bias, b->pose, b->velocity});
     ++n;
   }
   if (factors_.bias.enabled && pim.dt() > 0) {
-    problem->AddResidualBlock(BiasRandomWalkFactor::Create(pim.dt(), noise_),
-                              factors_.bias.MakeLoss(), a->bias, b->bias);
+    sink->Add(BiasRandomWalkFactor::Create(pim.dt(), noise_), factors_.bias.MakeLoss(),
+              {a->bias, b->bias});
     ++n;
   }
   return n;
 }
 
-ScanAssociationStats FactorBuilder::AddScan(ceres::Problem* problem, KeyframeState* kf,
-                                            const ProcessedScan& scan, StateStore* store,
-                                            int max_points,
-                                            const std::vector<PointLabel>* labels) const {
-  ScanAssociationStats st;
-  if (!factors_.cylinder.enabled || scan.points.empty()) return st;
-  // The chain at the current estimate; chain index i is store id first + i.
-  KnotChain chain(map_);
-  const auto& knots = store->knots();
-  if (knots.size() < 2) {
-    st.no_knots = static_cast<int>(scan.points.size());
-    return st;
-  }
-  const int first = knots.begin()->first;
-  int expect = first;
-  for (const auto& [id, ks] : knots) {
-    if (id != expect++ || !chain.PushBack(ks->ToKnot()).ok()) {
-      st.no_knots = static_cast<int>(scan.points.size());
-      return st;  // ids not consecutive or knots inconsistent: no association possible
-    }
-  }
-  const Pose T_W_L = kf->T_W_B() * T_B_L_;
+std::vector<ScanPoint> FactorBuilder::SelectScanPoints(const ProcessedScan& scan, int max_points,
+                                                       const std::vector<PointLabel>* labels,
+                                                       ScanAssociationStats* stats) const {
+  std::vector<ScanPoint> out;
   const size_t n = scan.points.size();
-  const size_t stride =
-      max_points > 0 && n > static_cast<size_t>(max_points) ? (n + max_points - 1) / max_points : 1;
-  std::optional<double> hint;
   const bool use_labels = labels && labels->size() == n;
-  for (size_t i = 0; i < n; i += stride) {
-    if (use_labels && (*labels)[i] != PointLabel::kWall) {
-      ++st.not_wall;
-      continue;
-    }
+  size_t candidates = n;
+  if (use_labels) {
+    candidates = 0;
+    for (PointLabel l : *labels) candidates += l == PointLabel::kWall;
+    if (stats) stats->not_wall += static_cast<int>(n - candidates);
+  }
+  const size_t stride = max_points > 0 && candidates > static_cast<size_t>(max_points)
+                            ? (candidates + max_points - 1) / max_points
+                            : 1;
+  size_t k = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (use_labels && (*labels)[i] != PointLabel::kWall) continue;
+    if (k++ % stride != 0) continue;
     const ProcessedPoint& p = scan.points[i];
-    const Eigen::Vector3d p_L = p.p.cast<double>();
-    const Eigen::Vector3d p_W = T_W_L * p_L;
+    if (!p.p.allFinite() || !p.cov.allFinite()) continue;
+    out.push_back({p.p.cast<double>(), p.cov.cast<double>()});
+  }
+  return out;
+}
+
+std::vector<PointAssociation> FactorBuilder::Associate(const KeyframeState& kf,
+                                                       const std::vector<ScanPoint>& points,
+                                                       const KnotChain& chain,
+                                                       ScanAssociationStats* st) const {
+  std::vector<PointAssociation> out;
+  if (!factors_.cylinder.enabled || points.empty()) return out;
+  if (chain.size() < 2) {
+    if (st) st->no_knots += static_cast<int>(points.size());
+    return out;
+  }
+  const Pose T_W_L = kf.T_W_B() * T_B_L_;
+  std::optional<double> hint;
+  out.reserve(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3d p_W = T_W_L * points[i].p_L;
     ClosestPointQuery q;
     q.u_hint = hint;
     const SpinePoint sp = chain.ClosestPoint(p_W, q);
     if (sp.beyond_end) {
-      ++st.beyond_map;
+      if (st) ++st->beyond_map;
       continue;
     }
     if (sp.ambiguous) {
-      ++st.ambiguous;
+      if (st) ++st->ambiguous;
       continue;
     }
     hint = sp.u;
@@ -103,34 +135,84 @@ ScanAssociationStats FactorBuilder::AddScan(ceres::Problem* problem, KeyframeSta
     Eigen::Vector3d n_W = p_W - sp.position;
     n_W = n_W.norm() > 1e-9 ? Eigen::Vector3d(n_W.normalized()) : Eigen::Vector3d::UnitZ();
     const Eigen::Vector3d n_L = T_W_L.q.inverse() * n_W;
-    const double sigma = std::sqrt(std::max(1e-8, n_L.dot(p.cov.cast<double>() * n_L)));
-    problem->AddResidualBlock(CylinderPointFactor::Create(p_L, T_B_L_, sigma),
-                              factors_.cylinder.MakeLoss(), kf->pose,
-                              store->knot(first + seg)->block, store->knot(first + seg + 1)->block);
-    ++st.added;
+    const double sigma = std::sqrt(std::max(1e-8, n_L.dot(points[i].cov * n_L)));
+    out.push_back({static_cast<int>(i), seg, sigma});
+    if (st) ++st->added;
   }
+  return out;
+}
+
+int FactorBuilder::AddCylinder(FactorSink* sink, KeyframeState* kf,
+                               const std::vector<ScanPoint>& points,
+                               const std::vector<PointAssociation>& assoc,
+                               StateStore* store) const {
+  if (!factors_.cylinder.enabled) return 0;
+  int n = 0;
+  for (const PointAssociation& a : assoc) {
+    KnotState* ka = store->knot(a.segment);
+    KnotState* kb = store->knot(a.segment + 1);
+    if (!ka || !kb || a.point < 0 || a.point >= static_cast<int>(points.size())) continue;
+    sink->Add(CylinderPointFactor::Create(points[a.point].p_L, T_B_L_, a.sigma),
+              factors_.cylinder.MakeLoss(), {kf->pose, ka->block, kb->block});
+    ++n;
+  }
+  return n;
+}
+
+ScanAssociationStats FactorBuilder::AddScan(FactorSink* sink, KeyframeState* kf,
+                                            const ProcessedScan& scan, StateStore* store,
+                                            int max_points,
+                                            const std::vector<PointLabel>* labels) const {
+  ScanAssociationStats st;
+  if (!factors_.cylinder.enabled || scan.points.empty()) return st;
+  const std::vector<ScanPoint> points = SelectScanPoints(scan, max_points, labels, &st);
+  KnotChain chain(map_);
+  int offset = 0;
+  if (!ChainFromStore(*store, map_, &chain, &offset)) {
+    st.no_knots = static_cast<int>(points.size());
+    return st;
+  }
+  std::vector<PointAssociation> assoc = Associate(*kf, points, chain, &st);
+  for (PointAssociation& a : assoc) a.segment += offset;
+  AddCylinder(sink, kf, points, assoc, store);
   return st;
 }
 
-int FactorBuilder::AddGaugePrior(ceres::Problem* problem, KeyframeState* kf, double sigma_position,
-                                 double sigma_yaw) const {
+int FactorBuilder::AddGaugePrior(FactorSink* sink, KeyframeState* kf, const Pose& T0,
+                                 double sigma_position, double sigma_yaw) const {
   if (!factors_.prior.enabled) return 0;
-  problem->AddResidualBlock(GaugePriorFactor::Create(kf->T_W_B(), sigma_position, sigma_yaw),
-                            factors_.prior.MakeLoss(), kf->pose);
+  sink->Add(GaugePriorFactor::Create(T0, sigma_position, sigma_yaw), factors_.prior.MakeLoss(),
+            {kf->pose});
   return 1;
 }
 
-int FactorBuilder::AddKnotChain(ceres::Problem* problem, StateStore* store,
-                                const KnotChainSigmas& sigmas) const {
+int FactorBuilder::AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,
+                                 const ImuBias& b0, double sigma_velocity, double sigma_acc_bias,
+                                 double sigma_gyro_bias) const {
+  if (!factors_.prior.enabled) return 0;
+  sink->Add(new VectorPriorFactor<3>(v0, Eigen::Vector3d::Constant(sigma_velocity)),
+            factors_.prior.MakeLoss(), {kf->velocity});
+  Eigen::Matrix<double, 6, 1> b, sb;
+  b << b0.acc, b0.gyro;
+  sb << Eigen::Vector3d::Constant(sigma_acc_bias), Eigen::Vector3d::Constant(sigma_gyro_bias);
+  sink->Add(new VectorPriorFactor<6>(b, sb), factors_.prior.MakeLoss(), {kf->bias});
+  return 2;
+}
+
+int FactorBuilder::AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
+                               const KnotChainSigmas& sigmas) const {
   if (!factors_.knot_chain.enabled) return 0;
+  sink->Add(KnotChainFactor::Create(map_.chord, sigmas), factors_.knot_chain.MakeLoss(),
+            {a->block, b->block});
+  return 1;
+}
+
+int FactorBuilder::AddKnotChain(FactorSink* sink, StateStore* store,
+                                const KnotChainSigmas& sigmas) const {
   int n = 0;
   KnotState* prev = nullptr;
   for (const auto& [id, ks] : store->knots()) {
-    if (prev && prev->id + 1 == id) {
-      problem->AddResidualBlock(KnotChainFactor::Create(map_.chord, sigmas),
-                                factors_.knot_chain.MakeLoss(), prev->block, ks->block);
-      ++n;
-    }
+    if (prev && prev->id + 1 == id) n += AddKnotPair(sink, prev, ks.get(), sigmas);
     prev = ks.get();
   }
   return n;

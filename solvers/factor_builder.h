@@ -1,13 +1,15 @@
 // One factor builder for the window and the batch: adds a keyframe's blocks with their
 // manifolds, the IMU (ImuFactor + BiasRandomWalkFactor) between keyframes, a keyframe
-// scan's cylinder residuals against the knots of a StateStore, and the knot-chain
-// smoothness, each family only when enabled in FactorsConfig and with its configured loss.
-// Ceres headers stay in the .cc; the builder owns the manifolds, so it must outlive the
-// problems it fills (create them with Problem::Options::manifold_ownership =
-// DO_NOT_TAKE_OWNERSHIP, see MakeProblemOptions()).
+// scan's cylinder residuals against the knots of a StateStore, the knot-chain smoothness
+// and the gauge, each family only when enabled in FactorsConfig and with its configured
+// loss. Factors go to a FactorSink: a ceres::Problem (ProblemSink) or the marginaliser, so
+// both see exactly the same residuals. Ceres headers stay in the .cc; the builder owns the
+// manifolds, so it must outlive the problems it fills (create them with
+// Problem::Options::manifold_ownership = DO_NOT_TAKE_OWNERSHIP).
 #pragma once
 
 #include <memory>
+#include <vector>
 
 #include "core/geometry/se3.h"
 #include "core/imu/preintegration.h"
@@ -18,15 +20,52 @@
 #include "solvers/state_store.h"
 
 namespace ceres {
+class CostFunction;
+class LossFunction;
 class Manifold;
 class Problem;
 }  // namespace ceres
 
 namespace tunnelsam {
 
+// Receives residual blocks; takes ownership of cost and loss (loss may be null).
+class FactorSink {
+ public:
+  virtual ~FactorSink() = default;
+  virtual void Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
+                   const std::vector<double*>& blocks) = 0;
+};
+
+class ProblemSink final : public FactorSink {
+ public:
+  explicit ProblemSink(ceres::Problem* problem) : problem_(problem) {}
+  void Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
+           const std::vector<double*>& blocks) override;
+
+ private:
+  ceres::Problem* problem_;
+};
+
+// A scan point kept for cylinder residuals (lidar frame) with its covariance.
+struct ScanPoint {
+  Eigen::Vector3d p_L = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Identity();
+};
+// A point associated with the chain segment [segment, segment + 1] (store knot ids).
+struct PointAssociation {
+  int point = 0, segment = 0;
+  double sigma = 0;  // point sigma along the tunnel normal there [m]
+};
+
 struct ScanAssociationStats {
   int added = 0, beyond_map = 0, ambiguous = 0, no_knots = 0, not_wall = 0;
 };
+
+// The chain of a store's knots at their current values; store id = chain id + *id_offset
+// (0 whenever the store's ids contain 0). Fails (false) when the ids are not consecutive or
+// the knots are inconsistent.
+bool ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
+                    int* id_offset = nullptr);
 
 class FactorBuilder {
  public:
@@ -34,30 +73,55 @@ class FactorBuilder {
                 const MapConfig& map = MapConfig());
   ~FactorBuilder();
 
+  const FactorsConfig& factors() const { return factors_; }
+  const ceres::Manifold* pose_manifold() const { return pose_manifold_.get(); }
+  const ceres::Manifold* knot_manifold() const { return knot_manifold_.get(); }
+
   // Pose (PoseManifold), velocity and bias blocks of a keyframe.
   void AddKeyframeBlocks(ceres::Problem* problem, KeyframeState* kf) const;
   // A knot block (KnotManifold).
   void AddKnotBlock(ceres::Problem* problem, KnotState* knot) const;
+
   // factors.imu: ImuFactor a -> b; factors.bias: the bias random walk over pim.dt().
-  int AddImu(ceres::Problem* problem, KeyframeState* a, KeyframeState* b,
+  int AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,
              const ImuPreintegration& pim) const;
-  // factors.cylinder: each (subsampled, at most max_points) point of the keyframe's scan is
-  // associated at the current estimate with the chain segment it projects onto and becomes
-  // a CylinderPointFactor on (pose, knot a, knot b), its sigma the point covariance along
-  // the tunnel normal there. Points beyond the chain's ends or with ambiguous closest points
-  // are skipped (counted), and with `labels` (FitTunnelKnots' labels of the same scan) every
-  // point that is not wall (obstacles, the tube's ends: not on the modelled surface).
-  // Associations hold for one solve; re-associate by rebuilding after the estimate moved.
-  // The store's knots must have consecutive ids.
-  ScanAssociationStats AddScan(ceres::Problem* problem, KeyframeState* kf,
-                               const ProcessedScan& scan, StateStore* store, int max_points,
+
+  // The points of a scan used for cylinder residuals: every stride-th of at most
+  // max_points, and with `labels` (FitTunnelKnots' labels of the same scan) only wall
+  // points (obstacles and the tube's ends are not on the modelled surface).
+  std::vector<ScanPoint> SelectScanPoints(const ProcessedScan& scan, int max_points,
+                                          const std::vector<PointLabel>* labels,
+                                          ScanAssociationStats* stats = nullptr) const;
+  // Associates each point at the keyframe's current pose with the chain segment it
+  // projects onto; points beyond the chain's ends or with ambiguous closest points are
+  // skipped (counted). Associations hold for one solve; re-associate after the estimate
+  // moved. Nothing when factors.cylinder is off.
+  std::vector<PointAssociation> Associate(const KeyframeState& kf,
+                                          const std::vector<ScanPoint>& points,
+                                          const KnotChain& chain,
+                                          ScanAssociationStats* stats) const;
+  // factors.cylinder: a CylinderPointFactor on (pose, knot a, knot b) per association.
+  int AddCylinder(FactorSink* sink, KeyframeState* kf, const std::vector<ScanPoint>& points,
+                  const std::vector<PointAssociation>& assoc, StateStore* store) const;
+  // SelectScanPoints + Associate (against the store's chain) + AddCylinder.
+  ScanAssociationStats AddScan(FactorSink* sink, KeyframeState* kf, const ProcessedScan& scan,
+                               StateStore* store, int max_points,
                                const std::vector<PointLabel>* labels = nullptr) const;
-  // factors.prior: the gauge, position and world yaw of one keyframe held at its current
-  // value (GaugePriorFactor; roll and pitch stay with gravity).
-  int AddGaugePrior(ceres::Problem* problem, KeyframeState* kf, double sigma_position = 1e-3,
-                    double sigma_yaw = 1e-4) const;
-  // factors.knot_chain: KnotChainFactor between consecutive knots of the store.
-  int AddKnotChain(ceres::Problem* problem, StateStore* store, const KnotChainSigmas& sigmas) const;
+
+  // factors.prior: the gauge, position and world yaw of one keyframe held at T0
+  // (GaugePriorFactor; roll and pitch stay with gravity).
+  int AddGaugePrior(FactorSink* sink, KeyframeState* kf, const Pose& T0,
+                    double sigma_position = 1e-3, double sigma_yaw = 1e-4) const;
+  // factors.prior: velocity and bias of one keyframe held at v0, b0 with these sigmas (the
+  // start of a flight; per component).
+  int AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,
+                    const ImuBias& b0, double sigma_velocity, double sigma_acc_bias,
+                    double sigma_gyro_bias) const;
+  // factors.knot_chain: KnotChainFactor between knots a and a + 1.
+  int AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
+                  const KnotChainSigmas& sigmas) const;
+  // AddKnotPair over all consecutive knots of the store.
+  int AddKnotChain(FactorSink* sink, StateStore* store, const KnotChainSigmas& sigmas) const;
 
  private:
   FactorsConfig factors_;

@@ -34,6 +34,7 @@ tunnelsam_test(scan_preprocessor_test frontends/scan_preprocessor_test.cc LIBS t
 tunnelsam_test(knot_fitter_test frontends/knot_fitter_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(state_store_test solvers/state_store_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(factor_builder_test solvers/factor_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
+tunnelsam_test(marginalizer_test solvers/marginalizer_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(map_builder_test solvers/map_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)
 tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)

@@ -106,15 +106,16 @@ Errors SolveBatch(const FactorsConfig& fc, int* cylinder_blocks) {
     kfs.push_back(kf);
   }
   problem.SetParameterBlockConstant(kfs.front()->pose);  // gauge
+  ProblemSink sink(&problem);
   *cylinder_blocks = 0;
   for (size_t k = 0; k < kfs.size(); ++k) {
     if (k > 0) {
       ImuPreintegration pim(noise, kfs[k - 1]->Bias());
       EXPECT_TRUE(pim.IntegrateInterval(f.imu, kfs[k - 1]->t_ns, kfs[k]->t_ns).ok());
-      builder.AddImu(&problem, kfs[k - 1], kfs[k], pim);
+      builder.AddImu(&sink, kfs[k - 1], kfs[k], pim);
     }
     const ScanAssociationStats st =
-        builder.AddScan(&problem, kfs[k], f.scans[k], &store, 300, &f.labels[k]);
+        builder.AddScan(&sink, kfs[k], f.scans[k], &store, 300, &f.labels[k]);
     *cylinder_blocks += st.added;
   }
   ceres::Solver::Options so;

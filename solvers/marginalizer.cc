@@ -1,0 +1,220 @@
+#include "solvers/marginalizer.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Eigenvalues>
+#include <cmath>
+
+namespace tunnelsam {
+
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+Marginalizer::~Marginalizer() = default;
+
+void Marginalizer::AddBlock(double* block, int ambient, const ceres::Manifold* manifold,
+                            bool drop) {
+  Block& b = blocks_[block];
+  b.ambient = ambient;
+  b.tangent = manifold ? manifold->TangentSize() : ambient;
+  b.manifold = manifold;
+  b.drop = b.drop || drop;
+}
+
+void Marginalizer::Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
+                       const std::vector<double*>& blocks) {
+  Residual r;
+  r.cost.reset(cost);
+  r.loss.reset(loss);
+  r.blocks = blocks;
+  residuals_.push_back(std::move(r));
+}
+
+namespace {
+
+// Ceres' robust-loss correction (internal/ceres/corrector.cc, Triggs et al. 1999): scales
+// residual and Jacobian so that J^T J and J^T r are the robustified Gauss-Newton terms.
+void ApplyLoss(const ceres::LossFunction* loss, Eigen::VectorXd* r,
+               std::vector<RowMatrix>* jacobians) {
+  if (!loss) return;
+  const double sq = r->squaredNorm();
+  double rho[3];
+  loss->Evaluate(sq, rho);
+  const double sqrt_rho1 = std::sqrt(std::max(rho[1], 0.0));
+  double alpha = 0;
+  if (sq > 0 && rho[2] > 0) {
+    const double D = 1 + 2 * sq * rho[2] / rho[1];
+    alpha = 1 - std::sqrt(std::max(D, 0.0));
+  }
+  const double residual_scale = sqrt_rho1 / (1 - alpha);
+  for (RowMatrix& J : *jacobians) {
+    if (sq > 0 && alpha != 0) {
+      J = sqrt_rho1 * (J - (alpha / sq) * (*r) * (r->transpose() * J));
+    } else {
+      J *= sqrt_rho1;
+    }
+  }
+  *r *= residual_scale;
+}
+
+struct Scaled {
+  Eigen::VectorXd d_inv;  // 1 / sqrt(diag A) (1 where the diagonal is zero)
+  Eigen::VectorXd values;
+  Eigen::MatrixXd vectors;
+};
+
+Scaled ScaledEigen(const Eigen::MatrixXd& A) {
+  Scaled s;
+  const int n = static_cast<int>(A.rows());
+  s.d_inv = Eigen::VectorXd::Ones(n);
+  for (int i = 0; i < n; ++i) {
+    if (A(i, i) > 0) s.d_inv[i] = 1 / std::sqrt(A(i, i));
+  }
+  if (n == 0) {
+    s.values = Eigen::VectorXd::Zero(0);
+    return s;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(s.d_inv.asDiagonal() * A *
+                                                    s.d_inv.asDiagonal());
+  s.values = es.eigenvalues();
+  s.vectors = es.eigenvectors();
+  return s;
+}
+
+}  // namespace
+
+Status Marginalizer::Compute(std::unique_ptr<MarginalizationPriorFactor>* prior,
+                             std::vector<double*>* prior_blocks, MarginalizationReport* report) {
+  prior->reset();
+  prior_blocks->clear();
+  MarginalizationReport rep;
+  // Residuals that reach a dropped block; the kept blocks they connect.
+  std::vector<const Residual*> used;
+  for (const Residual& r : residuals_) {
+    bool touches = false;
+    for (double* b : r.blocks) {
+      auto it = blocks_.find(b);
+      touches = touches || (it != blocks_.end() && it->second.drop);
+    }
+    if (touches) {
+      used.push_back(&r);
+    } else {
+      ++rep.ignored_blocks;
+    }
+  }
+  rep.residual_blocks = static_cast<int>(used.size());
+  std::vector<double*> order;
+  for (auto& [ptr, b] : blocks_) b.offset = -1;
+  int m = 0, n = 0;
+  for (int pass = 0; pass < 2; ++pass) {  // dropped blocks first, then the kept ones
+    for (const Residual* r : used) {
+      for (double* ptr : r->blocks) {
+        auto it = blocks_.find(ptr);
+        if (it == blocks_.end() || it->second.offset >= 0 || it->second.drop != (pass == 0)) {
+          continue;
+        }
+        it->second.offset = m + n;
+        (pass == 0 ? m : n) += it->second.tangent;
+        if (pass == 1) order.push_back(ptr);
+      }
+    }
+  }
+  rep.dropped_dim = m;
+  rep.kept_dim = n;
+  const int N = m + n;
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(N, N);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(N);
+  for (const Residual* res : used) {
+    const ceres::CostFunction& cost = *res->cost;
+    const int nr = cost.num_residuals();
+    const std::vector<int32_t>& sizes = cost.parameter_block_sizes();
+    Eigen::VectorXd r(nr);
+    std::vector<RowMatrix> Ja(sizes.size());
+    std::vector<double*> jptr(sizes.size());
+    for (size_t i = 0; i < sizes.size(); ++i) {
+      Ja[i].resize(nr, sizes[i]);
+      jptr[i] = Ja[i].data();
+    }
+    if (!cost.Evaluate(res->blocks.data(), r.data(), jptr.data()) || !r.allFinite()) {
+      return Status::Error("marginalisation: a residual block failed to evaluate");
+    }
+    ApplyLoss(res->loss.get(), &r, &Ja);
+    // Tangent-space Jacobians of the variable blocks.
+    std::vector<std::pair<int, Eigen::MatrixXd>> Jt;
+    for (size_t i = 0; i < sizes.size(); ++i) {
+      auto it = blocks_.find(res->blocks[i]);
+      if (it == blocks_.end()) continue;  // a constant
+      const Block& b = it->second;
+      if (b.manifold) {
+        RowMatrix P(b.ambient, b.tangent);
+        b.manifold->PlusJacobian(res->blocks[i], P.data());
+        Jt.emplace_back(b.offset, Ja[i] * P);
+      } else {
+        Jt.emplace_back(b.offset, Ja[i]);
+      }
+    }
+    for (const auto& [oi, Ji] : Jt) {
+      g.segment(oi, Ji.cols()) += Ji.transpose() * r;
+      for (const auto& [oj, Jj] : Jt) H.block(oi, oj, Ji.cols(), Jj.cols()) += Ji.transpose() * Jj;
+    }
+  }
+  if (!H.allFinite()) return Status::Error("marginalisation: non-finite information");
+  // Eigen-decompositions in Jacobi-scaled form (D^-1 A D^-1, D = sqrt(diag A)): the blocks
+  // mix information of 1e11 (bias random walk) with 1e-1 (a far knot), so a threshold
+  // relative to the largest eigenvalue of A itself would discard real information.
+  const Scaled m_s = ScaledEigen(0.5 * (H.topLeftCorner(m, m) + H.topLeftCorner(m, m).transpose()));
+  Eigen::MatrixXd Hmm_pinv = Eigen::MatrixXd::Zero(m, m);
+  if (m > 0) {
+    const Eigen::VectorXd inv =
+        (m_s.values.array() > eps_ * m_s.values.maxCoeff()).select(m_s.values.cwiseInverse(), 0.0);
+    const Eigen::MatrixXd V = m_s.d_inv.asDiagonal() * m_s.vectors;
+    Hmm_pinv = V * inv.asDiagonal() * V.transpose();
+  }
+  const Eigen::MatrixXd Hkm = H.bottomLeftCorner(n, m);
+  H_kept_ = H.bottomRightCorner(n, n) - Hkm * Hmm_pinv * Hkm.transpose();
+  H_kept_ = 0.5 * (H_kept_ + H_kept_.transpose());
+  g_kept_ = g.tail(n) - Hkm * Hmm_pinv * g.head(m);
+  if (n == 0) {
+    if (report) *report = rep;
+    return Status::Ok();
+  }
+  const Scaled k_s = ScaledEigen(H_kept_);
+  rep.max_eigenvalue = k_s.values.maxCoeff();
+  std::vector<int> keep;
+  for (int i = 0; i < n; ++i) {
+    if (k_s.values[i] > eps_ * rep.max_eigenvalue) keep.push_back(i);
+  }
+  rep.rank = static_cast<int>(keep.size());
+  if (keep.empty()) {
+    if (report) *report = rep;
+    return Status::Ok();
+  }
+  rep.min_kept_eigenvalue = k_s.values[keep.front()];
+  // H* = D U S U^T D = J^T J with J = S^1/2 U^T D; r0 = S^-1/2 U^T D^-1 g*.
+  Eigen::MatrixXd J(rep.rank, n);
+  Eigen::VectorXd r0(rep.rank);
+  const Eigen::VectorXd g_s = k_s.d_inv.cwiseProduct(g_kept_);
+  for (int k = 0; k < rep.rank; ++k) {
+    const double s = k_s.values[keep[k]];
+    const Eigen::VectorXd u = k_s.vectors.col(keep[k]);
+    J.row(k) = std::sqrt(s) * u.cwiseQuotient(k_s.d_inv).transpose();
+    r0[k] = u.dot(g_s) / std::sqrt(s);
+  }
+  std::vector<PriorBlockInfo> infos;
+  for (double* ptr : order) {
+    const Block& b = blocks_.at(ptr);
+    PriorBlockInfo info;
+    info.ambient = b.ambient;
+    info.tangent = b.tangent;
+    info.manifold = b.manifold;
+    info.x0.assign(ptr, ptr + b.ambient);
+    infos.push_back(std::move(info));
+  }
+  // Columns of J are in the kept blocks' assembly order, offsets m.. in `order`.
+  *prior =
+      std::make_unique<MarginalizationPriorFactor>(std::move(infos), std::move(J), std::move(r0));
+  *prior_blocks = order;
+  if (report) *report = rep;
+  return Status::Ok();
+}
+
+}  // namespace tunnelsam
