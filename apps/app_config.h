@@ -10,6 +10,7 @@
 #include "frontends/imu/static_initializer.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
+#include "solvers/estimator.h"
 #include "solvers/factor_config.h"
 #include "solvers/map_builder.h"
 
@@ -25,11 +26,14 @@ struct Config {
   KnotFitConfig knots;           // per-scan knot fitting (chord from map.chord)
   FactorsConfig factors;         // factor families of the graph (switches for ablations)
   MapBuilderConfig map_builder;  // growing the world map from per-scan knots
+  WindowConfig window;           // the sliding-window smoother
+  BatchConfig batch;             // the full batch
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
-           factors.IsValid(why) && map_builder.IsValid(why);
+           factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
+           batch.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -42,6 +46,8 @@ struct Config {
     v.Section("knots", knots);
     v.Section("factors", factors);
     v.Section("map_builder", map_builder);
+    v.Section("window", window);
+    v.Section("batch", batch);
   }
 };
 

@@ -21,5 +21,6 @@ void RegisterSimulate(CLI::App& app, GlobalOptions& g);
 void RegisterImu(CLI::App& app, GlobalOptions& g);
 void RegisterFit(CLI::App& app, GlobalOptions& g);
 void RegisterEvaluate(CLI::App& app, GlobalOptions& g);
+void RegisterOdometry(CLI::App& app, GlobalOptions& g);
 
 }  // namespace tunnelsam::app

@@ -146,8 +146,11 @@ Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
     ClosestPointQuery qe;
     qe.u_hint = sp.u;
     const SpinePoint se = map.ClosestPoint(E.p, qe);
-    const Eigen::Matrix3d A = map.FrameA(sp.u);
-    const Eigen::Vector3d d = A.transpose() * (E.p - tru[i].p);
+    // Tunnel-relative: each position in the frame A of its own closest spine point, so an
+    // axial error (reported separately) does not leak into (y, z) or the attitude in bends
+    // and inclines; likewise roll/pitch/yaw relative to G at the estimate's own s.
+    const Eigen::Vector3d d = map.FrameA(se.u).transpose() * (E.p - se.position) -
+                              map.FrameA(sp.u).transpose() * (tru[i].p - sp.position);
     PoseError pe_i;
     pe_i.t = times[i];
     pe_i.s_true = sp.s;
@@ -155,7 +158,7 @@ Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
     pe_i.axial = se.s - sp.s;
     pe_i.y = d.y();
     pe_i.z = d.z();
-    const Eigen::Vector3d re = map.LocalAttitude(sp.s, E.q.toRotationMatrix());
+    const Eigen::Vector3d re = map.LocalAttitude(se.s, E.q.toRotationMatrix());
     const Eigen::Vector3d rt = map.LocalAttitude(sp.s, tru[i].q.toRotationMatrix());
     pe_i.roll = Wrap(re.x() - rt.x());
     pe_i.pitch = Wrap(re.y() - rt.y());

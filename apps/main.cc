@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   app::RegisterImu(app, g);
   app::RegisterFit(app, g);
   app::RegisterEvaluate(app, g);
+  app::RegisterOdometry(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

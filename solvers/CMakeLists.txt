@@ -1,6 +1,6 @@
-# Sliding-window smoother and full batch (issue 6). So far: the state store, the per-family
-# factor configuration and the factor builder; the window and the batch driver arrive with
-# the rest of issue 6.
+# Sliding-window smoother and full batch (issue 6): state store, per-family factor
+# configuration, factor builder, map growth, marginalisation, the estimator (window + batch).
 tunnelsam_library(solvers
-  SOURCES factor_config.cc state_store.cc factor_builder.cc map_builder.cc marginalizer.cc
-  PUBLIC_DEPS tunnelsam::frontends)
+  SOURCES factor_config.cc state_store.cc factor_builder.cc map_builder.cc marginalizer.cc estimator.cc
+  PUBLIC_DEPS tunnelsam::frontends
+  PRIVATE_DEPS spdlog::spdlog)

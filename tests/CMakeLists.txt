@@ -35,6 +35,7 @@ tunnelsam_test(knot_fitter_test frontends/knot_fitter_test.cc LIBS tunnelsam::fr
 tunnelsam_test(state_store_test solvers/state_store_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(factor_builder_test solvers/factor_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(marginalizer_test solvers/marginalizer_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
+tunnelsam_test(estimator_test solvers/estimator_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(map_builder_test solvers/map_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)
 tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
@@ -42,3 +43,6 @@ find_package(PCL 1.10 REQUIRED COMPONENTS common search segmentation sample_cons
 tunnelsam_test(mug_cylinder_test frontends/mug_cylinder_test.cc
   LIBS tunnelsam::frontends ${PCL_LIBRARIES})
 target_include_directories(mug_cylinder_test SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+tunnelsam_test(odometry_test apps/odometry_test.cc LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)
+target_compile_definitions(odometry_test PRIVATE TUNNELSAM_BIN="$<TARGET_FILE:tunnelsam>")
+add_dependencies(odometry_test tunnelsam)

@@ -1,0 +1,326 @@
+// `tunnelsam odometry <dataset> --out DIR [--realtime]` (the sliding window in sensor-time
+// order) and `tunnelsam batch <dataset> --out DIR` (the window, then the full batch over
+// all its keyframes and knots). Both write trajectory.tum (every keyframe: its final window
+// estimate, or the batch's), trajectory_realtime.tum (each keyframe right after its own
+// scan's solve, what a robot had), trajectory_local.csv (s, y, z, roll, pitch, yaw in the
+// estimated map's frames A(s)/G(s) with sigmas), map.yaml, timing.csv, observability.csv,
+// config.yaml (effective) and summary.json. Ctrl-C stops the run and writes everything
+// computed so far.
+#include <signal.h>
+#include <spdlog/spdlog.h>
+#include <sys/resource.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "apps/commands.h"
+#include "apps/config_yaml.h"
+#include "core/io/dataset.h"
+#include "core/io/map_io.h"
+#include "solvers/estimator.h"
+
+namespace tunnelsam::app {
+namespace {
+
+// The only process-wide state: a signal handler can do nothing but set a flag.
+std::atomic<bool> g_interrupted{false};
+extern "C" void OnSigint(int) { g_interrupted = true; }
+
+struct OdometryOptions {
+  std::string dataset, out;
+  bool realtime = false;
+  double max_duration = 0;  // process only this much of the flight [s] (0: all)
+};
+
+EstimatorConfig ToEstimatorConfig(const Config& c) {
+  EstimatorConfig e;
+  e.map = c.map;
+  e.imu = c.imu;
+  e.static_init = c.static_init;
+  e.lidar = c.lidar;
+  e.knots = c.knots;
+  e.factors = c.factors;
+  e.map_builder = c.map_builder;
+  e.window = c.window;
+  e.batch = c.batch;
+  return e;
+}
+
+double PeakRssMb() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;  // kB on Linux
+}
+
+struct RunStats {
+  size_t scans = 0, keyframes = 0, skipped = 0, imu_errors = 0;
+  bool interrupted = false;
+  double wall_s = 0;
+};
+
+// Feeds the dataset in sensor-time order (a scan when its sweep is complete).
+Status RunWindow(const Dataset& ds, const OdometryOptions& o, Estimator* est,
+                 std::vector<ScanReport>* reports, RunStats* stats) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int64_t sweep = static_cast<int64_t>(1e9 / std::max(1.0, ds.lidar_calibration->rate));
+  const int64_t t_first = std::min(ds.imu.front().t_ns, ds.lidar_scans.front().t_ns);
+  const int64_t t_stop = o.max_duration > 0 ? t_first + static_cast<int64_t>(o.max_duration * 1e9)
+                                            : std::numeric_limits<int64_t>::max();
+  size_t next_imu = 0;
+  const size_t n = ds.lidar_scans.size();
+  size_t last_progress = 0;
+  auto feed_imu_until = [&](int64_t t) {
+    while (next_imu < ds.imu.size() && ds.imu[next_imu].t_ns <= t) {
+      if (Status st = est->AddImu(ds.imu[next_imu]); !st.ok()) {
+        ++stats->imu_errors;
+        spdlog::warn("{}/imu0/data.csv: {}", ds.root, st.message());
+      }
+      ++next_imu;
+    }
+  };
+  for (size_t i = 0; i < n && !g_interrupted; ++i) {
+    const int64_t t_scan = ds.lidar_scans[i].t_ns;
+    if (t_scan > t_stop) break;
+    if (o.realtime) {
+      const auto due = t0 + std::chrono::nanoseconds(t_scan + sweep - t_first);
+      std::this_thread::sleep_until(due);
+    }
+    feed_imu_until(t_scan + sweep);
+    LidarScan scan;
+    ++stats->scans;
+    if (Status st = ds.LoadLidarScan(i, &scan); !st.ok()) {
+      spdlog::warn("{}: {} (scan skipped)", ds.LidarScanPath(i), st.message());
+      ++stats->skipped;
+      continue;
+    }
+    if (Status st = est->AddLidarScan(scan); !st.ok()) {
+      spdlog::warn("{}: {}", ds.LidarScanPath(i), st.message());
+      ++stats->skipped;
+      continue;
+    }
+    feed_imu_until(t_scan + sweep + 1);  // the sample closing the sweep
+    for (ScanReport& r : est->TakeReports()) {
+      if (r.keyframe) {
+        ++stats->keyframes;
+      } else {
+        ++stats->skipped;
+        spdlog::info("scan at {:.3f} s skipped: {}", r.t_ns * 1e-9, r.skipped);
+      }
+      reports->push_back(std::move(r));
+    }
+    if ((i + 1) * 20 / n != last_progress) {
+      last_progress = (i + 1) * 20 / n;
+      const auto latest = est->LatestState();
+      spdlog::info("odometry {:3d}% ({}/{} scans, {} keyframes, {} map knots){}",
+                   static_cast<int>(100 * (i + 1) / n), i + 1, n, stats->keyframes,
+                   est->map().size(),
+                   latest ? fmt::format(", at ({:.2f}, {:.2f}, {:.2f}) m", latest->T_W_B.p.x(),
+                                        latest->T_W_B.p.y(), latest->T_W_B.p.z())
+                          : std::string());
+    }
+  }
+  if (!g_interrupted) feed_imu_until(t_stop);
+  est->Flush();
+  for (ScanReport& r : est->TakeReports()) reports->push_back(std::move(r));
+  stats->interrupted = g_interrupted;
+  stats->wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return Status::Ok();
+}
+
+Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& est,
+                    const std::vector<ScanReport>& reports, const nlohmann::json& summary) {
+  namespace fs = std::filesystem;
+  const std::vector<KeyframeEstimate> kfs = est.Keyframes();
+  std::vector<StampedPose> traj, rt;
+  for (const KeyframeEstimate& k : kfs) {
+    traj.push_back({k.t_ns * 1e-9, k.T_W_B});
+    rt.push_back({k.t_ns * 1e-9, k.T_W_B_realtime});
+  }
+  TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory.tum", traj));
+  TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory_realtime.tum", rt));
+  const KnotChain& map = est.map();
+  if (map.size() >= 2) TS_RETURN_IF_ERROR(WriteMapYaml(out + "/map.yaml", MapFromChain(map)));
+  {
+    std::ofstream f(out + "/trajectory_local.csv");
+    f << "t_ns,s,y,z,roll,pitch,yaw,sigma_axial,sigma_lateral,sigma_vertical,sigma_roll\n";
+    std::map<int64_t, Observability> obs;
+    for (const Observability& o : est.observability()) obs[o.t_ns] = o;
+    for (const KeyframeEstimate& k : kfs) {
+      if (map.size() < 2) break;
+      const LocalPosition lp = map.ToLocal(k.T_W_B.p);
+      const Eigen::Vector3d rpy = map.LocalAttitude(lp.s, k.T_W_B.q.toRotationMatrix());
+      f << k.t_ns << ',' << lp.s << ',' << lp.y << ',' << lp.z << ',' << rpy.x() << ',' << rpy.y()
+        << ',' << rpy.z();
+      double sa = NAN, sl = NAN, sv = NAN, sr = NAN;
+      if (k.covariance) {  // batch: pose covariance in the body tangent, rotated to A(s)
+        const Eigen::Matrix3d R = k.T_W_B.q.toRotationMatrix();
+        const Eigen::Matrix3d A = map.FrameA(map.ParameterAtArcLength(lp.s));
+        const Eigen::Matrix3d Sp = R * k.covariance->bottomRightCorner<3, 3>() * R.transpose();
+        const Eigen::Matrix3d Sr = R * k.covariance->topLeftCorner<3, 3>() * R.transpose();
+        sa = std::sqrt(A.col(0).dot(Sp * A.col(0)));
+        sl = std::sqrt(A.col(1).dot(Sp * A.col(1)));
+        sv = std::sqrt(A.col(2).dot(Sp * A.col(2)));
+        sr = std::sqrt(A.col(0).dot(Sr * A.col(0)));
+      } else if (auto it = obs.find(k.t_ns); it != obs.end()) {
+        sa = it->second.sigma_axial;
+        sl = it->second.sigma_lateral;
+        sv = it->second.sigma_vertical;
+        sr = it->second.sigma_roll;
+      }
+      f << ',' << sa << ',' << sl << ',' << sv << ',' << sr << '\n';
+    }
+    if (!f) return Status::Error(out + "/trajectory_local.csv: write failed");
+  }
+  {
+    std::ofstream f(out + "/timing.csv");
+    f << "t_ns,keyframe,frontend_ms,solve_ms,marginalize_ms,total_ms,iterations,residuals,"
+         "knots_fitted,map_knots,associate_ms,ceres_ms,observability_ms,skipped\n";
+    for (const ScanReport& r : reports) {
+      std::string why = r.skipped;
+      std::replace(why.begin(), why.end(), ',', ';');
+      f << r.t_ns << ',' << int(r.keyframe) << ',' << r.frontend_ms << ',' << r.solve_ms << ','
+        << r.marginalize_ms << ',' << r.total_ms << ',' << r.iterations << ','
+        << r.association.added << ',' << r.knots_fitted << ',' << r.map_knots << ','
+        << r.associate_ms << ',' << r.ceres_ms << ',' << r.observability_ms << ",\"" << why
+        << "\"\n";
+    }
+  }
+  {
+    std::ofstream f(out + "/observability.csv");
+    f << "t_ns,s,info_axial,info_lateral,info_vertical,info_roll,sigma_axial,sigma_lateral,"
+         "sigma_vertical,sigma_roll\n";
+    for (const Observability& o : est.observability()) {
+      f << o.t_ns << ',' << o.s << ',' << o.info_axial << ',' << o.info_lateral << ','
+        << o.info_vertical << ',' << o.info_roll << ',' << o.sigma_axial << ',' << o.sigma_lateral
+        << ',' << o.sigma_vertical << ',' << o.sigma_roll << '\n';
+    }
+  }
+  {
+    std::ofstream f(out + "/config.yaml");
+    f << ConfigToYaml(cfg);
+  }
+  {
+    std::ofstream f(out + "/summary.json");
+    f << summary.dump(2) << '\n';
+  }
+  (void)fs::path();
+  return Status::Ok();
+}
+
+nlohmann::json Latency(const std::vector<ScanReport>& reports) {
+  std::vector<double> ms;
+  for (const ScanReport& r : reports) {
+    if (r.keyframe) ms.push_back(r.total_ms);
+  }
+  if (ms.empty()) return nullptr;
+  std::sort(ms.begin(), ms.end());
+  auto q = [&](double p) { return ms[std::min(ms.size() - 1, size_t(p * (ms.size() - 1) + 0.5))]; };
+  return {{"p50_ms", q(0.5)},
+          {"p90_ms", q(0.9)},
+          {"p99_ms", q(0.99)},
+          {"max_ms", ms.back()},
+          {"n", ms.size()}};
+}
+
+int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
+  Dataset ds;
+  if (Status st = OpenDataset(o.dataset, &ds); !st.ok()) {
+    spdlog::error("{}", st.message());
+    return 2;
+  }
+  if (!ds.has_imu() || !ds.imu_calibration || !ds.has_lidar() || !ds.lidar_calibration) {
+    spdlog::error("{}: odometry needs imu0 and lidar0 with their calibrations", o.dataset);
+    return 2;
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(o.out, ec);
+  if (ec) {
+    spdlog::error("{}: cannot create ({})", o.out, ec.message());
+    return 2;
+  }
+  g_interrupted = false;
+  struct sigaction sa {};
+  sa.sa_handler = OnSigint;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  Estimator est(ToEstimatorConfig(g.config), *ds.imu_calibration, *ds.lidar_calibration);
+  std::vector<ScanReport> reports;
+  RunStats stats;
+  spdlog::info("odometry on {} ({} scans, {} IMU samples) -> {}", o.dataset, ds.lidar_scans.size(),
+               ds.imu.size(), o.out);
+  RunWindow(ds, o, &est, &reports, &stats);
+  nlohmann::json summary = {{"dataset", o.dataset},           {"mode", batch ? "batch" : "window"},
+                            {"scans", stats.scans},           {"keyframes", stats.keyframes},
+                            {"skipped_scans", stats.skipped}, {"imu_errors", stats.imu_errors},
+                            {"map_knots", est.map().size()},  {"interrupted", stats.interrupted},
+                            {"window_wall_s", stats.wall_s},  {"latency", Latency(reports)}};
+  if (stats.interrupted) spdlog::warn("interrupted: writing what was computed so far");
+  if (batch && !stats.interrupted) {
+    // The window's own trajectory first, beside the batch output.
+    const std::string win = o.out + "/window";
+    std::filesystem::create_directories(win, ec);
+    if (Status st = WriteOutputs(win, g.config, est, reports, summary); !st.ok()) {
+      spdlog::error("{}", st.message());
+    }
+    BatchReport br;
+    if (Status st = est.SolveBatch(&br); !st.ok()) {
+      spdlog::error("{} (the window's estimate is in {})", st.message(), win);
+      summary["batch_error"] = st.message();
+    } else {
+      summary["batch"] = {{"keyframes", br.keyframes},
+                          {"knots", br.knots},
+                          {"residuals", br.residuals},
+                          {"iterations", br.iterations},
+                          {"cost_initial", br.cost_initial},
+                          {"cost_final", br.cost_final},
+                          {"wall_s", br.wall_s},
+                          {"covariance_s", br.covariance_s},
+                          {"termination", br.termination}};
+      spdlog::info(
+          "batch: {} keyframes, {} knots, {} residuals, {} iterations, {:.2f} s "
+          "(covariances {:.2f} s)",
+          br.keyframes, br.knots, br.residuals, br.iterations, br.wall_s, br.covariance_s);
+    }
+  }
+  summary["peak_rss_mb"] = PeakRssMb();
+  if (Status st = WriteOutputs(o.out, g.config, est, reports, summary); !st.ok()) {
+    spdlog::error("{}", st.message());
+    return 1;
+  }
+  const nlohmann::json lat = summary["latency"];
+  spdlog::info(
+      "{} keyframes of {} scans ({} skipped), {} map knots; latency p50 {} ms, p99 {} "
+      "ms; peak memory {:.0f} MB; results in {}",
+      stats.keyframes, stats.scans, stats.skipped, est.map().size(),
+      lat.is_null() ? -1.0 : lat["p50_ms"].get<double>(),
+      lat.is_null() ? -1.0 : lat["p99_ms"].get<double>(), PeakRssMb(), o.out);
+  if (stats.keyframes == 0) {
+    spdlog::error("no keyframe: the estimator never initialised (see the skipped scans)");
+    return 1;
+  }
+  return stats.interrupted ? 130 : 0;
+}
+
+}  // namespace
+
+void RegisterOdometry(CLI::App& app, GlobalOptions& g) {
+  for (bool batch : {false, true}) {
+    auto o = std::make_shared<OdometryOptions>();
+    CLI::App* cmd =
+        app.add_subcommand(batch ? "batch" : "odometry",
+                           batch ? "the window, then the full batch over all keyframes and knots"
+                                 : "sliding-window lidar-inertial odometry in sensor-time order");
+    cmd->add_option("dataset", o->dataset, "dataset directory")->required();
+    cmd->add_option("--out", o->out, "output directory")->required();
+    cmd->add_option("--max-duration", o->max_duration, "process only the first S seconds");
+    if (!batch) cmd->add_flag("--realtime", o->realtime, "pace the input at sensor time");
+    cmd->callback([o, &g, batch] { g.exit_code = Run(*o, g, batch); });
+  }
+}
+
+}  // namespace tunnelsam::app

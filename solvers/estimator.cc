@@ -1,0 +1,670 @@
+#include "solvers/estimator.h"
+
+#include <ceres/ceres.h>
+#include <spdlog/spdlog.h>
+
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "core/geometry/so3.h"
+#include "factors/vector_prior_factor.h"
+#include "solvers/marginalizer.h"
+
+namespace tunnelsam {
+
+namespace {
+
+double Ms(std::chrono::steady_clock::time_point a, std::chrono::steady_clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+using Clock = std::chrono::steady_clock;
+
+ceres::Problem::Options ProblemOptions() {
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.enable_fast_removal = false;
+  return po;
+}
+
+// A new knot's prior: its position from the map builder (sigma), the tangent and radius
+// loosely (the cylinder residuals determine them).
+ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
+  Eigen::Matrix<double, 7, 1> x0, s;
+  x0 << k.r, k.t, k.rho;
+  s << Eigen::Vector3d::Constant(sigma), Eigen::Vector3d::Constant(1.0), 1.0;
+  return new VectorPriorFactor<7>(x0, s);
+}
+
+}  // namespace
+
+bool WindowConfig::IsValid(std::string* why) const {
+  if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
+      max_points_per_scan < 1 || observability_every < 0 || !(init_velocity_sigma > 0) ||
+      !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) || !(knot_prior_sigma > 0)) {
+    if (why) {
+      *why =
+          "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
+          "max_solve_time and sigmas > 0, max_span >= 0";
+    }
+    return false;
+  }
+  return true;
+}
+
+bool BatchConfig::IsValid(std::string* why) const {
+  if (rounds < 1 || max_iterations < 1 || max_points_per_scan < 1 || covariance_every < 0) {
+    if (why)
+      *why = "batch: rounds, max_iterations, max_points_per_scan >= 1, covariance_every >= 0";
+    return false;
+  }
+  return true;
+}
+
+struct Estimator::Keyframe {
+  KeyframeState state;
+  std::vector<ScanPoint> points;
+  std::vector<PointAssociation> assoc;
+  std::unique_ptr<ImuPreintegration> pim;  // from the previous keyframe (null for the first)
+  Pose T_realtime;
+  bool first = false;  // carries the initial priors
+  std::optional<Eigen::Matrix<double, 6, 6>> covariance;
+};
+
+Estimator::Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
+                     const LidarCalibration& lidar)
+    : config_(config), imu_calib_(imu), lidar_calib_(lidar), map_(config.map) {
+  config_.knots.chord = config_.map.chord;
+  noise_.acc_noise = imu.accelerometer_noise_density;
+  noise_.gyro_noise = imu.gyroscope_noise_density;
+  noise_.acc_walk = std::max(1e-6, imu.accelerometer_random_walk);
+  noise_.gyro_walk = std::max(1e-7, imu.gyroscope_random_walk);
+  T_B_L_ = lidar.T_lidar_imu.Inverse();
+  builder_ = std::make_unique<FactorBuilder>(config_.factors, noise_, T_B_L_, config_.map);
+}
+
+Estimator::~Estimator() = default;
+
+Status Estimator::AddImu(const ImuSample& s) {
+  if (!imu_.empty() && s.t_ns <= imu_.back().t_ns) {
+    return Status::Error("IMU sample at " + std::to_string(s.t_ns) +
+                         " ns is not after the previous one (" + std::to_string(imu_.back().t_ns) +
+                         " ns); not used");
+  }
+  if (!s.acc.allFinite() || !s.gyro.allFinite()) {
+    return Status::Error("IMU sample at " + std::to_string(s.t_ns) + " ns is not finite; not used");
+  }
+  imu_.push_back(s);
+  ProcessPending();
+  // Keep the IMU from one second before the window on (the batch keeps its own copies).
+  if (!window_.empty() && imu_.size() > 4000) {
+    const int64_t keep = window_.front()->state.t_ns - 1'000'000'000;
+    auto it = std::lower_bound(imu_.begin(), imu_.end(), keep,
+                               [](const ImuSample& a, int64_t t) { return a.t_ns < t; });
+    if (it - imu_.begin() > 2000) imu_.erase(imu_.begin(), it);
+  }
+  return Status::Ok();
+}
+
+void Estimator::ProcessPending() {
+  if (imu_.empty()) return;
+  const int64_t sweep = static_cast<int64_t>(1e9 / std::max(1.0, lidar_calib_.rate));
+  while (!pending_.empty() && pending_.front().t_ns + sweep <= imu_.back().t_ns) {
+    ScanReport rep;
+    rep.t_ns = pending_.front().t_ns;
+    const auto t0 = Clock::now();
+    if (Status st = ProcessScan(pending_.front(), &rep); !st.ok()) {
+      rep.skipped = st.message();
+      rep.keyframe = false;
+    }
+    rep.total_ms = Ms(t0, Clock::now());
+    if (!rep.skipped.empty()) spdlog::debug("scan at {} ns skipped: {}", rep.t_ns, rep.skipped);
+    reports_.push_back(std::move(rep));
+    pending_.pop_front();
+  }
+}
+
+Status Estimator::AddLidarScan(const LidarScan& scan) {
+  if (scan.t_ns <= last_scan_t_) {
+    return Status::Error("lidar scan at " + std::to_string(scan.t_ns) +
+                         " ns is not after the previous one; not used");
+  }
+  last_scan_t_ = scan.t_ns;
+  pending_.push_back(scan);
+  ProcessPending();
+  return Status::Ok();
+}
+
+void Estimator::Flush() {
+  while (!pending_.empty()) {
+    ScanReport rep;
+    rep.t_ns = pending_.front().t_ns;
+    rep.skipped = "the IMU stream ends before the sweep does";
+    spdlog::warn("scan at {} ns skipped: {}", rep.t_ns, rep.skipped);
+    reports_.push_back(std::move(rep));
+    pending_.pop_front();
+  }
+}
+
+std::vector<ScanReport> Estimator::TakeReports() {
+  std::vector<ScanReport> out;
+  out.swap(reports_);
+  return out;
+}
+
+Status Estimator::Predict(const Keyframe& from, int64_t t_ns, NavState* out,
+                          ImuPreintegration* pim) const {
+  *pim = ImuPreintegration(noise_, from.state.Bias(), config_.imu);
+  TS_RETURN_IF_ERROR(pim->IntegrateInterval(imu_, from.state.t_ns, t_ns));
+  *out = pim->Predict({from.state.T_W_B(), from.state.v_W()}, from.state.Bias());
+  return Status::Ok();
+}
+
+Status Estimator::Initialise(int64_t t_ns, ScanReport* rep) {
+  (void)rep;
+  std::vector<ImuSample> upto;
+  for (const ImuSample& s : imu_) {
+    if (s.t_ns > t_ns) break;
+    upto.push_back(s);
+  }
+  StaticInitResult init;
+  if (Status st = FindStaticInit(upto, config_.static_init, &init); !st.ok()) {
+    return Status::Error("not initialised yet (" + st.message() + ")");
+  }
+  auto kf = std::make_unique<Keyframe>();
+  kf->first = true;
+  ImuBias b;
+  b.gyro = init.gyro_bias;
+  NavState x{Pose(init.q_W_B, Eigen::Vector3d::Zero()), Eigen::Vector3d::Zero()};
+  if (t_ns > init.t_end_ns) {  // the robot may have moved since: predict with the IMU
+    ImuPreintegration pim(noise_, b, config_.imu);
+    TS_RETURN_IF_ERROR(pim.IntegrateInterval(imu_, init.t_end_ns, t_ns));
+    x = pim.Predict(x, b);
+  }
+  kf->state.t_ns = t_ns;
+  kf->state.SetPose(x.T_W_B);
+  kf->state.SetVelocity(x.v_W);
+  kf->state.SetBias(b);
+  T0_ = x.T_W_B;
+  v0_ = x.v_W;
+  b0_ = b;
+  window_.push_back(std::move(kf));
+  initialised_ = true;
+  spdlog::info("initialised at {:.3f} s: roll {:.2f} deg, pitch {:.2f} deg, gyro bias {:.4f} rad/s",
+               t_ns * 1e-9, init.roll * 180 / M_PI, init.pitch * 180 / M_PI, init.gyro_bias.norm());
+  return Status::Ok();
+}
+
+void Estimator::AddKnotsFromMap(int64_t t_ns) {
+  (void)t_ns;
+  for (int id = map_.front_id(); id <= map_.back_id() && !map_.empty(); ++id) {
+    if (store_.knot(id)) continue;
+    if (store_.AddKnot(id, map_.knot(id), nullptr).ok()) {
+      knot_priors_[id] = map_.knot(id);
+      knot_initial_[id] = map_.knot(id);
+    }
+  }
+}
+
+Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
+  const auto t_start = Clock::now();
+  if (scan.points.empty()) return Status::Error("empty scan");
+  const double sweep = 1.0 / std::max(1.0, lidar_calib_.rate);
+  const int64_t t = scan.t_ns, t_end = t + static_cast<int64_t>(sweep * 1e9);
+  // The keyframe's predicted state (or the first keyframe).
+  NavState pred;
+  std::unique_ptr<ImuPreintegration> pim;
+  const bool starting = !initialised_;
+  if (starting) {
+    TS_RETURN_IF_ERROR(Initialise(t, rep));
+    pred = {window_.back()->state.T_W_B(), window_.back()->state.v_W()};
+  } else {
+    pim = std::make_unique<ImuPreintegration>(noise_, ImuBias(), config_.imu);
+    TS_RETURN_IF_ERROR(Predict(*window_.back(), t, &pred, pim.get()));
+  }
+  const ImuBias bias = window_.back()->state.Bias();
+  // IMU de-skew: the predicted motion over the sweep as a constant twist in L.
+  ImuPreintegration sweep_pim(noise_, bias, config_.imu);
+  ScanMotion motion;
+  if (sweep_pim.IntegrateInterval(imu_, t, t_end).ok()) {
+    const NavState end = sweep_pim.Predict(pred, bias);
+    const Pose d = (pred.T_W_B * T_B_L_).Inverse() * (end.T_W_B * T_B_L_);
+    motion.v_L = d.p / sweep;
+    motion.omega_L = so3::LogQuat(d.q) / sweep;
+  }
+  ProcessedScan processed;
+  KnotFitResult fit;
+  auto reject = [&](const std::string& why) {
+    if (starting) {  // nothing to keep: initialise again at the next scan
+      window_.clear();
+      initialised_ = false;
+    }
+    return Status::Error(why);
+  };
+  if (Status st = PreprocessScan(scan, lidar_calib_, config_.lidar, &motion, &processed);
+      !st.ok()) {
+    return reject("preprocessing: " + st.message());
+  }
+  const Pose T_W_L = pred.T_W_B * T_B_L_;
+  std::optional<Eigen::Vector3d> hint;
+  if (map_.size() >= 2) {
+    const SpinePoint sp = map_.ClosestPoint(T_W_L.p);
+    hint = T_W_L.q.inverse() * sp.tangent;
+  }
+  if (Status st = FitTunnelKnots(processed, config_.knots, hint ? &*hint : nullptr, &fit);
+      !st.ok() || fit.knots.empty()) {
+    return reject("no tunnel in the scan (" + (st.ok() ? fit.failure : st.message()) + ")");
+  }
+  rep->knots_fitted = static_cast<int>(fit.knots.size());
+  const int before = static_cast<int>(map_.size());
+  MapUpdate upd;
+  if (Status st = ExtendMap(fit, T_W_L, config_.map_builder, &map_, &upd); !st.ok()) {
+    spdlog::debug("map not extended: {}", st.message());
+  }
+  rep->knots_added = static_cast<int>(map_.size()) - before;
+  AddKnotsFromMap(t);
+  if (map_.size() < 2) return reject("no map yet");
+  Keyframe* kf = window_.back().get();
+  if (!starting) {
+    auto nk = std::make_unique<Keyframe>();
+    nk->state.t_ns = t;
+    nk->state.SetPose(pred.T_W_B);
+    nk->state.SetVelocity(pred.v_W);
+    nk->state.SetBias(bias);
+    nk->pim = std::move(pim);
+    window_.push_back(std::move(nk));
+    kf = window_.back().get();
+  }
+  kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
+                                          &fit.labels, &rep->association);
+  rep->frontend_ms = Ms(t_start, Clock::now());
+  rep->keyframe = true;
+  const auto t_solve = Clock::now();
+  SolveWindow(rep);
+  kf->T_realtime = kf->state.T_W_B();
+  rep->solve_ms = Ms(t_solve, Clock::now());
+  const auto t_marg = Clock::now();
+  Marginalise(rep);
+  rep->marginalize_ms = Ms(t_marg, Clock::now());
+  rep->map_knots = static_cast<int>(map_.size());
+  return Status::Ok();
+}
+
+void Estimator::AssociateWindow(const KnotChain& chain, int id_offset,
+                                ScanAssociationStats* stats) {
+  for (size_t i = 0; i < window_.size(); ++i) {
+    Keyframe& kf = *window_[i];
+    ScanAssociationStats st;
+    kf.assoc = builder_->Associate(kf.state, kf.points, chain, &st);
+    for (PointAssociation& a : kf.assoc) a.segment += id_offset;
+    if (i + 1 == window_.size() && stats) {
+      stats->added = st.added;
+      stats->beyond_map = st.beyond_map;
+      stats->ambiguous = st.ambiguous;
+      stats->no_knots = st.no_knots;
+    }
+  }
+}
+
+void Estimator::SyncMapFromStore() {
+  for (const auto& [id, ks] : store_.knots()) {
+    if (id >= map_.front_id() && id <= map_.back_id() && !frozen_.count(id)) {
+      if (!map_.SetKnot(id, ks->ToKnot()).ok()) {
+        ks->Set(map_.knot(id));  // an inconsistent update: keep the map's value
+      }
+    }
+  }
+}
+
+void Estimator::SolveWindow(ScanReport* rep) {
+  for (int round = 0; round < config_.window.rounds; ++round) {
+    const auto ta = Clock::now();
+    KnotChain chain(config_.map);
+    int offset = 0;
+    if (!ChainFromStore(store_, config_.map, &chain, &offset)) return;
+    AssociateWindow(chain, offset, &rep->association);
+    rep->associate_ms += Ms(ta, Clock::now());
+    ceres::Problem problem(ProblemOptions());
+    ProblemSink sink(&problem);
+    std::set<int> knots;
+    for (const auto& kf : window_) {
+      for (const PointAssociation& a : kf->assoc) {
+        knots.insert(a.segment);
+        knots.insert(a.segment + 1);
+      }
+    }
+    for (double* b : prior_blocks_) {
+      for (const auto& [id, ks] : store_.knots()) {
+        if (ks->block == b) knots.insert(id);
+      }
+    }
+    for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
+    for (int id : knots) {
+      builder_->AddKnotBlock(&problem, store_.knot(id));
+      if (frozen_.count(id)) problem.SetParameterBlockConstant(store_.knot(id)->block);
+    }
+    for (size_t i = 0; i < window_.size(); ++i) {
+      Keyframe& kf = *window_[i];
+      if (i > 0 && kf.pim) {
+        if (kf.pim->NeedsReintegration(window_[i - 1]->state.Bias())) {
+          kf.pim->Reintegrate(window_[i - 1]->state.Bias());
+        }
+        builder_->AddImu(&sink, &window_[i - 1]->state, &kf.state, *kf.pim);
+      }
+      if (kf.first) {
+        builder_->AddGaugePrior(&sink, &kf.state, T0_);
+        builder_->AddStatePrior(&sink, &kf.state, v0_, b0_, config_.window.init_velocity_sigma,
+                                config_.window.init_acc_bias_sigma,
+                                config_.window.init_gyro_bias_sigma);
+      }
+      builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
+    }
+    for (int id : knots) {
+      if (knots.count(id + 1) && !absorbed_pairs_.count(id) &&
+          !(frozen_.count(id) && frozen_.count(id + 1))) {
+        builder_->AddKnotPair(&sink, store_.knot(id), store_.knot(id + 1), config_.chain);
+      }
+      auto kp = knot_priors_.find(id);
+      if (kp != knot_priors_.end() && !frozen_.count(id) && config_.factors.prior.enabled) {
+        sink.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
+                 {store_.knot(id)->block});
+      }
+    }
+    if (prior_) problem.AddResidualBlock(prior_->Clone(), nullptr, prior_blocks_);
+    ceres::Solver::Options so;
+    // Sparse: a cylinder row touches 18 of ~300 columns; the dense normal equations
+    // cost 10x more at this size.
+    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    so.max_num_iterations = config_.window.max_iterations;
+    so.max_solver_time_in_seconds = config_.window.max_solve_time;
+    so.num_threads = 1;
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary sum;
+    const auto tc = Clock::now();
+    ceres::Solve(so, &problem, &sum);
+    rep->ceres_ms += Ms(tc, Clock::now());
+    rep->iterations += static_cast<int>(sum.iterations.size()) - 1;
+    const int every = config_.window.observability_every;
+    if (round + 1 == config_.window.rounds && every > 0 && ++solves_ % every == 0) {
+      const auto to = Clock::now();
+      ComputeObservability(&problem, rep);
+      rep->observability_ms += Ms(to, Clock::now());
+    }
+  }
+  SyncMapFromStore();
+}
+
+void Estimator::ComputeObservability(ceres::Problem* problem, ScanReport* rep) {
+  Keyframe& kf = *window_.back();
+  std::vector<double*> blocks{kf.state.pose};
+  std::vector<double*> all;
+  problem->GetParameterBlocks(&all);
+  for (double* b : all) {
+    if (b != kf.state.pose && !problem->IsParameterBlockConstant(b)) blocks.push_back(b);
+  }
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = blocks;
+  ceres::CRSMatrix crs;
+  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &crs)) return;
+  std::vector<Eigen::Triplet<double>> tr;
+  tr.reserve(crs.values.size());
+  for (int r = 0; r < crs.num_rows; ++r) {
+    for (int i = crs.rows[r]; i < crs.rows[r + 1]; ++i)
+      tr.emplace_back(r, crs.cols[i], crs.values[i]);
+  }
+  Eigen::SparseMatrix<double> J(crs.num_rows, crs.num_cols);
+  J.setFromTriplets(tr.begin(), tr.end());
+  Eigen::SparseMatrix<double> H = J.transpose() * J;
+  double dmax = 0;
+  for (int i = 0; i < H.rows(); ++i) dmax = std::max(dmax, H.coeff(i, i));
+  Eigen::SparseMatrix<double> reg(H.rows(), H.cols());
+  reg.setIdentity();
+  H += (1e-9 * dmax) * reg;  // numerically singular directions
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
+  if (ldlt.info() != Eigen::Success) return;
+  const Eigen::MatrixXd S = ldlt.solve(Eigen::MatrixXd::Identity(H.rows(), 6)).topRows(6).eval();
+  const Eigen::Matrix3d R = kf.state.T_W_B().q.toRotationMatrix();
+  const Eigen::Matrix3d S_rot = R * S.topLeftCorner<3, 3>() * R.transpose();
+  const Eigen::Matrix3d S_pos = R * S.bottomRightCorner<3, 3>() * R.transpose();
+  const SpinePoint sp = map_.ClosestPoint(kf.state.T_W_B().p);
+  const Eigen::Matrix3d A = map_.FrameA(sp.u);
+  Observability o;
+  o.t_ns = kf.state.t_ns;
+  o.s = sp.s;
+  o.sigma_axial = std::sqrt(std::max(0.0, A.col(0).dot(S_pos * A.col(0))));
+  o.sigma_lateral = std::sqrt(std::max(0.0, A.col(1).dot(S_pos * A.col(1))));
+  o.sigma_vertical = std::sqrt(std::max(0.0, A.col(2).dot(S_pos * A.col(2))));
+  o.sigma_roll = std::sqrt(std::max(0.0, A.col(0).dot(S_rot * A.col(0))));
+  auto info = [](double s) { return s > 0 ? 1 / (s * s) : 0.0; };
+  o.info_axial = info(o.sigma_axial);
+  o.info_lateral = info(o.sigma_lateral);
+  o.info_vertical = info(o.sigma_vertical);
+  o.info_roll = info(o.sigma_roll);
+  rep->observability = o;
+  observability_.push_back(o);
+}
+
+void Estimator::Marginalise(ScanReport* rep) {
+  (void)rep;
+  auto too_long = [&] {
+    if (window_.size() < 2) return false;
+    if (static_cast<int>(window_.size()) > config_.window.keyframes) return true;
+    return config_.window.max_span > 0 &&
+           (window_.back()->state.t_ns - window_.front()->state.t_ns) * 1e-9 >
+               config_.window.max_span;
+  };
+  while (too_long()) {
+    Keyframe& old = *window_.front();
+    std::set<int> seen_later, variable;
+    for (size_t i = 1; i < window_.size(); ++i) {
+      for (const PointAssociation& a : window_[i]->assoc) {
+        seen_later.insert(a.segment);
+        seen_later.insert(a.segment + 1);
+      }
+    }
+    for (const PointAssociation& a : old.assoc) {
+      variable.insert(a.segment);
+      variable.insert(a.segment + 1);
+    }
+    for (double* b : prior_blocks_) {
+      for (const auto& [id, ks] : store_.knots()) {
+        if (ks->block == b) variable.insert(id);
+      }
+    }
+    variable.insert(seen_later.begin(), seen_later.end());
+    std::set<int> drop;
+    for (int id : variable) {
+      if (!frozen_.count(id) && !seen_later.count(id)) drop.insert(id);
+    }
+    Marginalizer m;
+    for (size_t i = 0; i < window_.size(); ++i) {
+      KeyframeState* s = &window_[i]->state;
+      m.AddBlock(s->pose, 7, builder_->pose_manifold(), i == 0);
+      m.AddBlock(s->velocity, 3, nullptr, i == 0);
+      m.AddBlock(s->bias, 6, nullptr, i == 0);
+    }
+    for (int id : variable) {
+      if (!frozen_.count(id)) {
+        m.AddBlock(store_.knot(id)->block, 7, builder_->knot_manifold(), drop.count(id) > 0);
+      }
+    }
+    if (window_.size() > 1 && window_[1]->pim) {
+      builder_->AddImu(&m, &old.state, &window_[1]->state, *window_[1]->pim);
+    }
+    if (old.first) {
+      builder_->AddGaugePrior(&m, &old.state, T0_);
+      builder_->AddStatePrior(&m, &old.state, v0_, b0_, config_.window.init_velocity_sigma,
+                              config_.window.init_acc_bias_sigma,
+                              config_.window.init_gyro_bias_sigma);
+    }
+    builder_->AddCylinder(&m, &old.state, old.points, old.assoc, &store_);
+    if (prior_) m.Add(prior_->Clone(), nullptr, prior_blocks_);
+    for (int id : drop) {
+      for (int a : {id - 1, id}) {
+        KnotState* ka = store_.knot(a);
+        KnotState* kb = store_.knot(a + 1);
+        if (!ka || !kb || absorbed_pairs_.count(a)) continue;
+        const int other = a == id ? a + 1 : a;
+        if (!frozen_.count(other) && !variable.count(other)) {
+          m.AddBlock(store_.knot(other)->block, 7, builder_->knot_manifold(), false);
+        }
+        builder_->AddKnotPair(&m, ka, kb, config_.chain);
+        absorbed_pairs_.insert(a);
+      }
+      auto kp = knot_priors_.find(id);
+      if (kp != knot_priors_.end()) {
+        if (config_.factors.prior.enabled) {
+          m.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
+                {store_.knot(id)->block});
+        }
+        knot_priors_.erase(kp);
+      }
+    }
+    MarginalizationReport mr;
+    std::unique_ptr<MarginalizationPriorFactor> prior;
+    std::vector<double*> blocks;
+    if (Status st = m.Compute(&prior, &blocks, &mr); !st.ok()) {
+      spdlog::warn(
+          "marginalisation failed ({}); the window drops its oldest keyframe without a "
+          "prior",
+          st.message());
+      prior.reset();
+      blocks.clear();
+    }
+    prior_ = std::move(prior);
+    prior_blocks_ = blocks;
+    frozen_.insert(drop.begin(), drop.end());
+    history_.push_back(std::move(window_.front()));
+    window_.pop_front();
+    window_.front()->first = false;
+  }
+}
+
+std::optional<KeyframeEstimate> Estimator::LatestState() const {
+  if (window_.empty()) return std::nullopt;
+  const Keyframe& kf = *window_.back();
+  KeyframeEstimate e;
+  e.t_ns = kf.state.t_ns;
+  e.T_W_B = kf.state.T_W_B();
+  e.v_W = kf.state.v_W();
+  e.bias = kf.state.Bias();
+  e.T_W_B_realtime = kf.T_realtime;
+  return e;
+}
+
+std::vector<KeyframeEstimate> Estimator::Keyframes() const {
+  std::vector<KeyframeEstimate> out;
+  auto add = [&](const Keyframe& kf) {
+    KeyframeEstimate e;
+    e.t_ns = kf.state.t_ns;
+    e.T_W_B = kf.state.T_W_B();
+    e.v_W = kf.state.v_W();
+    e.bias = kf.state.Bias();
+    e.T_W_B_realtime = kf.T_realtime;
+    e.covariance = kf.covariance;
+    out.push_back(e);
+  };
+  for (const auto& kf : history_) add(*kf);
+  for (const auto& kf : window_) add(*kf);
+  return out;
+}
+
+Status Estimator::SolveBatch(BatchReport* report) {
+  const auto t0 = Clock::now();
+  BatchReport rep;
+  std::vector<Keyframe*> kfs;
+  for (auto& kf : history_) kfs.push_back(kf.get());
+  for (auto& kf : window_) kfs.push_back(kf.get());
+  if (kfs.size() < 2) return Status::Error("batch: fewer than two keyframes");
+  std::vector<KnotState*> knots;
+  for (const auto& [id, ks] : store_.knots()) knots.push_back(ks.get());
+  ceres::Solver::Summary sum;
+  for (int round = 0; round < config_.batch.rounds; ++round) {
+    KnotChain chain(config_.map);
+    int offset = 0;
+    if (!ChainFromStore(store_, config_.map, &chain, &offset)) {
+      return Status::Error("batch: the map's knots are not a consistent chain");
+    }
+    ceres::Problem problem(ProblemOptions());
+    ProblemSink sink(&problem);
+    for (Keyframe* kf : kfs) builder_->AddKeyframeBlocks(&problem, &kf->state);
+    for (KnotState* k : knots) builder_->AddKnotBlock(&problem, k);
+    rep.residuals = 0;
+    for (size_t i = 0; i < kfs.size(); ++i) {
+      Keyframe& kf = *kfs[i];
+      if (i > 0 && kf.pim) {
+        if (kf.pim->NeedsReintegration(kfs[i - 1]->state.Bias())) {
+          kf.pim->Reintegrate(kfs[i - 1]->state.Bias());
+        }
+        rep.residuals += builder_->AddImu(&sink, &kfs[i - 1]->state, &kf.state, *kf.pim);
+      }
+      if (i == 0) {
+        rep.residuals += builder_->AddGaugePrior(&sink, &kf.state, T0_);
+        rep.residuals += builder_->AddStatePrior(
+            &sink, &kf.state, v0_, b0_, config_.window.init_velocity_sigma,
+            config_.window.init_acc_bias_sigma, config_.window.init_gyro_bias_sigma);
+      }
+      ScanAssociationStats st;
+      std::vector<PointAssociation> assoc = builder_->Associate(kf.state, kf.points, chain, &st);
+      for (PointAssociation& a : assoc) a.segment += offset;
+      rep.residuals += builder_->AddCylinder(&sink, &kf.state, kf.points, assoc, &store_);
+    }
+    rep.residuals += builder_->AddKnotChain(&sink, &store_, config_.chain);
+    if (config_.factors.prior.enabled) {
+      for (const auto& [id, k] : knot_initial_) {
+        if (KnotState* ks = store_.knot(id)) {
+          sink.Add(KnotPrior(k, config_.window.knot_prior_sigma), nullptr, {ks->block});
+          ++rep.residuals;
+        }
+      }
+    }
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;  // SuiteSparse CHOLMOD
+    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    so.max_num_iterations = config_.batch.max_iterations;
+    so.num_threads = 1;
+    so.logging_type = ceres::SILENT;
+    ceres::Solve(so, &problem, &sum);
+    if (round == 0) rep.cost_initial = sum.initial_cost;
+    rep.cost_final = sum.final_cost;
+    rep.iterations += static_cast<int>(sum.iterations.size()) - 1;
+    rep.termination = sum.message;
+    spdlog::info("batch round {}/{}: {}", round + 1, config_.batch.rounds, sum.BriefReport());
+    if (!sum.IsSolutionUsable()) return Status::Error("batch: " + sum.message);
+    if (round + 1 == config_.batch.rounds && config_.batch.covariance_every > 0) {
+      const auto tc = Clock::now();
+      ceres::Covariance::Options co;
+      co.algorithm_type = ceres::SPARSE_QR;  // SuiteSparse QR; the gauge prior makes it full rank
+      co.num_threads = 1;
+      ceres::Covariance cov(co);
+      std::vector<std::pair<const double*, const double*>> pairs;
+      for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every) {
+        pairs.emplace_back(kfs[i]->state.pose, kfs[i]->state.pose);
+      }
+      if (cov.Compute(pairs, &problem)) {
+        for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every) {
+          Eigen::Matrix<double, 6, 6, Eigen::RowMajor> C;
+          if (cov.GetCovarianceBlockInTangentSpace(kfs[i]->state.pose, kfs[i]->state.pose,
+                                                   C.data())) {
+            kfs[i]->covariance = C;
+          }
+        }
+      } else {
+        spdlog::warn("batch: covariance computation failed (rank-deficient problem?)");
+      }
+      rep.covariance_s = std::chrono::duration<double>(Clock::now() - tc).count();
+    }
+  }
+  frozen_.clear();
+  SyncMapFromStore();
+  rep.keyframes = static_cast<int>(kfs.size());
+  rep.knots = static_cast<int>(knots.size());
+  rep.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (report) *report = rep;
+  return Status::Ok();
+}
+
+}  // namespace tunnelsam

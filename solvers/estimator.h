@@ -1,0 +1,216 @@
+// The lidar-inertial tunnel estimator (issue 6): a streaming API over the sliding-window
+// smoother, and the full batch over everything it has seen.
+//
+// Per lidar scan (one keyframe per scan): the IMU predicts the keyframe state from the
+// previous one and de-skews the scan (constant twist of the predicted motion over the
+// sweep); the frontend preprocesses it and fits its tunnel knots; the map grows from them
+// (ExtendMap); the window [N keyframes, their IMU factors, their cylinder residuals against
+// the map's knots, the knot chain, the priors] is solved with bounded iterations and time,
+// warm-started, re-associating points between rounds; then the oldest keyframe and the
+// knots no window keyframe sees any more are marginalised into a dense prior (Marginalizer).
+// Marginalised knots are frozen: they stay in the map and are constants for later scans.
+// Initialisation: a still interval of the IMU (FindStaticInit) gives roll, pitch and the
+// gyro bias; the world frame starts at the first keyframe with yaw 0.
+#pragma once
+
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <optional>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "core/common/status.h"
+#include "core/imu/preintegration.h"
+#include "core/io/calibration.h"
+#include "core/map/knot_chain.h"
+#include "factors/knot_chain_factor.h"
+#include "factors/marginalization_prior_factor.h"
+#include "frontends/imu/static_initializer.h"
+#include "frontends/lidar/knot_fitter.h"
+#include "frontends/lidar/scan_preprocessor.h"
+#include "solvers/factor_builder.h"
+#include "solvers/factor_config.h"
+#include "solvers/map_builder.h"
+#include "solvers/state_store.h"
+
+namespace ceres {
+class Problem;
+}
+
+namespace tunnelsam {
+
+struct WindowConfig {
+  int keyframes = 8;                   // window length [keyframes]
+  double max_span = 0;                 // and at most this long [s] (0: no limit)
+  int max_iterations = 4;              // per solve round
+  double max_solve_time = 0.02;        // per solve round [s]
+  int rounds = 1;                      // solve rounds per scan, re-associating points between them
+                                       // (every scan re-associates the whole window anyway)
+  int max_points_per_scan = 80;        // cylinder residuals per keyframe
+  double init_velocity_sigma = 0.05;   // prior on the first keyframe [m/s]
+  double init_acc_bias_sigma = 0.05;   // [m/s^2]
+  double init_gyro_bias_sigma = 2e-3;  // [rad/s]
+  double knot_prior_sigma =
+      0.5;  // a new knot's position prior (fixes its slide along a straight tube) [m]
+  int observability_every = 5;  // marginal information of the newest pose every n-th scan (0 off)
+
+  bool IsValid(std::string* why) const;
+  template <class V>
+  void Visit(V& v) {
+    v("keyframes", keyframes, "window length [keyframes]");
+    v("max_span", max_span, "window length limit [s], 0 = none");
+    v("max_iterations", max_iterations, "Ceres iterations per solve round");
+    v("max_solve_time", max_solve_time, "Ceres time limit per solve round [s]");
+    v("rounds", rounds, "solve rounds per scan (points re-associated between rounds)");
+    v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
+    v("init_velocity_sigma", init_velocity_sigma, "first keyframe velocity prior [m/s]");
+    v("init_acc_bias_sigma", init_acc_bias_sigma, "first keyframe accelerometer bias prior");
+    v("init_gyro_bias_sigma", init_gyro_bias_sigma, "first keyframe gyro bias prior [rad/s]");
+    v("knot_prior_sigma", knot_prior_sigma, "new knot position prior [m]");
+    v("observability_every", observability_every,
+      "newest pose's marginal information every n-th keyframe (0: off; costs a Jacobian)");
+  }
+};
+
+struct BatchConfig {
+  int rounds = 3;           // solve + re-associate rounds
+  int max_iterations = 30;  // per round
+  int max_points_per_scan = 120;
+  int covariance_every = 10;  // pose covariances of every n-th keyframe (0: none)
+
+  bool IsValid(std::string* why) const;
+  template <class V>
+  void Visit(V& v) {
+    v("rounds", rounds, "solve + re-association rounds");
+    v("max_iterations", max_iterations, "Ceres iterations per round");
+    v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
+    v("covariance_every", covariance_every, "pose covariance of every n-th keyframe (0 none)");
+  }
+};
+
+struct EstimatorConfig {
+  MapConfig map;
+  ImuPreintegrationConfig imu;
+  StaticInitConfig static_init;
+  LidarPreprocessConfig lidar;
+  KnotFitConfig knots;  // chord taken from map.chord
+  FactorsConfig factors;
+  MapBuilderConfig map_builder;
+  WindowConfig window;
+  BatchConfig batch;
+  KnotChainSigmas chain;
+};
+
+// Information of the newest pose (marginal over the window), in the tunnel frame A(s) of the
+// map at the pose: 1/sigma^2 along the axis, across (y, z) and about the axis (roll).
+struct Observability {
+  int64_t t_ns = 0;
+  double s = 0;
+  double info_axial = 0, info_lateral = 0, info_vertical = 0, info_roll = 0;
+  double sigma_axial = 0, sigma_lateral = 0, sigma_vertical = 0, sigma_roll = 0;  // [m], [rad]
+};
+
+struct ScanReport {
+  int64_t t_ns = 0;
+  bool keyframe = false;
+  std::string skipped;  // why the scan was not used, if so
+  int knots_fitted = 0, knots_added = 0, map_knots = 0;
+  ScanAssociationStats association;
+  int iterations = 0;
+  double frontend_ms = 0, solve_ms = 0, marginalize_ms = 0, total_ms = 0;
+  double associate_ms = 0, ceres_ms = 0, observability_ms = 0;  // parts of solve_ms
+  std::optional<Observability> observability;
+};
+
+// A keyframe's estimate: the latest (for keyframes still in the window) or final one.
+struct KeyframeEstimate {
+  int64_t t_ns = 0;
+  Pose T_W_B;
+  Eigen::Vector3d v_W = Eigen::Vector3d::Zero();
+  ImuBias bias;
+  Pose T_W_B_realtime;  // the estimate right after its own scan's solve
+  std::optional<Eigen::Matrix<double, 6, 6>> covariance;  // pose tangent [dphi, drho] (batch)
+};
+
+struct BatchReport {
+  int keyframes = 0, knots = 0, residuals = 0, iterations = 0;
+  double cost_initial = 0, cost_final = 0, wall_s = 0, covariance_s = 0;
+  std::string termination;
+};
+
+class Estimator {
+ public:
+  Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
+            const LidarCalibration& lidar);
+  ~Estimator();
+
+  // IMU samples in time order (an out-of-order or duplicate sample is an error, not used).
+  Status AddImu(const ImuSample& s);
+  // A scan (stamp = sweep start); processed once the IMU covers its sweep. Out-of-order
+  // scans are an error; empty or tunnel-less scans are logged skips (see TakeReports).
+  Status AddLidarScan(const LidarScan& scan);
+  // Processes scans still waiting for IMU (call at the end of a stream).
+  void Flush();
+  // Reports of the scans processed since the last call.
+  std::vector<ScanReport> TakeReports();
+
+  bool initialised() const { return initialised_; }
+  // The newest keyframe's state (nullopt before initialisation).
+  std::optional<KeyframeEstimate> LatestState() const;
+  // The world map: frozen knots and the window's current ones.
+  const KnotChain& map() const { return map_; }
+  // Every keyframe so far, in time order (marginalised ones with their final window values).
+  std::vector<KeyframeEstimate> Keyframes() const;
+  const std::vector<Observability>& observability() const { return observability_; }
+
+  // Full batch over every keyframe and knot, initialised from the current estimates;
+  // afterwards Keyframes() and map() hold the batch solution.
+  Status SolveBatch(BatchReport* report);
+
+ private:
+  struct Keyframe;
+  void ProcessPending();
+  Status ProcessScan(const LidarScan& scan, ScanReport* rep);
+  Status Initialise(int64_t t_ns, ScanReport* rep);
+  Status Predict(const Keyframe& from, int64_t t_ns, NavState* out, ImuPreintegration* pim) const;
+  void SolveWindow(ScanReport* rep);
+  void Marginalise(ScanReport* rep);
+  void AssociateWindow(const KnotChain& chain, int id_offset, ScanAssociationStats* stats);
+  void SyncMapFromStore();
+  void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
+  void AddKnotsFromMap(int64_t t_ns);
+
+  EstimatorConfig config_;
+  ImuCalibration imu_calib_;
+  LidarCalibration lidar_calib_;
+  ImuNoise noise_;
+  Pose T_B_L_;
+  std::unique_ptr<FactorBuilder> builder_;
+
+  std::vector<ImuSample> imu_;
+  std::deque<LidarScan> pending_;
+  int64_t last_scan_t_ = -1;
+  std::vector<ScanReport> reports_;
+
+  bool initialised_ = false;
+  StateStore store_;
+  std::deque<std::unique_ptr<Keyframe>> window_;
+  std::vector<std::unique_ptr<Keyframe>> history_;  // marginalised keyframes
+  KnotChain map_;
+  std::set<int> frozen_;             // marginalised knots (constants)
+  std::set<int> absorbed_pairs_;     // chain factors (a, a + 1) already in a prior, by a
+  std::map<int, Knot> knot_priors_;  // initial values of knots whose prior is not absorbed yet
+  Pose T0_;                          // the first keyframe's priors: gauge mean,
+  Eigen::Vector3d v0_ = Eigen::Vector3d::Zero();  // velocity and
+  ImuBias b0_;                                    // bias means
+  std::map<int, Knot> knot_initial_;  // every knot's initial value (the batch's knot priors)
+  std::unique_ptr<MarginalizationPriorFactor> prior_;
+  std::vector<double*> prior_blocks_;
+  std::vector<Observability> observability_;
+  int64_t solves_ = 0;
+};
+
+}  // namespace tunnelsam
