@@ -2,8 +2,9 @@
 // at the gate, back, landing; lidar + IMU, realistic noise): `odometry`, `batch` and
 // `evaluate` write every output; radius and roll meet issue 6's thresholds (<= 1 %,
 // <= 0.3 deg). The other acceptance figures (cross-section <= 3 cm, pitch <= 0.3 deg, yaw
-// <= 0.7 deg, inclination <= 0.5 deg) are NOT met yet on this flight — the axial direction
-// drifts with the pitch error (see the issue notes) — so they are printed, not asserted.
+// <= 0.7 deg, inclination <= 0.5 deg) are NOT met on this flight (seed 0) yet — the axial
+// direction drifts with the accelerometer-bias / pitch ambiguity and the map bends with it
+// (issue 6 notes) — so they are printed, not asserted; this test checks the pipeline.
 // Ctrl-C (SIGINT) writes what was computed; a corrupt scan is a logged skip naming the file.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
