@@ -134,7 +134,6 @@ Status RunWindow(const Dataset& ds, const OdometryOptions& o, Estimator* est,
 
 Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& est,
                     const std::vector<ScanReport>& reports, const nlohmann::json& summary) {
-  namespace fs = std::filesystem;
   const std::vector<KeyframeEstimate> kfs = est.Keyframes();
   std::vector<StampedPose> traj, rt;
   for (const KeyframeEstimate& k : kfs) {
@@ -208,7 +207,6 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
     std::ofstream f(out + "/summary.json");
     f << summary.dump(2) << '\n';
   }
-  (void)fs::path();
   return Status::Ok();
 }
 

@@ -162,8 +162,7 @@ Status Estimator::Predict(const Keyframe& from, int64_t t_ns, NavState* out,
   return Status::Ok();
 }
 
-Status Estimator::Initialise(int64_t t_ns, ScanReport* rep) {
-  (void)rep;
+Status Estimator::Initialise(int64_t t_ns) {
   std::vector<ImuSample> upto;
   for (const ImuSample& s : imu_) {
     if (s.t_ns > t_ns) break;
@@ -197,8 +196,7 @@ Status Estimator::Initialise(int64_t t_ns, ScanReport* rep) {
   return Status::Ok();
 }
 
-void Estimator::AddKnotsFromMap(int64_t t_ns) {
-  (void)t_ns;
+void Estimator::AddKnotsFromMap() {
   for (int id = map_.front_id(); id <= map_.back_id() && !map_.empty(); ++id) {
     if (store_.knot(id)) continue;
     if (store_.AddKnot(id, map_.knot(id), nullptr).ok()) {
@@ -218,7 +216,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   std::unique_ptr<ImuPreintegration> pim;
   const bool starting = !initialised_;
   if (starting) {
-    TS_RETURN_IF_ERROR(Initialise(t, rep));
+    TS_RETURN_IF_ERROR(Initialise(t));
     pred = {window_.back()->state.T_W_B(), window_.back()->state.v_W()};
   } else {
     pim = std::make_unique<ImuPreintegration>(noise_, ImuBias(), config_.imu);
@@ -264,7 +262,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     spdlog::debug("map not extended: {}", st.message());
   }
   rep->knots_added = static_cast<int>(map_.size()) - before;
-  AddKnotsFromMap(t);
+  AddKnotsFromMap();
   if (map_.size() < 2) return reject("no map yet");
   Keyframe* kf = window_.back().get();
   if (!starting) {
@@ -286,7 +284,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   kf->T_realtime = kf->state.T_W_B();
   rep->solve_ms = Ms(t_solve, Clock::now());
   const auto t_marg = Clock::now();
-  Marginalise(rep);
+  Marginalise();
   rep->marginalize_ms = Ms(t_marg, Clock::now());
   rep->map_knots = static_cast<int>(map_.size());
   return Status::Ok();
@@ -306,6 +304,15 @@ void Estimator::AssociateWindow(const KnotChain& chain, int id_offset,
       stats->no_knots = st.no_knots;
     }
   }
+}
+
+std::set<int> Estimator::PriorKnotIds() const {
+  std::set<double*> blocks(prior_blocks_.begin(), prior_blocks_.end());
+  std::set<int> ids;
+  for (const auto& [id, ks] : store_.knots()) {
+    if (blocks.count(ks->block)) ids.insert(id);
+  }
+  return ids;
 }
 
 void Estimator::SyncMapFromStore() {
@@ -335,11 +342,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
         knots.insert(a.segment + 1);
       }
     }
-    for (double* b : prior_blocks_) {
-      for (const auto& [id, ks] : store_.knots()) {
-        if (ks->block == b) knots.insert(id);
-      }
-    }
+    for (int id : PriorKnotIds()) knots.insert(id);
     for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (int id : knots) {
       builder_->AddKnotBlock(&problem, store_.knot(id));
@@ -447,8 +450,7 @@ void Estimator::ComputeObservability(ceres::Problem* problem, ScanReport* rep) {
   observability_.push_back(o);
 }
 
-void Estimator::Marginalise(ScanReport* rep) {
-  (void)rep;
+void Estimator::Marginalise() {
   auto too_long = [&] {
     if (window_.size() < 2) return false;
     if (static_cast<int>(window_.size()) > config_.window.keyframes) return true;
@@ -469,11 +471,7 @@ void Estimator::Marginalise(ScanReport* rep) {
       variable.insert(a.segment);
       variable.insert(a.segment + 1);
     }
-    for (double* b : prior_blocks_) {
-      for (const auto& [id, ks] : store_.knots()) {
-        if (ks->block == b) variable.insert(id);
-      }
-    }
+    for (int id : PriorKnotIds()) variable.insert(id);
     variable.insert(seen_later.begin(), seen_later.end());
     std::set<int> drop;
     for (int id : variable) {

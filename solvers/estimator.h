@@ -174,14 +174,15 @@ class Estimator {
   struct Keyframe;
   void ProcessPending();
   Status ProcessScan(const LidarScan& scan, ScanReport* rep);
-  Status Initialise(int64_t t_ns, ScanReport* rep);
+  Status Initialise(int64_t t_ns);
   Status Predict(const Keyframe& from, int64_t t_ns, NavState* out, ImuPreintegration* pim) const;
   void SolveWindow(ScanReport* rep);
-  void Marginalise(ScanReport* rep);
+  void Marginalise();
   void AssociateWindow(const KnotChain& chain, int id_offset, ScanAssociationStats* stats);
   void SyncMapFromStore();
+  std::set<int> PriorKnotIds() const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
-  void AddKnotsFromMap(int64_t t_ns);
+  void AddKnotsFromMap();
 
   EstimatorConfig config_;
   ImuCalibration imu_calib_;

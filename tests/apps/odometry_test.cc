@@ -47,7 +47,7 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
   ASSERT_EQ(r.code, 0) << r.out;
   r = Exec("batch " + ds + " --out " + top + "/batch");
   ASSERT_EQ(r.code, 0) << r.out;
-  for (const std::string d : {top + "/batch", top + "/batch/window"}) {
+  for (const std::string& d : {top + "/batch", top + "/batch/window"}) {
     for (const char* f :
          {"trajectory.tum", "trajectory_realtime.tum", "trajectory_local.csv", "map.yaml",
           "timing.csv", "observability.csv", "config.yaml", "summary.json"}) {
