@@ -306,6 +306,13 @@ void Estimator::AssociateWindow(const KnotChain& chain, int id_offset,
   }
 }
 
+int Estimator::AddInitialPriors(FactorSink* sink, KeyframeState* first) const {
+  return builder_->AddGaugePrior(sink, first, T0_) +
+         builder_->AddStatePrior(sink, first, v0_, b0_, config_.window.init_velocity_sigma,
+                                 config_.window.init_acc_bias_sigma,
+                                 config_.window.init_gyro_bias_sigma);
+}
+
 std::set<int> Estimator::PriorKnotIds() const {
   std::set<double*> blocks(prior_blocks_.begin(), prior_blocks_.end());
   std::set<int> ids;
@@ -357,10 +364,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
         builder_->AddImu(&sink, &window_[i - 1]->state, &kf.state, *kf.pim);
       }
       if (kf.first) {
-        builder_->AddGaugePrior(&sink, &kf.state, T0_);
-        builder_->AddStatePrior(&sink, &kf.state, v0_, b0_, config_.window.init_velocity_sigma,
-                                config_.window.init_acc_bias_sigma,
-                                config_.window.init_gyro_bias_sigma);
+        AddInitialPriors(&sink, &kf.state);
       }
       builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
     }
@@ -493,10 +497,7 @@ void Estimator::Marginalise() {
       builder_->AddImu(&m, &old.state, &window_[1]->state, *window_[1]->pim);
     }
     if (old.first) {
-      builder_->AddGaugePrior(&m, &old.state, T0_);
-      builder_->AddStatePrior(&m, &old.state, v0_, b0_, config_.window.init_velocity_sigma,
-                              config_.window.init_acc_bias_sigma,
-                              config_.window.init_gyro_bias_sigma);
+      AddInitialPriors(&m, &old.state);
     }
     builder_->AddCylinder(&m, &old.state, old.points, old.assoc, &store_);
     if (prior_) m.Add(prior_->Clone(), nullptr, prior_blocks_);
@@ -600,10 +601,7 @@ Status Estimator::SolveBatch(BatchReport* report) {
         rep.residuals += builder_->AddImu(&sink, &kfs[i - 1]->state, &kf.state, *kf.pim);
       }
       if (i == 0) {
-        rep.residuals += builder_->AddGaugePrior(&sink, &kf.state, T0_);
-        rep.residuals += builder_->AddStatePrior(
-            &sink, &kf.state, v0_, b0_, config_.window.init_velocity_sigma,
-            config_.window.init_acc_bias_sigma, config_.window.init_gyro_bias_sigma);
+        rep.residuals += AddInitialPriors(&sink, &kf.state);
       }
       ScanAssociationStats st;
       std::vector<PointAssociation> assoc = builder_->Associate(kf.state, kf.points, chain, &st);

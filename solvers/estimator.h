@@ -180,7 +180,10 @@ class Estimator {
   void Marginalise();
   void AssociateWindow(const KnotChain& chain, int id_offset, ScanAssociationStats* stats);
   void SyncMapFromStore();
-  std::set<int> PriorKnotIds() const;  // store ids of the knots in the prior
+  std::set<int> PriorKnotIds() const;
+  // The first keyframe's gauge, velocity and bias priors (window, marginaliser, batch).
+  int AddInitialPriors(FactorSink* sink,
+                       KeyframeState* first) const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
   void AddKnotsFromMap();
 

@@ -7,6 +7,7 @@
 #include <string>
 
 #include "core/geometry/so3.h"
+#include "datasets/imu_simulator.h"
 #include "datasets/scene.h"
 #include "datasets/simulator.h"
 #include "datasets/trajectory.h"
@@ -30,6 +31,18 @@ inline std::unique_ptr<SimFlight> MakeSimFlight(const std::string& preset, doubl
       PlanFlight(f->scene.spine(), duration, FlightConfig(), 1, &f->traj, &f->summary).ok());
   EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &f->rig).ok());
   return f;
+}
+
+// The flight's IMU samples (default noise, seed 3).
+inline std::vector<ImuSample> SimulateImuSamples(const SimFlight& f) {
+  std::vector<ImuSample> imu;
+  EXPECT_TRUE(SimulateImu(*f.traj, f.rig.imu, ImuSimConfig(), 3, 0,
+                          [&](const ImuSample& m, const GroundTruthState&) {
+                            imu.push_back(m);
+                            return Status::Ok();
+                          })
+                  .ok());
+  return imu;
 }
 
 // The lidar's true constant twist over [t, t + 0.1 s], in its frame at t (what de-skew needs).

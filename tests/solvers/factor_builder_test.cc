@@ -32,12 +32,7 @@ const Flight& TheFlight() {
     auto* fl = new Flight;
     fl->sim = test::MakeSimFlight("straight", 20);
     const test::SimFlight& sf = *fl->sim;
-    EXPECT_TRUE(SimulateImu(*sf.traj, sf.rig.imu, ImuSimConfig(), 3, 0,
-                            [&](const ImuSample& m, const GroundTruthState&) {
-                              fl->imu.push_back(m);
-                              return Status::Ok();
-                            })
-                    .ok());
+    fl->imu = test::SimulateImuSamples(sf);
     LidarSimConfig lc;
     lc.azimuth_step_deg = 0.4;
     for (int k = 0; k <= 30; ++k) {  // 3 s of cruise, a keyframe per scan

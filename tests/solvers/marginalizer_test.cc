@@ -31,12 +31,7 @@ const Window& TheWindow() {
     auto* win = new Window;
     win->sim = test::MakeSimFlight("straight", 20);
     const test::SimFlight& sf = *win->sim;
-    EXPECT_TRUE(SimulateImu(*sf.traj, sf.rig.imu, ImuSimConfig(), 3, 0,
-                            [&](const ImuSample& m, const GroundTruthState&) {
-                              win->imu.push_back(m);
-                              return Status::Ok();
-                            })
-                    .ok());
+    win->imu = test::SimulateImuSamples(sf);
     LidarSimConfig lc;
     lc.azimuth_step_deg = 0.8;
     const KnotChain& truth = sf.scene.spine();
