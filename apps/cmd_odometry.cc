@@ -145,6 +145,16 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
   const KnotChain& map = est.map();
   if (map.size() >= 2) TS_RETURN_IF_ERROR(WriteMapYaml(out + "/map.yaml", MapFromChain(map)));
   {
+    std::ofstream f(out + "/states.csv");
+    f << "t_ns,vx,vy,vz,bax,bay,baz,bgx,bgy,bgz\n";
+    for (const KeyframeEstimate& k : kfs) {
+      f << k.t_ns << ',' << k.v_W.x() << ',' << k.v_W.y() << ',' << k.v_W.z() << ','
+        << k.bias.acc.x() << ',' << k.bias.acc.y() << ',' << k.bias.acc.z() << ','
+        << k.bias.gyro.x() << ',' << k.bias.gyro.y() << ',' << k.bias.gyro.z() << '\n';
+    }
+    if (!f) return Status::Error(out + "/states.csv: write failed");
+  }
+  {
     std::ofstream f(out + "/trajectory_local.csv");
     f << "t_ns,s,y,z,roll,pitch,yaw,sigma_axial,sigma_lateral,sigma_vertical,sigma_roll\n";
     std::map<int64_t, Observability> obs;
@@ -178,15 +188,15 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
   {
     std::ofstream f(out + "/timing.csv");
     f << "t_ns,keyframe,frontend_ms,solve_ms,marginalize_ms,total_ms,iterations,residuals,"
-         "knots_fitted,map_knots,associate_ms,ceres_ms,observability_ms,skipped\n";
+         "knots_fitted,map_knots,associate_ms,ceres_ms,observability_ms,still,skipped\n";
     for (const ScanReport& r : reports) {
       std::string why = r.skipped;
       std::replace(why.begin(), why.end(), ',', ';');
       f << r.t_ns << ',' << int(r.keyframe) << ',' << r.frontend_ms << ',' << r.solve_ms << ','
         << r.marginalize_ms << ',' << r.total_ms << ',' << r.iterations << ','
         << r.association.added << ',' << r.knots_fitted << ',' << r.map_knots << ','
-        << r.associate_ms << ',' << r.ceres_ms << ',' << r.observability_ms << ",\"" << why
-        << "\"\n";
+        << r.associate_ms << ',' << r.ceres_ms << ',' << r.observability_ms << ',' << int(r.still)
+        << ",\"" << why << "\"\n";
     }
   }
   {

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "core/geometry/so3.h"
+#include "factors/knot_slide_prior.h"
 #include "factors/vector_prior_factor.h"
 #include "solvers/marginalizer.h"
 
@@ -29,13 +30,9 @@ ceres::Problem::Options ProblemOptions() {
   return po;
 }
 
-// A new knot's prior: its position from the map builder (sigma), the tangent and radius
-// loosely (the cylinder residuals determine them).
+// A new knot's prior: only its slide along the spine (KnotSlidePrior).
 ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
-  Eigen::Matrix<double, 7, 1> x0, s;
-  x0 << k.r, k.t, k.rho;
-  s << Eigen::Vector3d::Constant(sigma), Eigen::Vector3d::Constant(1.0), 1.0;
-  return new VectorPriorFactor<7>(x0, s);
+  return new KnotSlidePrior(k.r, k.t, sigma);
 }
 
 }  // namespace
@@ -43,7 +40,8 @@ ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
 bool WindowConfig::IsValid(std::string* why) const {
   if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
       max_points_per_scan < 1 || observability_every < 0 || !(init_velocity_sigma > 0) ||
-      !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) || !(knot_prior_sigma > 0)) {
+      !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) || !(knot_prior_sigma > 0) ||
+      !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0)) {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
@@ -70,6 +68,7 @@ struct Estimator::Keyframe {
   std::unique_ptr<ImuPreintegration> pim;  // from the previous keyframe (null for the first)
   Pose T_realtime;
   bool first = false;  // carries the initial priors
+  bool still = false;  // the IMU was still around it: zero velocity
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;
 };
 
@@ -275,6 +274,11 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     window_.push_back(std::move(nk));
     kf = window_.back().get();
   }
+  kf->still = config_.factors.zero_velocity.enabled &&
+              pred.v_W.norm() <= config_.window.zupt_max_speed &&
+              ImuStillOver(imu_, t - static_cast<int64_t>(config_.window.zupt_window * 1e9), t_end,
+                           config_.static_init);
+  rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);
   rep->frontend_ms = Ms(t_start, Clock::now());
@@ -332,6 +336,22 @@ void Estimator::SyncMapFromStore() {
   }
 }
 
+void Estimator::Reactivate(int id) {
+  // A frozen knot seen again (a revisit): a fresh variable from its frozen value, with its
+  // slide prior and chain factors to active neighbours again. What the window knew about it
+  // was marginalised with the keyframes that saw it; using it as a constant instead would
+  // pin the robot to a map whose axial placement has drifted (a loop closure the window's
+  // linearised prior cannot absorb: it diverged on the 60 s flight). The batch closes the
+  // loop properly.
+  frozen_.erase(id);
+  if (KnotState* k = store_.knot(id)) knot_priors_[id] = k->ToKnot();
+  for (int a : {id - 1, id}) {
+    const int other = a == id ? a + 1 : a;
+    if (!frozen_.count(other)) absorbed_pairs_.erase(a);
+  }
+  ++reactivated_;
+}
+
 void Estimator::SolveWindow(ScanReport* rep) {
   for (int round = 0; round < config_.window.rounds; ++round) {
     const auto ta = Clock::now();
@@ -350,11 +370,11 @@ void Estimator::SolveWindow(ScanReport* rep) {
       }
     }
     for (int id : PriorKnotIds()) knots.insert(id);
-    for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (int id : knots) {
-      builder_->AddKnotBlock(&problem, store_.knot(id));
-      if (frozen_.count(id)) problem.SetParameterBlockConstant(store_.knot(id)->block);
+      if (frozen_.count(id)) Reactivate(id);
     }
+    for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
+    for (int id : knots) builder_->AddKnotBlock(&problem, store_.knot(id));
     for (size_t i = 0; i < window_.size(); ++i) {
       Keyframe& kf = *window_[i];
       if (i > 0 && kf.pim) {
@@ -366,15 +386,15 @@ void Estimator::SolveWindow(ScanReport* rep) {
       if (kf.first) {
         AddInitialPriors(&sink, &kf.state);
       }
+      if (kf.still) builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
     }
     for (int id : knots) {
-      if (knots.count(id + 1) && !absorbed_pairs_.count(id) &&
-          !(frozen_.count(id) && frozen_.count(id + 1))) {
+      if (knots.count(id + 1) && !absorbed_pairs_.count(id)) {
         builder_->AddKnotPair(&sink, store_.knot(id), store_.knot(id + 1), config_.chain);
       }
       auto kp = knot_priors_.find(id);
-      if (kp != knot_priors_.end() && !frozen_.count(id) && config_.factors.prior.enabled) {
+      if (kp != knot_priors_.end() && config_.factors.prior.enabled) {
         sink.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
                  {store_.knot(id)->block});
       }
@@ -499,6 +519,7 @@ void Estimator::Marginalise() {
     if (old.first) {
       AddInitialPriors(&m, &old.state);
     }
+    if (old.still) builder_->AddZeroVelocity(&m, &old.state, config_.window.zupt_sigma);
     builder_->AddCylinder(&m, &old.state, old.points, old.assoc, &store_);
     if (prior_) m.Add(prior_->Clone(), nullptr, prior_blocks_);
     for (int id : drop) {
@@ -507,7 +528,10 @@ void Estimator::Marginalise() {
         KnotState* kb = store_.knot(a + 1);
         if (!ka || !kb || absorbed_pairs_.count(a)) continue;
         const int other = a == id ? a + 1 : a;
-        if (!frozen_.count(other) && !variable.count(other)) {
+        // A pair with a frozen knot is dropped, not absorbed: absorbing it would tie the
+        // prior to a constant (the map behind), i.e. claim an absolute axial position.
+        if (frozen_.count(other)) continue;
+        if (!variable.count(other)) {
           m.AddBlock(store_.knot(other)->block, 7, builder_->knot_manifold(), false);
         }
         builder_->AddKnotPair(&m, ka, kb, config_.chain);
@@ -602,6 +626,9 @@ Status Estimator::SolveBatch(BatchReport* report) {
       }
       if (i == 0) {
         rep.residuals += AddInitialPriors(&sink, &kf.state);
+      }
+      if (kf.still) {
+        rep.residuals += builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       }
       ScanAssociationStats st;
       std::vector<PointAssociation> assoc = builder_->Associate(kf.state, kf.points, chain, &st);

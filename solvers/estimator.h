@@ -8,7 +8,9 @@
 // the map's knots, the knot chain, the priors] is solved with bounded iterations and time,
 // warm-started, re-associating points between rounds; then the oldest keyframe and the
 // knots no window keyframe sees any more are marginalised into a dense prior (Marginalizer).
-// Marginalised knots are frozen: they stay in the map and are constants for later scans.
+// Marginalised knots are frozen: they stay in the map; a revisit makes them variables again
+// (from their frozen values, without their old information: the window is odometry, the
+// batch closes the loop).
 // Initialisation: a still interval of the IMU (FindStaticInit) gives roll, pitch and the
 // gyro bias; the world frame starts at the first keyframe with yaw 0.
 #pragma once
@@ -53,8 +55,16 @@ struct WindowConfig {
   double init_velocity_sigma = 0.05;   // prior on the first keyframe [m/s]
   double init_acc_bias_sigma = 0.05;   // [m/s^2]
   double init_gyro_bias_sigma = 2e-3;  // [rad/s]
-  double knot_prior_sigma =
-      0.5;  // a new knot's position prior (fixes its slide along a straight tube) [m]
+  // A new knot's prior on its slide along the spine (KnotSlidePrior, the gauge a straight
+  // tube leaves free) [m].
+  double knot_prior_sigma = 0.25;
+  // Zero-velocity updates (factors.zero_velocity): a keyframe whose IMU was still over
+  // [t - zupt_window, sweep end] (static_init's thresholds) and whose predicted speed is
+  // below zupt_max_speed gets v = 0 (sigma zupt_sigma). Only these tell a robot at rest in a
+  // featureless tube that it is not sliding along the axis.
+  double zupt_window = 0.5;     // [s]
+  double zupt_sigma = 0.01;     // [m/s]
+  double zupt_max_speed = 1.0;  // [m/s]
   int observability_every = 5;  // marginal information of the newest pose every n-th scan (0 off)
 
   bool IsValid(std::string* why) const;
@@ -69,7 +79,10 @@ struct WindowConfig {
     v("init_velocity_sigma", init_velocity_sigma, "first keyframe velocity prior [m/s]");
     v("init_acc_bias_sigma", init_acc_bias_sigma, "first keyframe accelerometer bias prior");
     v("init_gyro_bias_sigma", init_gyro_bias_sigma, "first keyframe gyro bias prior [rad/s]");
-    v("knot_prior_sigma", knot_prior_sigma, "new knot position prior [m]");
+    v("knot_prior_sigma", knot_prior_sigma, "new knot's prior along its tangent (slide) [m]");
+    v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
+    v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
+    v("zupt_max_speed", zupt_max_speed, "zero velocity: not above this predicted speed [m/s]");
     v("observability_every", observability_every,
       "newest pose's marginal information every n-th keyframe (0: off; costs a Jacobian)");
   }
@@ -116,6 +129,7 @@ struct Observability {
 struct ScanReport {
   int64_t t_ns = 0;
   bool keyframe = false;
+  bool still = false;   // zero-velocity update at this keyframe
   std::string skipped;  // why the scan was not used, if so
   int knots_fitted = 0, knots_added = 0, map_knots = 0;
   ScanAssociationStats association;
@@ -186,6 +200,7 @@ class Estimator {
                        KeyframeState* first) const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
   void AddKnotsFromMap();
+  void Reactivate(int id);
 
   EstimatorConfig config_;
   ImuCalibration imu_calib_;
@@ -215,6 +230,7 @@ class Estimator {
   std::vector<double*> prior_blocks_;
   std::vector<Observability> observability_;
   int64_t solves_ = 0;
+  int64_t reactivated_ = 0;
 };
 
 }  // namespace tunnelsam

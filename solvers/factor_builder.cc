@@ -199,6 +199,13 @@ int FactorBuilder::AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eige
   return 2;
 }
 
+int FactorBuilder::AddZeroVelocity(FactorSink* sink, KeyframeState* kf, double sigma) const {
+  if (!factors_.zero_velocity.enabled) return 0;
+  sink->Add(new VectorPriorFactor<3>(Eigen::Vector3d::Zero(), Eigen::Vector3d::Constant(sigma)),
+            factors_.zero_velocity.MakeLoss(), {kf->velocity});
+  return 1;
+}
+
 int FactorBuilder::AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
                                const KnotChainSigmas& sigmas) const {
   if (!factors_.knot_chain.enabled) return 0;

@@ -117,6 +117,9 @@ class FactorBuilder {
   int AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,
                     const ImuBias& b0, double sigma_velocity, double sigma_acc_bias,
                     double sigma_gyro_bias) const;
+  // factors.zero_velocity: v_W = 0 with this sigma per component (a keyframe inside an
+  // interval where the IMU was still: ZUPT).
+  int AddZeroVelocity(FactorSink* sink, KeyframeState* kf, double sigma) const;
   // factors.knot_chain: KnotChainFactor between knots a and a + 1.
   int AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
                   const KnotChainSigmas& sigmas) const;

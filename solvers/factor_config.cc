@@ -52,7 +52,8 @@ bool FactorsConfig::IsValid(std::string* why) const {
   return imu.IsValid("imu", why) && bias.IsValid("bias", why) &&
          cylinder.IsValid("cylinder", why) && normal_tangent.IsValid("normal_tangent", why) &&
          knot_chain.IsValid("knot_chain", why) && watson.IsValid("watson", why) &&
-         prior.IsValid("prior", why) && flow.IsValid("flow", why) && tags.IsValid("tags", why);
+         prior.IsValid("prior", why) && zero_velocity.IsValid("zero_velocity", why) &&
+         flow.IsValid("flow", why) && tags.IsValid("tags", why);
 }
 
 }  // namespace tunnelsam

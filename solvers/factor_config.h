@@ -46,6 +46,7 @@ struct FactorsConfig {
   FactorFamilyConfig knot_chain;                            // KnotChainFactor
   FactorFamilyConfig watson{false, "none", 1.0};            // WatsonTangentPrior
   FactorFamilyConfig prior;                                 // marginalisation / initial priors
+  FactorFamilyConfig zero_velocity{true, "huber", 3.0};     // v = 0 where the IMU is still
   FactorFamilyConfig flow{false, "huber", 1.0};             // flow speed (issue 6+)
   FactorFamilyConfig tags{false, "huber", 1.5};             // AprilTag corners (issue 7)
 
@@ -59,6 +60,7 @@ struct FactorsConfig {
     v.Section("knot_chain", knot_chain);
     v.Section("watson", watson);
     v.Section("prior", prior);
+    v.Section("zero_velocity", zero_velocity);
     v.Section("flow", flow);
     v.Section("tags", tags);
   }

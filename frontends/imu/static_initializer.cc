@@ -1,5 +1,6 @@
 #include "frontends/imu/static_initializer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -29,7 +30,21 @@ Stats WindowStats(const std::vector<ImuSample>& s, size_t b, size_t e) {
   return st;
 }
 
+bool Still(const Stats& st, const StaticInitConfig& c) {
+  return st.std_a.maxCoeff() <= c.max_acc_std && st.std_g.maxCoeff() <= c.max_gyro_std &&
+         std::abs(st.mean_a.norm() - kGravity) <= c.max_gravity_error;
+}
+
 }  // namespace
+
+bool ImuStillOver(const std::vector<ImuSample>& s, int64_t t0_ns, int64_t t1_ns,
+                  const StaticInitConfig& c) {
+  auto at = [](const ImuSample& a, int64_t t) { return a.t_ns < t; };
+  const size_t b = std::lower_bound(s.begin(), s.end(), t0_ns, at) - s.begin();
+  const size_t e = std::lower_bound(s.begin(), s.end(), t1_ns + 1, at) - s.begin();
+  if (s.empty() || s.front().t_ns > t0_ns || s.back().t_ns < t1_ns || e < b + 10) return false;
+  return Still(WindowStats(s, b, e), c);
+}
 
 Status FindStaticInit(const std::vector<ImuSample>& s, const StaticInitConfig& c,
                       StaticInitResult* out) {
@@ -40,10 +55,7 @@ Status FindStaticInit(const std::vector<ImuSample>& s, const StaticInitConfig& c
     return Status::Error("static init: IMU stream shorter than one window (" +
                          std::to_string(c.window) + " s)");
   }
-  auto still = [&](const Stats& st) {
-    return st.std_a.maxCoeff() <= c.max_acc_std && st.std_g.maxCoeff() <= c.max_gyro_std &&
-           std::abs(st.mean_a.norm() - kGravity) <= c.max_gravity_error;
-  };
+  auto still = [&](const Stats& st) { return Still(st, c); };
   size_t e = 0;
   double best_acc_std = 1e300;
   for (size_t b = 0; b < s.size(); ++b) {

@@ -51,4 +51,10 @@ struct StaticInitResult {
 Status FindStaticInit(const std::vector<ImuSample>& imu, const StaticInitConfig& config,
                       StaticInitResult* out);
 
+// Whether the IMU was still over [t0_ns, t1_ns] by the same test as FindStaticInit (per-axis
+// std devs and |mean acc| ~ g; `window` unused). False when fewer than 10 samples cover it.
+// `imu` in time order. The zero-velocity detector of the estimator.
+bool ImuStillOver(const std::vector<ImuSample>& imu, int64_t t0_ns, int64_t t1_ns,
+                  const StaticInitConfig& config);
+
 }  // namespace tunnelsam
