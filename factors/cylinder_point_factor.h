@@ -2,12 +2,21 @@
 // residual"): w = T_W_B T_B_L p_L, u* = argmin_u |B(u) - w| on the segment's cubic Bezier
 // (the construction of core/map/bezier_segment.h), r = (|w - B(u*)| - rho(u*)) / sigma.
 // Blocks: pose T_W_B [p, q] (PoseManifold), knot a, knot b [r, t, rho] (KnotManifold).
-// u* is found in double; one Newton step in Jet arithmetic from it carries du*/dparams
-// (implicit function theorem), so the Jacobian includes the radius slope. The residual is
-// continuous across knots: at a segment end it equals the neighbouring segment's.
+// The residual is continuous across knots: at a segment end it equals the neighbouring
+// segment's.
+//
+// CylinderPointResidual is the templated definition (Jets carry du*/dparams through one
+// Newton step from the converged u*: implicit function theorem). CylinderPointFactor is the
+// same residual with hand-written Jacobians, because the autodiff one (Jet<21> through the
+// Bezier construction and the Newton step) was the window solver's largest cost: envelope
+// theorem (d|w - B|/du = 0 at an interior u*), du*/dx from g(u) = (B(u) - w) . B'(u) = 0,
+// and a 12-wide Jet only through the control-point construction (shared by nothing else).
+// tests/factors/tunnel_factors_test.cc checks the two against each other.
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/jet.h>
+#include <ceres/sized_cost_function.h>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -19,9 +28,28 @@
 
 namespace tunnelsam {
 
-class CylinderPointFactor {
+namespace cylinder_detail {
+
+// u* on the Bezier P for the point w: safeguarded Newton on g(u) = (B(u) - w) . B'(u) from
+// the projection onto the chord, clamped to [0, 1].
+inline double ClosestParameter(const Eigen::Vector3d P[4], const Eigen::Vector3d& w) {
+  const Eigen::Vector3d chord = P[3] - P[0];
+  double u = std::clamp((w - P[0]).dot(chord) / chord.squaredNorm(), 0.0, 1.0);
+  for (int it = 0; it < 30; ++it) {
+    const Eigen::Vector3d e = BezierPoint(P, u) - w, d1 = BezierDerivative(P, u);
+    const double g = e.dot(d1), gp = d1.squaredNorm() + e.dot(BezierSecondDerivative(P, u));
+    const double next = std::clamp(u - g / (gp > 0 ? gp : d1.squaredNorm()), 0.0, 1.0);
+    if (std::abs(next - u) < 1e-14) return next;
+    u = next;
+  }
+  return u;
+}
+
+}  // namespace cylinder_detail
+
+class CylinderPointResidual {
  public:
-  CylinderPointFactor(const Eigen::Vector3d& p_L, const Pose& T_B_L, double sigma)
+  CylinderPointResidual(const Eigen::Vector3d& p_L, const Pose& T_B_L, double sigma)
       : p_B_(T_B_L * p_L), inv_sigma_(1.0 / sigma) {}
 
   template <typename T>
@@ -35,25 +63,12 @@ class CylinderPointFactor {
     const Vec3 tb = Vec3(knot_b[3], knot_b[4], knot_b[5]).normalized();
     Vec3 P[4];
     BezierControlPoints<T>(ra, ta, rb, tb, P);
-    // Inner solve in double: safeguarded Newton on g(u) = (B(u) - w) . B'(u), from the
-    // projection onto the chord.
     Eigen::Vector3d Pd[4];
     for (int i = 0; i < 4; ++i) {
       for (int k = 0; k < 3; ++k) Pd[i][k] = ValueOf(P[i][k]);
     }
     const Eigen::Vector3d wd(ValueOf(w[0]), ValueOf(w[1]), ValueOf(w[2]));
-    const Eigen::Vector3d chord = Pd[3] - Pd[0];
-    double u = std::clamp((wd - Pd[0]).dot(chord) / chord.squaredNorm(), 0.0, 1.0);
-    for (int it = 0; it < 30; ++it) {
-      const Eigen::Vector3d e = BezierPoint(Pd, u) - wd, d1 = BezierDerivative(Pd, u);
-      const double g = e.dot(d1), gp = d1.squaredNorm() + e.dot(BezierSecondDerivative(Pd, u));
-      const double next = std::clamp(u - g / (gp > 0 ? gp : d1.squaredNorm()), 0.0, 1.0);
-      if (std::abs(next - u) < 1e-14) {
-        u = next;
-        break;
-      }
-      u = next;
-    }
+    const double u = cylinder_detail::ClosestParameter(Pd, wd);
     T uT(u);
     if (u > 0 && u < 1) {  // interior stationary point: carry du*/dparams
       const Vec3 e = BezierPoint(P, uT) - w, d1 = BezierDerivative(P, uT);
@@ -66,9 +81,112 @@ class CylinderPointFactor {
     return true;
   }
 
+  static ceres::CostFunction* CreateAutoDiff(const Eigen::Vector3d& p_L, const Pose& T_B_L,
+                                             double sigma) {
+    return new ceres::AutoDiffCostFunction<CylinderPointResidual, 1, 7, 7, 7>(
+        new CylinderPointResidual(p_L, T_B_L, sigma));
+  }
+
+ private:
+  Eigen::Vector3d p_B_;
+  double inv_sigma_;
+};
+
+class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
+ public:
+  CylinderPointFactor(const Eigen::Vector3d& p_L, const Pose& T_B_L, double sigma)
+      : p_B_(T_B_L * p_L), inv_sigma_(1.0 / sigma) {}
+
   static ceres::CostFunction* Create(const Eigen::Vector3d& p_L, const Pose& T_B_L, double sigma) {
-    return new ceres::AutoDiffCostFunction<CylinderPointFactor, 1, 7, 7, 7>(
-        new CylinderPointFactor(p_L, T_B_L, sigma));
+    return new CylinderPointFactor(p_L, T_B_L, sigma);
+  }
+
+  bool Evaluate(double const* const* x, double* residuals, double** jacobians) const override {
+    using Vec3 = Eigen::Vector3d;
+    const double* pose = x[0];
+    const double* ka = x[1];
+    const double* kb = x[2];
+    const Eigen::Map<const Vec3> p(pose);
+    const Eigen::Map<const Eigen::Quaterniond> q(pose + 3);
+    const Vec3 w = q * p_B_ + p;
+    // Control points, with their Jacobian w.r.t. (r_a, t_a, r_b, t_b) when needed.
+    const bool need_knots = jacobians && (jacobians[1] || jacobians[2]);
+    Vec3 P[4];
+    Eigen::Matrix<double, 3, 12> dP[4];
+    if (need_knots) {
+      using J12 = ceres::Jet<double, 12>;
+      using V3 = Eigen::Matrix<J12, 3, 1>;
+      V3 raj, taj, rbj, tbj;
+      for (int k = 0; k < 3; ++k) {
+        raj[k] = J12(ka[k], k);
+        taj[k] = J12(ka[3 + k], 3 + k);
+        rbj[k] = J12(kb[k], 6 + k);
+        tbj[k] = J12(kb[3 + k], 9 + k);
+      }
+      V3 PJ[4];
+      BezierControlPoints<J12>(raj, taj.normalized(), rbj, tbj.normalized(), PJ);
+      for (int i = 0; i < 4; ++i) {
+        for (int k = 0; k < 3; ++k) {
+          P[i][k] = PJ[i][k].a;
+          dP[i].row(k) = PJ[i][k].v.transpose();
+        }
+      }
+    } else {
+      BezierControlPoints<double>(Vec3(ka[0], ka[1], ka[2]), Vec3(ka[3], ka[4], ka[5]).normalized(),
+                                  Vec3(kb[0], kb[1], kb[2]), Vec3(kb[3], kb[4], kb[5]).normalized(),
+                                  P);
+    }
+    const double u = cylinder_detail::ClosestParameter(P, w);
+    const Vec3 B = BezierPoint(P, u);
+    const Vec3 e = w - B;
+    const double dist = e.norm();
+    const double rho_a = ka[6], rho_b = kb[6];
+    residuals[0] = (dist - SegmentRadius(rho_a, rho_b, u)) * inv_sigma_;
+    if (!jacobians) return true;
+    const Vec3 n = dist > 1e-12 ? Vec3(e / dist) : Vec3::Zero();
+    // du*/dw and du*/dP_i (zero at a clamped end, as in the residual's definition).
+    const Vec3 d1 = BezierDerivative(P, u);
+    const double gp = d1.squaredNorm() - e.dot(BezierSecondDerivative(P, u));
+    const bool interior = u > 0 && u < 1 && gp > 0;
+    const double slope = rho_b - rho_a;  // d rho / du
+    const double g = 1 - u;
+    const double b[4] = {g * g * g, 3 * g * g * u, 3 * g * u * u, u * u * u};
+    const double db[4] = {-3 * g * g, 3 * g * g - 6 * g * u, 6 * g * u - 3 * u * u, 3 * u * u};
+    // dr/dw = (n - slope du/dw) / sigma, du/dw = B' / g'.
+    const Vec3 dr_dw = (n - (interior ? slope / gp : 0.0) * d1) * inv_sigma_;
+    if (jacobians[0]) {
+      Eigen::Map<Eigen::Matrix<double, 1, 7>> J(jacobians[0]);
+      J.head<3>() = dr_dw.transpose();
+      // w = v + 2 s (u x v) + 2 u x (u x v) for q = (u, s), v = p_B (Eigen's product).
+      const Vec3 uq = q.vec(), v = p_B_;
+      const double s = q.w();
+      Eigen::Matrix3d vx;
+      vx << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+      const Eigen::Matrix3d dw_du = -2 * s * vx + 2 * (uq.dot(v) * Eigen::Matrix3d::Identity() +
+                                                       uq * v.transpose() - 2 * v * uq.transpose());
+      J.segment<3>(3) = dr_dw.transpose() * dw_du;
+      J(6) = dr_dw.dot(2 * uq.cross(v));
+    }
+    if (need_knots) {
+      // dr/dP_i = (-b_i n - slope du/dP_i) / sigma, du/dP_i = -(b_i B' - e db_i) / g'.
+      Eigen::Matrix<double, 1, 12> dr_dx = Eigen::Matrix<double, 1, 12>::Zero();
+      for (int i = 0; i < 4; ++i) {
+        Vec3 dr_dP = -b[i] * n;
+        if (interior) dr_dP += slope * (b[i] * d1 - db[i] * e) / gp;
+        dr_dx += (dr_dP * inv_sigma_).transpose() * dP[i];
+      }
+      if (jacobians[1]) {
+        Eigen::Map<Eigen::Matrix<double, 1, 7>> J(jacobians[1]);
+        J.head<6>() = dr_dx.head<6>();
+        J(6) = -g * inv_sigma_;
+      }
+      if (jacobians[2]) {
+        Eigen::Map<Eigen::Matrix<double, 1, 7>> J(jacobians[2]);
+        J.head<6>() = dr_dx.tail<6>();
+        J(6) = -u * inv_sigma_;
+      }
+    }
+    return true;
   }
 
  private:

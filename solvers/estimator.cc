@@ -357,7 +357,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
     const auto ta = Clock::now();
     KnotChain chain(config_.map);
     int offset = 0;
-    if (!ChainFromStore(store_, config_.map, &chain, &offset)) return;
+    if (!ChainFromStore(store_, config_.map, &chain, &offset).ok()) return;
     AssociateWindow(chain, offset, &rep->association);
     rep->associate_ms += Ms(ta, Clock::now());
     ceres::Problem problem(ProblemOptions());
@@ -608,8 +608,9 @@ Status Estimator::SolveBatch(BatchReport* report) {
   for (int round = 0; round < config_.batch.rounds; ++round) {
     KnotChain chain(config_.map);
     int offset = 0;
-    if (!ChainFromStore(store_, config_.map, &chain, &offset)) {
-      return Status::Error("batch: the map's knots are not a consistent chain");
+    if (Status st = ChainFromStore(store_, config_.map, &chain, &offset); !st.ok()) {
+      return Status::Error("batch: the map's knots are not a consistent chain (" + st.message() +
+                           ")");
     }
     ceres::Problem problem(ProblemOptions());
     ProblemSink sink(&problem);

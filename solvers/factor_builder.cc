@@ -19,24 +19,30 @@ void ProblemSink::Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
   problem_->AddResidualBlock(cost, loss, blocks);
 }
 
-bool ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
-                    int* id_offset) {
+Status ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
+                      int* id_offset) {
   *chain = KnotChain(map);
   const auto& knots = store.knots();
-  if (knots.size() < 2) return false;
+  if (knots.size() < 2) return Status::Error("fewer than two knots");
   const int first = knots.begin()->first, last = knots.rbegin()->first;
-  if (last - first + 1 != static_cast<int>(knots.size())) return false;  // not consecutive
+  if (last - first + 1 != static_cast<int>(knots.size())) {
+    return Status::Error("knot ids are not consecutive");
+  }
   // A chain numbers its first knot 0 and counts down with PushFront: keep the store's ids
   // when they contain 0 (the estimator's map grows from 0 in both directions).
   const int offset = first <= 0 && last >= 0 ? 0 : first;
   if (id_offset) *id_offset = offset;
   for (int id = offset; id <= last; ++id) {
-    if (!chain->PushBack(knots.at(id)->ToKnot()).ok()) return false;
+    if (Status st = chain->PushBack(knots.at(id)->ToKnot()); !st.ok()) {
+      return Status::Error("knot " + std::to_string(id) + ": " + st.message());
+    }
   }
   for (int id = offset - 1; id >= first; --id) {
-    if (!chain->PushFront(knots.at(id)->ToKnot()).ok()) return false;
+    if (Status st = chain->PushFront(knots.at(id)->ToKnot()); !st.ok()) {
+      return Status::Error("knot " + std::to_string(id) + ": " + st.message());
+    }
   }
-  return true;
+  return Status::Ok();
 }
 
 FactorBuilder::FactorBuilder(const FactorsConfig& factors, const ImuNoise& imu_noise,
@@ -168,7 +174,7 @@ ScanAssociationStats FactorBuilder::AddScan(FactorSink* sink, KeyframeState* kf,
   const std::vector<ScanPoint> points = SelectScanPoints(scan, max_points, labels, &st);
   KnotChain chain(map_);
   int offset = 0;
-  if (!ChainFromStore(*store, map_, &chain, &offset)) {
+  if (!ChainFromStore(*store, map_, &chain, &offset).ok()) {
     st.no_knots = static_cast<int>(points.size());
     return st;
   }

@@ -62,9 +62,9 @@ struct ScanAssociationStats {
 };
 
 // The chain of a store's knots at their current values; store id = chain id + *id_offset
-// (0 whenever the store's ids contain 0). Fails (false) when the ids are not consecutive or
-// the knots are inconsistent.
-bool ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
+// (0 whenever the store's ids contain 0). An error (naming the knot) when the ids are not
+// consecutive or neighbouring knots are inconsistent.
+Status ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
                     int* id_offset = nullptr);
 
 class FactorBuilder {

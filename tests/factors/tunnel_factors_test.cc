@@ -93,6 +93,65 @@ TEST(CylinderPointFactor, MatchesTheMapAndIsContinuousAcrossKnots) {
   EXPECT_NEAR(Eval(f.get(), {pose, k4, k5a}), 1.7 - k5.rho, 1e-9);
 }
 
+// The hand-written Jacobians against the autodiff ones of the same residual, ambient
+// (7-wide) blocks: bent segments with a radius slope, random poses and extrinsics, points
+// inside, outside and beyond the segment's ends (u* clamped, du* = 0 there).
+TEST(CylinderPointFactor, AnalyticJacobiansEqualAutodiff) {
+  const KnotChain c = Bend(1.5, 1.9);
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> n(0, 1);
+  std::uniform_real_distribution<double> uni(-0.6, 1.6);
+  int clamped = 0, interior = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const int seg = 1 + trial % 10;
+    double ka[7], kb[7], pose[7];
+    KnotArray(c.knot(seg), ka);
+    KnotArray(c.knot(seg + 1), kb);
+    for (int k = 3; k < 6; ++k) ka[k] *= 1.3, kb[k] *= 0.8;  // tangents need not be unit
+    kb[6] += 0.05 * n(rng);
+    const Pose T(test::RandomQuaternion(rng),
+                 c.Position(seg + 0.5) + 0.3 * Eigen::Vector3d(n(rng), n(rng), n(rng)));
+    PoseArray(T, pose);
+    const double f = uni(rng);
+    (f <= 0 || f >= 1 ? clamped : interior)++;
+    const Eigen::Vector3d w =
+        c.Position(seg + std::clamp(f, 0.0, 1.0)) +
+        (1.2 + 0.5 * std::abs(n(rng))) * c.FrameA(seg + 0.5).col(1 + trial % 2) +
+        (f < 0   ? f
+         : f > 1 ? f - 1
+                 : 0.0) *
+            0.5 * c.Tangent(seg + 0.5);
+    const Pose T_B_L(so3::ExpQuat(Eigen::Vector3d(0.1, 0.2, -0.1)), Eigen::Vector3d(0.05, 0, 0.1));
+    const Eigen::Vector3d p_L = (T * T_B_L).Inverse() * w;
+    std::unique_ptr<ceres::CostFunction> an(CylinderPointFactor::Create(p_L, T_B_L, 0.03));
+    std::unique_ptr<ceres::CostFunction> ad(
+        CylinderPointResidual::CreateAutoDiff(p_L, T_B_L, 0.03));
+    const double* blocks[3] = {pose, ka, kb};
+    double ra = 0, rd = 0, Ja[3][7], Jd[3][7];
+    double* pa[3] = {Ja[0], Ja[1], Ja[2]};
+    double* pd[3] = {Jd[0], Jd[1], Jd[2]};
+    ASSERT_TRUE(an->Evaluate(blocks, &ra, pa));
+    ASSERT_TRUE(ad->Evaluate(blocks, &rd, pd));
+    EXPECT_NEAR(ra, rd, 1e-12);
+    for (int b = 0; b < 3; ++b) {
+      for (int k = 0; k < 7; ++k) {
+        EXPECT_NEAR(Ja[b][k], Jd[b][k], 1e-9 * (1 + std::abs(Jd[b][k])))
+            << trial << " " << b << " " << k;
+      }
+    }
+    // Residual alone and a partial Jacobian request agree with the full evaluation.
+    double r0 = 0;
+    ASSERT_TRUE(an->Evaluate(blocks, &r0, nullptr));
+    EXPECT_NEAR(r0, ra, 1e-12);
+    double Jk[7];
+    double* only_knot[3] = {nullptr, nullptr, Jk};
+    ASSERT_TRUE(an->Evaluate(blocks, &r0, only_knot));
+    for (int k = 0; k < 7; ++k) EXPECT_EQ(Jk[k], Ja[2][k]);
+  }
+  EXPECT_GT(clamped, 30);
+  EXPECT_GT(interior, 60);
+}
+
 TEST(TunnelFactors, JacobiansAgainstNumericDifferentiation) {
   const KnotChain c = Bend(1.5, 1.9);  // radius slope: du*/dparams matters
   std::mt19937_64 rng(8);

@@ -307,7 +307,7 @@ TEST(KnotFitter, PlanarScansMakeCylinderResiduals) {
       const Knot& kb = truth.knot(a + 1);
       double A[7] = {ka.r.x(), ka.r.y(), ka.r.z(), ka.t.x(), ka.t.y(), ka.t.z(), ka.rho};
       double B[7] = {kb.r.x(), kb.r.y(), kb.r.z(), kb.t.x(), kb.t.y(), kb.t.z(), kb.rho};
-      const CylinderPointFactor factor(p.p.cast<double>(), T_B_L, calib.range_noise_sigma);
+      const CylinderPointResidual factor(p.p.cast<double>(), T_B_L, calib.range_noise_sigma);
       double r = 0;
       ASSERT_TRUE(factor(pose, A, B, &r));
       res.push_back(std::abs(r));

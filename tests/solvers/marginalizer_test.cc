@@ -86,7 +86,7 @@ void Build(WindowSetup* s) {
                                                sf.rig.lidar.T_lidar_imu.Inverse(), truth.config());
   KnotChain chain;
   int offset = 0;
-  ASSERT_TRUE(ChainFromStore(s->store, truth.config(), &chain, &offset));
+  ASSERT_TRUE(ChainFromStore(s->store, truth.config(), &chain, &offset).ok());
   for (size_t k = 0; k < w.times.size(); ++k) {
     KeyframeState* kf = nullptr;
     ASSERT_TRUE(s->store.AddKeyframe(int64_t(std::llround(w.times[k] * 1e9)), &kf).ok());
