@@ -28,12 +28,13 @@ struct Config {
   MapBuilderConfig map_builder;  // growing the world map from per-scan knots
   WindowConfig window;           // the sliding-window smoother
   BatchConfig batch;             // the full batch
+  KnotChainSigmas chain;         // knot chain smoothness (window and batch)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
            factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
-           batch.IsValid(why);
+           batch.IsValid(why) && chain.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -48,6 +49,7 @@ struct Config {
     v.Section("map_builder", map_builder);
     v.Section("window", window);
     v.Section("batch", batch);
+    v.Section("chain", chain);
   }
 };
 

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -34,8 +35,10 @@ nlohmann::json QJson(const Quantiles& q) {
   return {{"rmse", q.rmse}, {"median", q.median}, {"p95", q.p95}, {"max", q.max}, {"n", q.n}};
 }
 
-// Latency column `total_ms` of timing.csv (header row names the columns).
-Status ReadLatencies(const std::string& path, std::vector<double>* ms) {
+// One named column of a CSV with a header row (estimator outputs: timing.csv's total_ms,
+// trajectory_local.csv's t_ns and sigma_axial). `allow_nan`: "nan" cells are kept as NaN.
+Status ReadCsvColumn(const std::string& path, const std::string& name, bool allow_nan,
+                     std::vector<double>* out) {
   std::ifstream f(path);
   if (!f) return Status::Error(path + ": cannot open");
   std::string line;
@@ -43,10 +46,10 @@ Status ReadLatencies(const std::string& path, std::vector<double>* ms) {
   int col = -1, k = 0;
   std::stringstream hs(line);
   for (std::string c; std::getline(hs, c, ',');) {
-    if (c == "total_ms") col = k;
+    if (c == name) col = k;
     ++k;
   }
-  if (col < 0) return Status::Error(path + ": no total_ms column");
+  if (col < 0) return Status::Error(path + ": no " + name + " column");
   for (int row = 2; std::getline(f, line); ++row) {
     if (line.empty()) continue;
     std::stringstream ls(line);
@@ -59,10 +62,10 @@ Status ReadLatencies(const std::string& path, std::vector<double>* ms) {
     }
     char* end = nullptr;
     const double v = std::strtod(c.c_str(), &end);
-    if (end == c.c_str() || !std::isfinite(v)) {
-      return Status::Error(path + ":" + std::to_string(row) + ": bad total_ms '" + c + "'");
+    if (end == c.c_str() || (!std::isfinite(v) && !(allow_nan && std::isnan(v)))) {
+      return Status::Error(path + ":" + std::to_string(row) + ": bad " + name + " '" + c + "'");
     }
-    ms->push_back(v);
+    out->push_back(v);
   }
   return Status::Ok();
 }
@@ -111,6 +114,7 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   j["pitch_deg"] = QJson(ev.pitch_deg);
   j["yaw_deg"] = QJson(ev.yaw_deg);
   const std::string map_path = o.out + "/map.yaml";
+  IntrinsicEvaluation intrinsic;
   if (std::filesystem::exists(map_path)) {
     MapFile mf;
     if (Status st = ReadMapYaml(map_path, &mf); !st.ok()) {
@@ -119,6 +123,44 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
     std::vector<Knot> knots;
     for (const MapKnotRecord& k : mf.knots) knots.push_back(k.knot);
     const MapEvaluation me = EvaluateMap(knots, ev.alignment, truth);
+    // Against the estimate's own tunnel frame (alignment-free): trajectory_local.csv when
+    // written (the window's is in the map as it was at each pose), else the poses projected
+    // onto map.yaml.
+    std::vector<LocalEstimate> local;
+    const std::string local_csv = o.out + "/trajectory_local.csv";
+    if (std::filesystem::exists(local_csv)) {
+      std::vector<std::vector<double>> cols(8);
+      const char* names[8] = {"t_ns", "s", "y", "z", "roll", "pitch", "yaw", "sigma_axial"};
+      for (int c = 0; c < 8; ++c) {
+        if (Status st = ReadCsvColumn(local_csv, names[c], c == 7, &cols[c]); !st.ok()) {
+          return spdlog::error("{}", st.message()), 2;
+        }
+      }
+      for (size_t i = 0; i < cols[0].size(); ++i) {
+        local.push_back({static_cast<int64_t>(std::llround(cols[0][i])), cols[1][i], cols[2][i],
+                         cols[3][i], cols[4][i], cols[5][i], cols[6][i], cols[7][i]});
+      }
+    } else {
+      KnotChain own(cfg.map);
+      if (Status st = ChainFromMap(mf, cfg.map, &own); !st.ok()) {
+        return spdlog::error("{}: {}", map_path, st.message()), 2;
+      }
+      local = ProjectOntoMap(est, own);
+    }
+    if (Status st = EvaluateIntrinsic(local, d.groundtruth, truth, &intrinsic); !st.ok()) {
+      spdlog::warn("{}: own-map evaluation skipped: {}", o.out, st.message());
+    } else {
+      j["own_map"] = {{"reversed", intrinsic.reversed},
+                      {"cross_section_y_m", QJson(intrinsic.y)},
+                      {"cross_section_z_m", QJson(intrinsic.z)},
+                      {"roll_deg", QJson(intrinsic.roll_deg)},
+                      {"pitch_deg", QJson(intrinsic.pitch_deg)},
+                      {"yaw_deg", QJson(intrinsic.yaw_deg)},
+                      {"axial_travelled_m", QJson(intrinsic.axial)},
+                      {"axial_sigma_poses", intrinsic.with_sigma},
+                      {"axial_nees", intrinsic.axial_nees},
+                      {"axial_within_3sigma", intrinsic.within_3sigma}};
+    }
     j["map"] = {{"knots", me.knots},
                 {"outside_truth", me.outside},
                 {"radius_pct", QJson(me.radius_pct)},
@@ -128,7 +170,7 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   const std::string timing = o.out + "/timing.csv";
   if (std::filesystem::exists(timing)) {
     std::vector<double> ms;
-    if (Status st = ReadLatencies(timing, &ms); !st.ok()) {
+    if (Status st = ReadCsvColumn(timing, "total_ms", false, &ms); !st.ok()) {
       return spdlog::error("{}", st.message()), 2;
     }
     j["latency_ms"] = QJson(Summarise(ms));
@@ -150,6 +192,17 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
                          e.pitch * 180 / M_PI, e.yaw * 180 / M_PI, e.position);
     }
     if (!csv) return spdlog::error("{}/errors.csv: write failed", dir), 2;
+  }
+  if (intrinsic.valid) {
+    std::ofstream csv(dir + "/own_map_errors.csv");
+    csv << "t,axial_travelled,y,z,roll_deg,pitch_deg,yaw_deg\n";
+    for (size_t i = 0; i < intrinsic.t.size(); ++i) {
+      csv << fmt::format("{:.6f},{:.5f},{:.5f},{:.5f},{:.4f},{:.4f},{:.4f}\n", intrinsic.t[i],
+                         intrinsic.axial_errors[i], intrinsic.y_errors[i], intrinsic.z_errors[i],
+                         intrinsic.roll_errors[i], intrinsic.pitch_errors[i],
+                         intrinsic.yaw_errors[i]);
+    }
+    if (!csv) return spdlog::error("{}/own_map_errors.csv: write failed", dir), 2;
   }
   std::string report = fmt::format(
       "# Evaluation of {}\n\nAgainst `{}`: {} poses over {:.1f} m ({} outside the truth's "
@@ -183,6 +236,21 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
         j["map"]["radius_pct"]["rmse"].get<double>(),
         100 * j["map"]["spine_distance_m"]["rmse"].get<double>(),
         j["map"]["inclination_deg"]["rmse"].get<double>());
+  }
+  if (intrinsic.valid) {
+    report += fmt::format(
+        "\nAgainst its own map (alignment-free{}): cross-section y RMSE {:.2f} cm, z {:.2f} cm; "
+        "roll {:.3f}, pitch {:.3f}, yaw {:.3f} deg (RMSE in G(s)); arc length travelled: error "
+        "RMSE {:.1f} cm, max {:.1f} cm",
+        intrinsic.reversed ? ", its s reversed" : "", 100 * intrinsic.y.rmse,
+        100 * intrinsic.z.rmse, intrinsic.roll_deg.rmse, intrinsic.pitch_deg.rmse,
+        intrinsic.yaw_deg.rmse, 100 * intrinsic.axial.rmse, 100 * intrinsic.axial.max);
+    if (intrinsic.with_sigma) {
+      report += fmt::format(
+          "; against the reported sigma_axial ({} poses): NEES {:.2f}, {:.0f} % within 3 sigma",
+          intrinsic.with_sigma, intrinsic.axial_nees, 100 * intrinsic.within_3sigma);
+    }
+    report += ".\n";
   }
   if (j.contains("latency_ms")) {
     report +=

@@ -48,6 +48,7 @@ EstimatorConfig ToEstimatorConfig(const Config& c) {
   e.map_builder = c.map_builder;
   e.window = c.window;
   e.batch = c.batch;
+  e.chain = c.chain;
   return e;
 }
 
@@ -132,8 +133,11 @@ Status RunWindow(const Dataset& ds, const OdometryOptions& o, Estimator* est,
   return Status::Ok();
 }
 
+// `batch_solution`: the estimator holds the batch's (sigmas from its covariances only; the
+// window's observability belongs to the window's estimates).
 Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& est,
-                    const std::vector<ScanReport>& reports, const nlohmann::json& summary) {
+                    const std::vector<ScanReport>& reports, const nlohmann::json& summary,
+                    bool batch_solution) {
   const std::vector<KeyframeEstimate> kfs = est.Keyframes();
   std::vector<StampedPose> traj, rt;
   for (const KeyframeEstimate& k : kfs) {
@@ -161,21 +165,26 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
     for (const Observability& o : est.observability()) obs[o.t_ns] = o;
     for (const KeyframeEstimate& k : kfs) {
       if (map.size() < 2) break;
-      const LocalPosition lp = map.ToLocal(k.T_W_B.p);
-      const Eigen::Vector3d rpy = map.LocalAttitude(lp.s, k.T_W_B.q.toRotationMatrix());
-      f << k.t_ns << ',' << lp.s << ',' << lp.y << ',' << lp.z << ',' << rpy.x() << ',' << rpy.y()
-        << ',' << rpy.z();
+      Eigen::Matrix<double, 6, 1> l;
+      if (k.local) {
+        l = *k.local;
+      } else {
+        const LocalPosition lp = map.ToLocal(k.T_W_B.p);
+        l << lp.s, lp.y, lp.z, map.LocalAttitude(lp.s, k.T_W_B.q.toRotationMatrix());
+      }
+      f << k.t_ns << ',' << l[0] << ',' << l[1] << ',' << l[2] << ',' << l[3] << ',' << l[4] << ','
+        << l[5];
       double sa = NAN, sl = NAN, sv = NAN, sr = NAN;
       if (k.covariance) {  // batch: pose covariance in the body tangent, rotated to A(s)
         const Eigen::Matrix3d R = k.T_W_B.q.toRotationMatrix();
-        const Eigen::Matrix3d A = map.FrameA(map.ParameterAtArcLength(lp.s));
+        const Eigen::Matrix3d A = map.FrameA(map.ParameterAtArcLength(l[0]));
         const Eigen::Matrix3d Sp = R * k.covariance->bottomRightCorner<3, 3>() * R.transpose();
         const Eigen::Matrix3d Sr = R * k.covariance->topLeftCorner<3, 3>() * R.transpose();
         sa = std::sqrt(A.col(0).dot(Sp * A.col(0)));
         sl = std::sqrt(A.col(1).dot(Sp * A.col(1)));
         sv = std::sqrt(A.col(2).dot(Sp * A.col(2)));
         sr = std::sqrt(A.col(0).dot(Sr * A.col(0)));
-      } else if (auto it = obs.find(k.t_ns); it != obs.end()) {
+      } else if (auto it = obs.find(k.t_ns); !batch_solution && it != obs.end()) {
         sa = it->second.sigma_axial;
         sl = it->second.sigma_lateral;
         sv = it->second.sigma_vertical;
@@ -268,11 +277,12 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
                             {"map_knots", est.map().size()},  {"interrupted", stats.interrupted},
                             {"window_wall_s", stats.wall_s},  {"latency", Latency(reports)}};
   if (stats.interrupted) spdlog::warn("interrupted: writing what was computed so far");
+  bool batch_solved = false;
   if (batch && !stats.interrupted) {
     // The window's own trajectory first, beside the batch output.
     const std::string win = o.out + "/window";
     std::filesystem::create_directories(win, ec);
-    if (Status st = WriteOutputs(win, g.config, est, reports, summary); !st.ok()) {
+    if (Status st = WriteOutputs(win, g.config, est, reports, summary, false); !st.ok()) {
       spdlog::error("{}", st.message());
     }
     BatchReport br;
@@ -280,6 +290,7 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
       spdlog::error("{} (the window's estimate is in {})", st.message(), win);
       summary["batch_error"] = st.message();
     } else {
+      batch_solved = true;
       summary["batch"] = {{"keyframes", br.keyframes},
                           {"knots", br.knots},
                           {"residuals", br.residuals},
@@ -296,7 +307,7 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
     }
   }
   summary["peak_rss_mb"] = PeakRssMb();
-  if (Status st = WriteOutputs(o.out, g.config, est, reports, summary); !st.ok()) {
+  if (Status st = WriteOutputs(o.out, g.config, est, reports, summary, batch_solved); !st.ok()) {
     spdlog::error("{}", st.message());
     return 1;
   }

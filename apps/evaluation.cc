@@ -206,6 +206,83 @@ Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
   return Status::Ok();
 }
 
+std::vector<LocalEstimate> ProjectOntoMap(const std::vector<StampedPose>& estimate,
+                                          const KnotChain& map) {
+  std::vector<LocalEstimate> out;
+  if (map.size() < 2) return out;
+  for (const StampedPose& e : estimate) {
+    if (!e.T_W_B.p.allFinite()) continue;
+    const LocalPosition lp = map.ToLocal(e.T_W_B.p);
+    if (lp.beyond_end) continue;
+    const Eigen::Vector3d a = map.LocalAttitude(lp.s, e.T_W_B.q.toRotationMatrix());
+    out.push_back(
+        {static_cast<int64_t>(std::llround(e.t * 1e9)), lp.s, lp.y, lp.z, a.x(), a.y(), a.z()});
+  }
+  return out;
+}
+
+Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,
+                         const std::vector<GroundTruthState>& truth, const KnotChain& true_map,
+                         IntrinsicEvaluation* out) {
+  IntrinsicEvaluation ev;
+  if (true_map.size() < 2) return Status::Error("evaluate: the true map has fewer than 2 knots");
+  struct Row {
+    LocalEstimate e;
+    LocalPosition lt;
+    Eigen::Vector3d at;
+  };
+  std::vector<Row> rows;
+  for (const LocalEstimate& e : estimate) {
+    Pose g;
+    if (!std::isfinite(e.s) || !InterpolateGroundTruth(truth, e.t_ns, &g)) continue;
+    Row r{e, true_map.ToLocal(g.p), Eigen::Vector3d::Zero()};
+    if (r.lt.beyond_end) continue;
+    r.at = true_map.LocalAttitude(r.lt.s, g.q.toRotationMatrix());
+    rows.push_back(r);
+  }
+  if (rows.size() < 3) return Status::Error("evaluate: fewer than 3 local estimates matched");
+  // The estimated map's s may run against the truth's (it starts from the first scan): then
+  // its frames are the truth's turned by pi about the vertical: s and y change sign, yaw
+  // shifts by pi, roll and pitch (Euler angles after the yaw) stay.
+  double corr = 0;
+  for (const Row& r : rows) corr += (r.e.s - rows[0].e.s) * (r.lt.s - rows[0].lt.s);
+  ev.reversed = corr < 0;
+  const double k = ev.reversed ? -1.0 : 1.0;
+  std::vector<double> rs, ps, ws;
+  double nees = 0;
+  for (const Row& r : rows) {
+    const double axial = k * (r.e.s - rows[0].e.s) - (r.lt.s - rows[0].lt.s);
+    ev.t.push_back(r.e.t_ns * 1e-9);
+    ev.axial_errors.push_back(axial);
+    ev.y_errors.push_back(k * r.e.y - r.lt.y);
+    ev.z_errors.push_back(r.e.z - r.lt.z);
+    rs.push_back(Deg(Wrap(r.e.roll - r.at.x())));
+    ps.push_back(Deg(Wrap(r.e.pitch - r.at.y())));
+    ws.push_back(Deg(Wrap(r.e.yaw + (ev.reversed ? M_PI : 0.0) - r.at.z())));
+    if (std::isfinite(r.e.sigma_axial) && r.e.sigma_axial > 0) {
+      ++ev.with_sigma;
+      nees += (axial / r.e.sigma_axial) * (axial / r.e.sigma_axial);
+      ev.within_3sigma += std::abs(axial) <= 3 * r.e.sigma_axial;
+    }
+  }
+  if (ev.with_sigma) {
+    ev.axial_nees = nees / ev.with_sigma;
+    ev.within_3sigma /= ev.with_sigma;
+  }
+  ev.y = Summarise(ev.y_errors);
+  ev.z = Summarise(ev.z_errors);
+  ev.axial = Summarise(ev.axial_errors);
+  ev.roll_deg = Summarise(rs);
+  ev.pitch_deg = Summarise(ps);
+  ev.yaw_deg = Summarise(ws);
+  ev.roll_errors = rs;
+  ev.pitch_errors = ps;
+  ev.yaw_errors = ws;
+  ev.valid = true;
+  *out = std::move(ev);
+  return Status::Ok();
+}
+
 MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& A, const KnotChain& truth) {
   MapEvaluation m;
   m.knots = knots.size();

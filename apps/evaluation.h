@@ -5,6 +5,7 @@
 // latency percentiles. Pure computation; the command writes files and plots.
 #pragma once
 
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -33,6 +34,21 @@ struct PoseError {
   double y = 0, z = 0;                  // cross-section error in A(s_true) [m]
   double roll = 0, pitch = 0, yaw = 0;  // in G(s_true) [rad]
   double position = 0;                  // |p_est - p_true| after the tunnel-metric alignment [m]
+};
+
+// The estimate against its own map (intrinsic, alignment-free): what the robot knows about
+// where it is in the tunnel. Cross-section and attitude in the estimated map's A(s)/G(s)
+// against the truth's in the true map's; the axial error as the arc length travelled since
+// the first pose; its consistency with the reported sigma_axial (NEES).
+struct IntrinsicEvaluation {
+  bool valid = false;
+  bool reversed = false;  // the estimated map's s runs against the truth's (flipped for this)
+  Quantiles y, z, roll_deg, pitch_deg, yaw_deg, axial;
+  size_t with_sigma = 0;     // poses with a finite reported sigma_axial
+  double axial_nees = 0;     // mean (axial error / sigma_axial)^2 over them (1 if consistent)
+  double within_3sigma = 0;  // fraction with |axial error| <= 3 sigma_axial
+  std::vector<double> t, axial_errors, y_errors, z_errors;    // per matched pose [s], [m]
+  std::vector<double> roll_errors, pitch_errors, yaw_errors;  // [deg]
 };
 
 struct RpeStat {
@@ -73,6 +89,22 @@ Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
                           const EvaluationConfig& config, TrajectoryEvaluation* out);
 
 // Knots of an estimated map (already in the truth's frame via `alignment`).
+// An estimator's own tunnel-frame estimate of one pose (trajectory_local.csv).
+struct LocalEstimate {
+  int64_t t_ns = 0;
+  double s = 0, y = 0, z = 0, roll = 0, pitch = 0, yaw = 0;  // [m], [rad] in A(s) / G(s)
+  double sigma_axial = NAN;                                  // reported, NaN if none
+};
+
+// Local estimates from poses projected onto an estimated map (when an output has no
+// trajectory_local.csv).
+std::vector<LocalEstimate> ProjectOntoMap(const std::vector<StampedPose>& estimate,
+                                          const KnotChain& estimated_map);
+
+Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,
+                         const std::vector<GroundTruthState>& truth, const KnotChain& true_map,
+                         IntrinsicEvaluation* out);
+
 MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& alignment,
                           const KnotChain& truth);
 

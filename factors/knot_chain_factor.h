@@ -11,14 +11,30 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <string>
 
 namespace tunnelsam {
 
 struct KnotChainSigmas {
   double chord = 0.01;     // [m]
   double tangent = 0.01;   // [rad]
-  double curvature = 0.5;  // [1/m]
+  double curvature = 0.1;  // [1/m]: penstock bends have radii of several diameters (>= 10 m)
   double radius = 0.01;    // [m] per chord
+
+  bool IsValid(std::string* why) const {
+    if (!(chord > 0 && tangent > 0 && curvature > 0 && radius > 0)) {
+      if (why) *why = "chain: sigmas must be > 0";
+      return false;
+    }
+    return true;
+  }
+  template <class V>
+  void Visit(V& v) {
+    v("chord", chord, "knot spacing deviation from the nominal chord [m]");
+    v("tangent", tangent, "knot tangents' asymmetry about their chord [rad]");
+    v("curvature", curvature, "bending between adjacent knots [1/m]");
+    v("radius", radius, "radius change per chord [m]");
+  }
 };
 
 class KnotChainFactor {

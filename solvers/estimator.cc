@@ -53,7 +53,8 @@ bool WindowConfig::IsValid(std::string* why) const {
 }
 
 bool BatchConfig::IsValid(std::string* why) const {
-  if (rounds < 1 || max_iterations < 1 || max_points_per_scan < 1 || covariance_every < 0) {
+  if (rounds < 1 || max_iterations < 1 || max_points_per_scan < 1 || covariance_every < 0 ||
+      !(knot_prior_sigma > 0)) {
     if (why)
       *why = "batch: rounds, max_iterations, max_points_per_scan >= 1, covariance_every >= 0";
     return false;
@@ -70,6 +71,7 @@ struct Estimator::Keyframe {
   bool first = false;  // carries the initial priors
   bool still = false;  // the IMU was still around it: zero velocity
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;
+  std::optional<Eigen::Matrix<double, 6, 1>> local;  // in the map when it left the window
 };
 
 Estimator::Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
@@ -560,6 +562,13 @@ void Estimator::Marginalise() {
     prior_ = std::move(prior);
     prior_blocks_ = blocks;
     frozen_.insert(drop.begin(), drop.end());
+    if (map_.size() >= 2) {
+      const Pose T = old.state.T_W_B();
+      const LocalPosition lp = map_.ToLocal(T.p);
+      Eigen::Matrix<double, 6, 1> l;
+      l << lp.s, lp.y, lp.z, map_.LocalAttitude(lp.s, T.q.toRotationMatrix());
+      old.local = l;
+    }
     history_.push_back(std::move(window_.front()));
     window_.pop_front();
     window_.front()->first = false;
@@ -588,6 +597,7 @@ std::vector<KeyframeEstimate> Estimator::Keyframes() const {
     e.bias = kf.state.Bias();
     e.T_W_B_realtime = kf.T_realtime;
     e.covariance = kf.covariance;
+    e.local = kf.local;
     out.push_back(e);
   };
   for (const auto& kf : history_) add(*kf);
@@ -605,12 +615,21 @@ Status Estimator::SolveBatch(BatchReport* report) {
   std::vector<KnotState*> knots;
   for (const auto& [id, ks] : store_.knots()) knots.push_back(ks.get());
   ceres::Solver::Summary sum;
+  std::vector<std::vector<PointAssociation>> assoc(kfs.size());
   for (int round = 0; round < config_.batch.rounds; ++round) {
     KnotChain chain(config_.map);
     int offset = 0;
+    bool reassociate = true;
     if (Status st = ChainFromStore(store_, config_.map, &chain, &offset); !st.ok()) {
-      return Status::Error("batch: the map's knots are not a consistent chain (" + st.message() +
-                           ")");
+      if (round == 0) {
+        return Status::Error("batch: the map's knots are not a consistent chain (" + st.message() +
+                             ")");
+      }
+      // A round moved knots into an inconsistent chain (chord or tangent limits): solve on
+      // with the previous round's associations rather than lose the work.
+      spdlog::warn("batch round {}: {}; keeping the previous associations", round + 1,
+                   st.message());
+      reassociate = false;
     }
     ceres::Problem problem(ProblemOptions());
     ProblemSink sink(&problem);
@@ -631,16 +650,18 @@ Status Estimator::SolveBatch(BatchReport* report) {
       if (kf.still) {
         rep.residuals += builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       }
-      ScanAssociationStats st;
-      std::vector<PointAssociation> assoc = builder_->Associate(kf.state, kf.points, chain, &st);
-      for (PointAssociation& a : assoc) a.segment += offset;
-      rep.residuals += builder_->AddCylinder(&sink, &kf.state, kf.points, assoc, &store_);
+      if (reassociate) {
+        ScanAssociationStats st;
+        assoc[i] = builder_->Associate(kf.state, kf.points, chain, &st);
+        for (PointAssociation& a : assoc[i]) a.segment += offset;
+      }
+      rep.residuals += builder_->AddCylinder(&sink, &kf.state, kf.points, assoc[i], &store_);
     }
     rep.residuals += builder_->AddKnotChain(&sink, &store_, config_.chain);
     if (config_.factors.prior.enabled) {
       for (const auto& [id, k] : knot_initial_) {
         if (KnotState* ks = store_.knot(id)) {
-          sink.Add(KnotPrior(k, config_.window.knot_prior_sigma), nullptr, {ks->block});
+          sink.Add(KnotPrior(k, config_.batch.knot_prior_sigma), nullptr, {ks->block});
           ++rep.residuals;
         }
       }
@@ -684,6 +705,7 @@ Status Estimator::SolveBatch(BatchReport* report) {
   }
   frozen_.clear();
   SyncMapFromStore();
+  for (Keyframe* kf : kfs) kf->local.reset();  // one joint solution: the final map holds
   rep.keyframes = static_cast<int>(kfs.size());
   rep.knots = static_cast<int>(knots.size());
   rep.wall_s = std::chrono::duration<double>(Clock::now() - t0).count();

@@ -45,13 +45,14 @@ class Problem;
 namespace tunnelsam {
 
 struct WindowConfig {
-  int keyframes = 8;                   // window length [keyframes]
-  double max_span = 0;                 // and at most this long [s] (0: no limit)
-  int max_iterations = 4;              // per solve round
-  double max_solve_time = 0.02;        // per solve round [s]
-  int rounds = 1;                      // solve rounds per scan, re-associating points between them
-                                       // (every scan re-associates the whole window anyway)
-  int max_points_per_scan = 80;        // cylinder residuals per keyframe
+  int keyframes = 8;             // window length [keyframes]
+  double max_span = 0;           // and at most this long [s] (0: no limit)
+  int max_iterations = 4;        // per solve round
+  double max_solve_time = 0.1;   // per solve round [s]: a safety bound; max_iterations normally
+                                 // ends a solve (a time limit makes results load-dependent)
+  int rounds = 1;                // solve rounds per scan, re-associating points between them
+                                 // (every scan re-associates the whole window anyway)
+  int max_points_per_scan = 80;  // cylinder residuals per keyframe
   double init_velocity_sigma = 0.05;   // prior on the first keyframe [m/s]
   double init_acc_bias_sigma = 0.05;   // [m/s^2]
   double init_gyro_bias_sigma = 2e-3;  // [rad/s]
@@ -93,6 +94,10 @@ struct BatchConfig {
   int max_iterations = 30;  // per round
   int max_points_per_scan = 120;
   int covariance_every = 10;  // pose covariances of every n-th keyframe (0: none)
+  // Knot slide prior of the batch (at each knot's first placement) [m]. The window's 0.25 m
+  // only conditions its few-iteration solves; in the batch a tight one is an axial
+  // measurement nothing made (the placements came from drifting poses).
+  double knot_prior_sigma = 10;
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -101,6 +106,7 @@ struct BatchConfig {
     v("max_iterations", max_iterations, "Ceres iterations per round");
     v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
     v("covariance_every", covariance_every, "pose covariance of every n-th keyframe (0 none)");
+    v("knot_prior_sigma", knot_prior_sigma, "knot slide prior at its first placement [m]");
   }
 };
 
@@ -147,6 +153,10 @@ struct KeyframeEstimate {
   ImuBias bias;
   Pose T_W_B_realtime;  // the estimate right after its own scan's solve
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;  // pose tangent [dphi, drho] (batch)
+  // Window: (s, y, z, roll, pitch, yaw) in the map as it was when the keyframe left the window
+  // (A(s), G(s)); what the robot knew. Revisits re-estimate knots, so a marginalised pose
+  // need not fit the final map. Unset for keyframes still in the window and after the batch.
+  std::optional<Eigen::Matrix<double, 6, 1>> local;
 };
 
 struct BatchReport {

@@ -65,7 +65,7 @@ struct ScanAssociationStats {
 // (0 whenever the store's ids contain 0). An error (naming the knot) when the ids are not
 // consecutive or neighbouring knots are inconsistent.
 Status ChainFromStore(const StateStore& store, const MapConfig& map, KnotChain* chain,
-                    int* id_offset = nullptr);
+                      int* id_offset = nullptr);
 
 class FactorBuilder {
  public:

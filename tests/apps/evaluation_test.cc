@@ -188,5 +188,53 @@ TEST(Evaluation, BadInput) {
   EXPECT_FALSE(ParseAlignment("sim3", &a).ok());
 }
 
+// The own-map (intrinsic) evaluation: the truth projected onto a rigidly moved and
+// reversed copy of the true map has no error (alignment-free, s direction detected); a
+// 2 % stretch of the travelled arc length shows as the axial error and its NEES against
+// a reported sigma.
+TEST(Evaluation, OwnMapIsAlignmentFreeAndChecksTheAxialSigma) {
+  const Fixture f = Make();
+  const KnotChain& truth_map = f.scene.spine();
+  Pose T;
+  T.q = Eigen::Quaterniond(Eigen::AngleAxisd(-0.7, Eigen::Vector3d::UnitZ()));
+  T.p = Eigen::Vector3d(-3, 4, 0.5);
+  KnotChain moved(truth_map.config());
+  for (int id = truth_map.back_id(); id >= truth_map.front_id(); --id) {
+    Knot k = truth_map.knot(id);
+    k.r = T * k.r;
+    k.t = -(T.q * k.t);
+    ASSERT_TRUE(moved.PushBack(k).ok());
+  }
+  std::vector<StampedPose> est = f.estimate;
+  for (StampedPose& p : est) p.T_W_B = T * p.T_W_B;
+  std::vector<LocalEstimate> local = ProjectOntoMap(est, moved);
+  ASSERT_GT(local.size(), 300u);
+  IntrinsicEvaluation ev;
+  ASSERT_TRUE(EvaluateIntrinsic(local, f.truth, truth_map, &ev).ok());
+  EXPECT_TRUE(ev.reversed);
+  EXPECT_LT(ev.y.max, 1e-3);
+  EXPECT_LT(ev.z.max, 1e-3);
+  EXPECT_LT(ev.axial.max, 2e-3);
+  EXPECT_LT(ev.yaw_deg.max, 0.05);
+  EXPECT_LT(ev.roll_deg.max, 0.05);
+  EXPECT_LT(ev.pitch_deg.max, 0.05);
+  EXPECT_EQ(ev.with_sigma, 0u);
+  // Stretch the travelled arc length by 2 % and report sigma = 1 % of it (NEES ~ 4).
+  const double s0 = local.front().s;
+  for (LocalEstimate& l : local) {
+    const double d = l.s - s0;
+    l.s = s0 + 1.02 * d;
+    l.sigma_axial = 0.01 * std::abs(d) + 1e-3;
+  }
+  ASSERT_TRUE(EvaluateIntrinsic(local, f.truth, truth_map, &ev).ok());
+  double travelled = 0;
+  for (const LocalEstimate& l : local) travelled = std::max(travelled, std::abs(l.s - s0));
+  EXPECT_NEAR(ev.axial.max, 0.02 * travelled / 1.02, 0.01);
+  EXPECT_GT(ev.axial_nees, 2.0);
+  EXPECT_LT(ev.axial_nees, 4.5);
+  EXPECT_GT(ev.within_3sigma, 0.99);
+  EXPECT_LT(ev.y.max, 1e-3);
+}
+
 }  // namespace
 }  // namespace tunnelsam::app

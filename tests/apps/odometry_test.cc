@@ -1,10 +1,12 @@
-// End to end on the shortest center-hill flight (20 s: rest, take-off, up the incline, hover
-// at the gate, back, landing; lidar + IMU, realistic noise): `odometry`, `batch` and
-// `evaluate` write every output; radius and roll meet issue 6's thresholds (<= 1 %,
-// <= 0.3 deg). The other acceptance figures (cross-section <= 3 cm, pitch <= 0.3 deg, yaw
-// <= 0.7 deg, inclination <= 0.5 deg) are NOT met on this flight (seed 0) yet — the axial
-// direction drifts with the accelerometer-bias / pitch ambiguity and the map bends with it
-// (issue 6 notes) — so they are printed, not asserted; this test checks the pipeline.
+// End to end on the shortest center-hill flight (20 s, seed 1: rest, take-off, up the
+// incline, hover and turn at the gate, back, landing, rest; lidar + IMU, realistic noise):
+// `odometry`, `batch` and `evaluate` write every output, and issue 6's acceptance thresholds
+// that this flight meets are asserted: the batch's cross-section <= 3 cm (against the true
+// map after 4-DoF alignment and against its own map), roll/pitch <= 0.3 deg, yaw <= 0.7 deg,
+// radius <= 1 %; the window's cross-section <= 3 cm and roll <= 0.3 deg; zero-velocity
+// updates at the rests. NOT met and only printed (issue 6 notes): inclination <= 0.5 deg,
+// the axial error within 3 reported sigmas (NEES far above 1), the window within 20 % of the
+// batch on cross-section.
 // Ctrl-C (SIGINT) writes what was computed; a corrupt scan is a logged skip naming the file.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -62,18 +64,41 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
   EXPECT_GT(sum["keyframes"].get<int>(), 150);
   EXPECT_TRUE(sum.contains("batch")) << sum.dump();
   for (const auto* j : {&win, &bat}) {
+    const bool is_batch = j == &bat;
+    const auto& own = (*j)["own_map"];
     std::printf(
-        "%s: cross-section y %.2f / z %.2f cm RMSE, roll %.3f pitch %.3f yaw %.3f deg, "
-        "axial drift %.1f %%, radius %.3f %%, inclination %.2f deg\n",
-        j == &win ? "window" : "batch", 100 * (*j)["cross_section_y_m"]["rmse"].get<double>(),
+        "%s: cross-section y %.2f / z %.2f cm RMSE (own map %.2f / %.2f), roll %.3f pitch %.3f "
+        "yaw %.3f deg, axial drift %.1f %%, radius %.3f %%, inclination %.2f deg, axial NEES "
+        "%.1f (%.0f %% within 3 sigma)\n",
+        is_batch ? "batch" : "window", 100 * (*j)["cross_section_y_m"]["rmse"].get<double>(),
         100 * (*j)["cross_section_z_m"]["rmse"].get<double>(),
+        100 * own["cross_section_y_m"]["rmse"].get<double>(),
+        100 * own["cross_section_z_m"]["rmse"].get<double>(),
         (*j)["roll_deg"]["rmse"].get<double>(), (*j)["pitch_deg"]["rmse"].get<double>(),
         (*j)["yaw_deg"]["rmse"].get<double>(), (*j)["axial_drift_pct"].get<double>(),
         (*j)["map"]["radius_pct"]["rmse"].get<double>(),
-        (*j)["map"]["inclination_deg"]["rmse"].get<double>());
+        (*j)["map"]["inclination_deg"]["rmse"].get<double>(), own["axial_nees"].get<double>(),
+        100 * own["axial_within_3sigma"].get<double>());
+    EXPECT_EQ((*j)["poses"]["unmatched"].get<int>(), 0);
     EXPECT_LE((*j)["map"]["radius_pct"]["rmse"].get<double>(), 1.0);
     EXPECT_LE((*j)["roll_deg"]["rmse"].get<double>(), 0.3);
-    EXPECT_EQ((*j)["poses"]["unmatched"].get<int>(), 0);
+    for (const char* k : {"cross_section_y_m", "cross_section_z_m"}) {
+      EXPECT_LE(own[k]["rmse"].get<double>(), 0.03) << k;
+      EXPECT_LE((*j)[k]["rmse"].get<double>(), 0.03) << k;
+    }
+    if (is_batch) {
+      EXPECT_LE((*j)["pitch_deg"]["rmse"].get<double>(), 0.3);
+      EXPECT_LE((*j)["yaw_deg"]["rmse"].get<double>(), 0.7);
+    }
+  }
+  // Zero-velocity updates: the 2 s rest before take-off (from initialisation on).
+  {
+    std::ifstream t(top + "/batch/window/timing.csv");
+    std::string line;
+    std::getline(t, line);
+    int still = 0;
+    while (std::getline(t, line)) still += line.find(",1,\"") != std::string::npos;
+    EXPECT_GE(still, 8);
   }
   // Ctrl-C after two seconds: results so far are written, exit code 130.
   r = Exec("odometry " + ds + " --out " + top + "/interrupted --realtime",

@@ -4,6 +4,7 @@
 #include "datasets/analytic_spine.h"
 #include "factors/cylinder_point_factor.h"
 #include "factors/knot_chain_factor.h"
+#include "factors/knot_slide_prior.h"
 #include "factors/normal_tangent_factor.h"
 #include "tests/test_util.h"
 
@@ -207,12 +208,14 @@ TEST(TunnelFactors, NormalTangentAndKnotChainValues) {
   double k0[7], k1[7], r[8];
   KnotArray(c.knot(0), k0);
   KnotArray(c.knot(1), k1);
-  std::unique_ptr<ceres::CostFunction> kc(KnotChainFactor::Create(0.5, KnotChainSigmas()));
+  const KnotChainSigmas sig;
+  std::unique_ptr<ceres::CostFunction> kc(KnotChainFactor::Create(0.5, sig));
   Eval(kc.get(), {k0, k1}, r);
   EXPECT_NEAR(r[0], 0, 1e-9);
   for (int i = 1; i < 4; ++i) EXPECT_NEAR(r[i], 0, 1e-9);
   const double angle = 2 * std::asin(0.5 / (2 * 4));  // chord 0.5 on radius 4
-  EXPECT_NEAR(std::hypot(r[4], std::hypot(r[5], r[6])), std::sin(angle) / (0.5 * 0.5), 1e-9);
+  EXPECT_NEAR(std::hypot(r[4], std::hypot(r[5], r[6])), std::sin(angle) / (0.5 * sig.curvature),
+              1e-9);
   EXPECT_NEAR(r[7], 0, 1e-12);
 }
 
@@ -283,6 +286,26 @@ TEST(GaugePriorFactor, PositionAndYawOnly) {
   double x[7] = {1.1, -2, 3.2, 0, 0, 0, 1};
   Eigen::Map<Eigen::Vector4d>(x + 3) = test::RandomQuaternion(rng).coeffs();
   EXPECT_LT(test::TangentJacobianError(*f, {x}, {&pm}), 1e-6);
+}
+
+// The knot slide prior constrains only the position along the first tangent: moving the
+// knot across it, turning its tangent or changing its radius costs nothing.
+TEST(KnotSlidePrior, OnlyTheSlideAlongTheFirstTangent) {
+  const Eigen::Vector3d r0(1, 2, 3), t0 = Eigen::Vector3d(1, 1, 0).normalized();
+  KnotSlidePrior f(r0, 2.0 * t0, 0.25);  // the tangent need not be unit
+  double k[7] = {r0.x(), r0.y(), r0.z(), t0.x(), t0.y(), t0.z(), 1.5};
+  const double* blocks[1] = {k};
+  double r = 1, J[7];
+  double* jac[1] = {J};
+  ASSERT_TRUE(f.Evaluate(blocks, &r, jac));
+  EXPECT_NEAR(r, 0, 1e-15);
+  const Eigen::Vector3d across = t0.cross(Eigen::Vector3d::UnitZ()).normalized();
+  for (int i = 0; i < 3; ++i) k[i] = r0[i] + 0.3 * across[i] + 0.1 * t0[i] + 0.2 * (i == 2);
+  k[3] = 0, k[4] = 0, k[5] = 1, k[6] = 2;
+  ASSERT_TRUE(f.Evaluate(blocks, &r, jac));
+  EXPECT_NEAR(r, 0.1 / 0.25, 1e-12);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(J[i], t0[i] / 0.25, 1e-12);
+  for (int i = 3; i < 7; ++i) EXPECT_EQ(J[i], 0.0);
 }
 
 }  // namespace

@@ -80,5 +80,33 @@ TEST(StaticInitializer, ReportsWhenTheRobotNeverRests) {
   EXPECT_FALSE(FindStaticInit({}, StaticInitConfig(), &r).ok());
 }
 
+// The zero-velocity detector: still during the rest, not once the robot flies (the
+// straight-tube flight's take-off, cruise with oscillation and yaw wobble, hover and
+// landing), false where the samples do not cover the interval.
+TEST(StaticInitializer, StillnessOverAnIntervalIsTheRestOnly) {
+  const Sim s = Simulate(2.0, 0.0);
+  const StaticInitConfig c;
+  int still_in_rest = 0, still_in_flight = 0, flight = 0;
+  for (int64_t t = 500'000'000; t + 100'000'000 <= s.imu.back().t_ns; t += 100'000'000) {
+    const bool still = ImuStillOver(s.imu, t - 500'000'000, t + 100'000'000, c);
+    const bool rest = t + 100'000'000 <= 2'000'000'000LL;  // rest_before 2 s
+    if (rest) {
+      still_in_rest += still;
+    } else if (t - 500'000'000 >= 2'500'000'000LL) {  // clear of the take-off's start
+      ++flight;
+      // The rest after landing is still too: count only airborne times.
+      const GroundTruthState& g = s.gt[t / 5'000'000];
+      if (g.v_W.norm() > 0.05) still_in_flight += still;
+    }
+  }
+  EXPECT_EQ(still_in_rest, 15);  // every interval inside the rest
+  EXPECT_GT(flight, 150);
+  EXPECT_EQ(still_in_flight, 0);
+  // Not covered by samples: before the stream, beyond it, empty.
+  EXPECT_FALSE(ImuStillOver(s.imu, -100'000'000, 400'000'000, c));
+  EXPECT_FALSE(ImuStillOver(s.imu, s.imu.back().t_ns - 100, s.imu.back().t_ns + 100, c));
+  EXPECT_FALSE(ImuStillOver({}, 0, 1, c));
+}
+
 }  // namespace
 }  // namespace tunnelsam
