@@ -54,7 +54,7 @@ bool WindowConfig::IsValid(std::string* why) const {
 
 bool BatchConfig::IsValid(std::string* why) const {
   if (rounds < 1 || max_iterations < 1 || max_points_per_scan < 1 || covariance_every < 0 ||
-      !(knot_prior_sigma > 0)) {
+      !(knot_prior_sigma > 0) || !(first_loss_scale > 0)) {
     if (why)
       *why = "batch: rounds, max_iterations, max_points_per_scan >= 1, covariance_every >= 0";
     return false;
@@ -616,6 +616,13 @@ Status Estimator::SolveBatch(BatchReport* report) {
   for (const auto& [id, ks] : store_.knots()) knots.push_back(ks.get());
   ceres::Solver::Summary sum;
   std::vector<std::vector<PointAssociation>> assoc(kfs.size());
+  // The first round with a wide robust loss on the cylinder residuals: where passes over the
+  // same stretch drifted apart (the window does not close loops), the tight loss would
+  // reject the points of one pass as outliers instead of pulling the passes together.
+  FactorsConfig wide = config_.factors;
+  wide.cylinder.loss_scale = std::max(wide.cylinder.loss_scale, config_.batch.first_loss_scale);
+  const FactorBuilder wide_builder(wide, noise_, T_B_L_, config_.map);
+  const FactorBuilder* first_round = config_.batch.rounds > 1 ? &wide_builder : builder_.get();
   for (int round = 0; round < config_.batch.rounds; ++round) {
     KnotChain chain(config_.map);
     int offset = 0;
@@ -655,7 +662,8 @@ Status Estimator::SolveBatch(BatchReport* report) {
         assoc[i] = builder_->Associate(kf.state, kf.points, chain, &st);
         for (PointAssociation& a : assoc[i]) a.segment += offset;
       }
-      rep.residuals += builder_->AddCylinder(&sink, &kf.state, kf.points, assoc[i], &store_);
+      rep.residuals += (round == 0 ? *first_round : *builder_)
+                           .AddCylinder(&sink, &kf.state, kf.points, assoc[i], &store_);
     }
     rep.residuals += builder_->AddKnotChain(&sink, &store_, config_.chain);
     if (config_.factors.prior.enabled) {

@@ -48,8 +48,8 @@ struct WindowConfig {
   int keyframes = 8;             // window length [keyframes]
   double max_span = 0;           // and at most this long [s] (0: no limit)
   int max_iterations = 4;        // per solve round
-  double max_solve_time = 0.1;   // per solve round [s]: a safety bound; max_iterations normally
-                                 // ends a solve (a time limit makes results load-dependent)
+  double max_solve_time = 1.0;  // per solve round [s]: only a safety bound; max_iterations
+                                // ends a solve (a binding time limit makes results load-dependent)
   int rounds = 1;                // solve rounds per scan, re-associating points between them
                                  // (every scan re-associates the whole window anyway)
   int max_points_per_scan = 80;  // cylinder residuals per keyframe
@@ -98,6 +98,9 @@ struct BatchConfig {
   // only conditions its few-iteration solves; in the batch a tight one is an axial
   // measurement nothing made (the placements came from drifting poses).
   double knot_prior_sigma = 10;
+  // Cylinder loss scale [sigma] of the first round (of several): wide, so that passes the
+  // window left apart are pulled together rather than one rejected.
+  double first_loss_scale = 30;
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -107,6 +110,7 @@ struct BatchConfig {
     v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
     v("covariance_every", covariance_every, "pose covariance of every n-th keyframe (0 none)");
     v("knot_prior_sigma", knot_prior_sigma, "knot slide prior at its first placement [m]");
+    v("first_loss_scale", first_loss_scale, "cylinder loss scale of the first round [sigma]");
   }
 };
 
