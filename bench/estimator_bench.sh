@@ -11,11 +11,11 @@ T=./build/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
 [ -d "$W/flight" ] || "$T" simulate --preset center-hill --duration 60 --seed 1 --cameras 0 \
-  --out "$W/flight" > "$W/simulate.log"
+  --out "$W/flight" > "$W/simulate.log" 2>&1
 rm -rf "$W/estimate"
 "$T" batch "$W/flight" --out "$W/estimate" > "$W/batch.log" 2>&1
-"$T" evaluate "$W/estimate/window" --gt "$W/flight" > /dev/null
-"$T" evaluate "$W/estimate" --gt "$W/flight" > /dev/null
+"$T" evaluate "$W/estimate/window" --gt "$W/flight" > /dev/null 2>&1
+"$T" evaluate "$W/estimate" --gt "$W/flight" > /dev/null 2>&1
 /usr/bin/python3 - "$W/estimate/summary.json" <<'PY'
 import json, sys
 s = json.load(open(sys.argv[1]))
