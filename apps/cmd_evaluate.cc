@@ -4,6 +4,7 @@
 // (scripts/plot_evaluation.py, Debian's python3-matplotlib).
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -35,37 +36,52 @@ nlohmann::json QJson(const Quantiles& q) {
   return {{"rmse", q.rmse}, {"median", q.median}, {"p95", q.p95}, {"max", q.max}, {"n", q.n}};
 }
 
-// One named column of a CSV with a header row (estimator outputs: timing.csv's total_ms,
-// trajectory_local.csv's t_ns and sigma_axial). `allow_nan`: "nan" cells are kept as NaN.
-Status ReadCsvColumn(const std::string& path, const std::string& name, bool allow_nan,
-                     std::vector<double>* out) {
+// Named columns of a CSV with a header row, in one pass (estimator outputs: timing.csv's
+// total_ms, trajectory_local.csv's t_ns ... sigma_axial). Columns listed in `nan_ok` may hold
+// "nan" cells (kept as NaN); any other non-number is an error naming the file and row.
+Status ReadCsvColumns(const std::string& path, const std::vector<std::string>& names,
+                      const std::vector<std::string>& nan_ok,
+                      std::vector<std::vector<double>>* out) {
   std::ifstream f(path);
   if (!f) return Status::Error(path + ": cannot open");
   std::string line;
   if (!std::getline(f, line)) return Status::Error(path + ": empty");
-  int col = -1, k = 0;
+  std::vector<int> col(names.size(), -1);
+  int k = 0, last = -1;
   std::stringstream hs(line);
-  for (std::string c; std::getline(hs, c, ',');) {
-    if (c == name) col = k;
-    ++k;
+  for (std::string c; std::getline(hs, c, ','); ++k) {
+    for (size_t i = 0; i < names.size(); ++i) {
+      if (c == names[i]) col[i] = k, last = std::max(last, k);
+    }
   }
-  if (col < 0) return Status::Error(path + ": no " + name + " column");
+  for (size_t i = 0; i < names.size(); ++i) {
+    if (col[i] < 0) return Status::Error(path + ": no " + names[i] + " column");
+  }
+  out->assign(names.size(), {});
+  std::vector<std::string> cells;
   for (int row = 2; std::getline(f, line); ++row) {
     if (line.empty()) continue;
+    cells.clear();
     std::stringstream ls(line);
-    std::string c;
-    int i = 0;
-    while (i <= col && std::getline(ls, c, ',')) ++i;
-    if (i <= col) {
+    for (std::string c; static_cast<int>(cells.size()) <= last && std::getline(ls, c, ',');) {
+      cells.push_back(c);
+    }
+    if (static_cast<int>(cells.size()) <= last) {
       return Status::Error(path + ":" + std::to_string(row) + ": fewer than " +
-                           std::to_string(col + 1) + " columns");
+                           std::to_string(last + 1) + " columns");
     }
-    char* end = nullptr;
-    const double v = std::strtod(c.c_str(), &end);
-    if (end == c.c_str() || (!std::isfinite(v) && !(allow_nan && std::isnan(v)))) {
-      return Status::Error(path + ":" + std::to_string(row) + ": bad " + name + " '" + c + "'");
+    for (size_t i = 0; i < names.size(); ++i) {
+      const std::string& c = cells[col[i]];
+      char* end = nullptr;
+      const double v = std::strtod(c.c_str(), &end);
+      const bool nan_allowed =
+          std::find(nan_ok.begin(), nan_ok.end(), names[i]) != nan_ok.end() && std::isnan(v);
+      if (end == c.c_str() || (!std::isfinite(v) && !nan_allowed)) {
+        return Status::Error(path + ":" + std::to_string(row) + ": bad " + names[i] + " '" + c +
+                             "'");
+      }
+      (*out)[i].push_back(v);
     }
-    out->push_back(v);
   }
   return Status::Ok();
 }
@@ -129,12 +145,12 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
     std::vector<LocalEstimate> local;
     const std::string local_csv = o.out + "/trajectory_local.csv";
     if (std::filesystem::exists(local_csv)) {
-      std::vector<std::vector<double>> cols(8);
-      const char* names[8] = {"t_ns", "s", "y", "z", "roll", "pitch", "yaw", "sigma_axial"};
-      for (int c = 0; c < 8; ++c) {
-        if (Status st = ReadCsvColumn(local_csv, names[c], c == 7, &cols[c]); !st.ok()) {
-          return spdlog::error("{}", st.message()), 2;
-        }
+      std::vector<std::vector<double>> cols;
+      if (Status st = ReadCsvColumns(local_csv,
+                                     {"t_ns", "s", "y", "z", "roll", "pitch", "yaw", "sigma_axial"},
+                                     {"sigma_axial"}, &cols);
+          !st.ok()) {
+        return spdlog::error("{}", st.message()), 2;
       }
       for (size_t i = 0; i < cols[0].size(); ++i) {
         local.push_back({static_cast<int64_t>(std::llround(cols[0][i])), cols[1][i], cols[2][i],
@@ -169,10 +185,11 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   }
   const std::string timing = o.out + "/timing.csv";
   if (std::filesystem::exists(timing)) {
-    std::vector<double> ms;
-    if (Status st = ReadCsvColumn(timing, "total_ms", false, &ms); !st.ok()) {
+    std::vector<std::vector<double>> cols;
+    if (Status st = ReadCsvColumns(timing, {"total_ms"}, {}, &cols); !st.ok()) {
       return spdlog::error("{}", st.message()), 2;
     }
+    std::vector<double>& ms = cols[0];
     j["latency_ms"] = QJson(Summarise(ms));
     std::sort(ms.begin(), ms.end());
     if (!ms.empty()) j["latency_ms"]["p99"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];

@@ -351,7 +351,6 @@ void Estimator::Reactivate(int id) {
     const int other = a == id ? a + 1 : a;
     if (!frozen_.count(other)) absorbed_pairs_.erase(a);
   }
-  ++reactivated_;
 }
 
 void Estimator::SolveWindow(ScanReport* rep) {

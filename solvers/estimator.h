@@ -48,8 +48,8 @@ struct WindowConfig {
   int keyframes = 8;             // window length [keyframes]
   double max_span = 0;           // and at most this long [s] (0: no limit)
   int max_iterations = 4;        // per solve round
-  double max_solve_time = 1.0;  // per solve round [s]: only a safety bound; max_iterations
-                                // ends a solve (a binding time limit makes results load-dependent)
+  double max_solve_time = 1.0;   // per solve round [s]: only a safety bound; max_iterations
+                                 // ends a solve (a binding time limit makes results load-dependent)
   int rounds = 1;                // solve rounds per scan, re-associating points between them
                                  // (every scan re-associates the whole window anyway)
   int max_points_per_scan = 80;  // cylinder residuals per keyframe
@@ -244,7 +244,6 @@ class Estimator {
   std::vector<double*> prior_blocks_;
   std::vector<Observability> observability_;
   int64_t solves_ = 0;
-  int64_t reactivated_ = 0;
 };
 
 }  // namespace tunnelsam

@@ -1,17 +1,22 @@
 // End to end on the shortest center-hill flight (20 s, seed 1: rest, take-off, up the
 // incline, hover and turn at the gate, back, landing, rest; lidar + IMU, realistic noise):
-// `odometry`, `batch` and `evaluate` write every output, and issue 6's acceptance thresholds
-// that this flight meets are asserted: the batch's cross-section <= 3 cm (against the true
-// map after 4-DoF alignment and against its own map), roll/pitch <= 0.3 deg, yaw <= 0.7 deg,
-// radius <= 1 %; the window's cross-section <= 3 cm and roll <= 0.3 deg; zero-velocity
-// updates at the rests. NOT met and only printed (issue 6 notes): inclination <= 0.5 deg,
-// the axial error within 3 reported sigmas (NEES far above 1), the window within 20 % of the
-// batch on cross-section.
+// `odometry`, `batch` and `evaluate` write every output, and the issue-6 acceptance
+// thresholds this flight meets are asserted:
+// - batch: cross-section <= 3 cm (against the true map after 4-DoF alignment and against
+//   its own map), roll/pitch <= 0.3 deg, yaw <= 0.7 deg, radius <= 1 %, inclination <= 0.5;
+// - window: cross-section <= 3 cm, roll <= 0.3 deg, radius <= 1 %;
+// - the axial error does not jump between consecutive keyframes (<= 3 cm);
+// - zero-velocity updates at the rest before take-off.
+// NOT met, only printed (issue 6 notes): the axial error within 3 reported sigmas (NEES far
+// above 1), the window within 20 % of the batch on cross-section.
 // Ctrl-C (SIGINT) writes what was computed; a corrupt scan is a logged skip naming the file.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -89,7 +94,31 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     if (is_batch) {
       EXPECT_LE((*j)["pitch_deg"]["rmse"].get<double>(), 0.3);
       EXPECT_LE((*j)["yaw_deg"]["rmse"].get<double>(), 0.7);
+      EXPECT_LE((*j)["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
     }
+  }
+  // Observability: the axial direction follows the IMU, it does not jump — between
+  // consecutive keyframes (0.1 s apart) the axial error changes by at most 3 cm.
+  for (const std::string& d : {top + "/batch", top + "/batch/window"}) {
+    std::ifstream e(d + "/evaluation/errors.csv");
+    std::string line;
+    std::getline(e, line);
+    double prev_t = -1, prev_ax = 0, worst = 0;
+    int pairs = 0;
+    while (std::getline(e, line)) {
+      double t = 0, dist = 0, s_true = 0, ax = 0;
+      ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf", &t, &dist, &s_true, &ax), 4) << line;
+      if (prev_t >= 0 && t - prev_t < 0.15) {
+        worst = std::max(worst, std::abs(ax - prev_ax));
+        ++pairs;
+      }
+      prev_t = t;
+      prev_ax = ax;
+    }
+    EXPECT_GT(pairs, 100) << d;
+    EXPECT_LE(worst, 0.03) << d;
+    std::printf("%s: largest axial step between consecutive keyframes %.1f cm\n", d.c_str(),
+                100 * worst);
   }
   // Zero-velocity updates: the 2 s rest before take-off (from initialisation on).
   {
