@@ -1,10 +1,11 @@
-# Sensor frontends: IMU (static initialisation), lidar (scan preprocessing); the rest of the
-# lidar frontend, camera and tags arrive with their issues. PCL stays private.
+# Sensor frontends: IMU (static initialisation), lidar (scan preprocessing, knot fitting),
+# AprilTag detection (libapriltag); the camera frontend arrives with its issue. PCL and
+# libapriltag stay private.
 find_package(PCL 1.10 REQUIRED COMPONENTS common kdtree search features filters)
 tunnelsam_library(frontends
   SOURCES imu/static_initializer.cc lidar/scan_preprocessor.cc lidar/watson.cc
-          lidar/knot_fitter.cc
+          lidar/knot_fitter.cc tags/tag_detector.cc
   PUBLIC_DEPS tunnelsam::factors
-  PRIVATE_DEPS ${PCL_LIBRARIES})
+  PRIVATE_DEPS ${PCL_LIBRARIES} apriltag)
 target_include_directories(tunnelsam_frontends SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(tunnelsam_frontends PRIVATE ${PCL_DEFINITIONS})

@@ -26,7 +26,9 @@ add_test(NAME install.find_package_consumer
 set_tests_properties(install.find_package_consumer PROPERTIES LABELS "install" TIMEOUT 300)
 tunnelsam_test(fuzz_test core/fuzz_test.cc LIBS tunnelsam::core)
 tunnelsam_test(trajectory_test datasets/trajectory_test.cc LIBS tunnelsam::datasets)
-tunnelsam_test(simulator_test datasets/simulator_test.cc LIBS tunnelsam::datasets apriltag apriltag-utils)
+tunnelsam_test(simulator_test datasets/simulator_test.cc LIBS tunnelsam::datasets tunnelsam::frontends)
+tunnelsam_test(tag_detector_test frontends/tag_detector_test.cc
+               LIBS tunnelsam::frontends apriltag-utils opencv_core opencv_imgcodecs)
 tunnelsam_test(imu_preintegration_test core/imu_preintegration_test.cc LIBS tunnelsam::core)
 tunnelsam_test(imu_factor_test factors/imu_factor_test.cc LIBS tunnelsam::factors tunnelsam::datasets)
 tunnelsam_test(static_initializer_test frontends/static_initializer_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)

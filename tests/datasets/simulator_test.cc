@@ -1,7 +1,5 @@
 #include "datasets/simulator.h"
 
-#include <apriltag/apriltag.h>
-#include <apriltag/tag36h11.h>
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -11,6 +9,7 @@
 #include "datasets/camera_renderer.h"
 #include "datasets/lidar_simulator.h"
 #include "datasets/scene.h"
+#include "frontends/tags/tag_detector.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -245,19 +244,17 @@ TEST(CameraRenderer, RenderedTagIsDetectedAtItsTrueCorners) {
   rc.supersample = 3;
   rc.noise_sigma = 1.0;
   const GrayImage img = RenderCameraImage(sc, cam, T_W_C, rc, 0);
-  apriltag_family_t* tf = tag36h11_create();
-  apriltag_detector_t* td = apriltag_detector_create();
-  apriltag_detector_add_family(td, tf);
-  td->quad_decimate = 1.0;
-  td->refine_edges = 1;
-  image_u8_t im{img.width, img.height, img.width, const_cast<uint8_t*>(img.data.data())};
-  zarray_t* dets = apriltag_detector_detect(td, &im);
+  TagDetectorConfig tc;
+  tc.decimate = 1.0;
+  tc.refine_edges = true;
+  std::unique_ptr<TagDetector> detector;
+  ASSERT_TRUE(TagDetector::Create(tc, &detector).ok());
+  std::vector<TagDetection> dets;
+  ASSERT_TRUE(detector->Detect({img.width, img.height, img.width, img.data.data()}, &dets).ok());
   bool found = false;
   double worst = 0;
-  for (int i = 0; i < zarray_size(dets); ++i) {
-    apriltag_detection_t* det;
-    zarray_get(dets, i, &det);
-    if (det->id != tag.id) continue;
+  for (const TagDetection& det : dets) {
+    if (det.id != tag.id) continue;
     found = true;
     // Each detected corner against the nearest projected true corner. libapriltag puts
     // pixel centres at +0.5 (corner of pixel (0,0) at 0), our model at integers.
@@ -266,16 +263,12 @@ TEST(CameraRenderer, RenderedTagIsDetectedAtItsTrueCorners) {
       for (const Eigen::Vector3d& X : sc.TagCorners(0)) {
         Eigen::Vector2d uv;
         ASSERT_TRUE(cam.Project(T_W_C.Inverse() * X, &uv));
-        best = std::min(
-            best, (uv - Eigen::Vector2d(det->p[k][0] - kOffset, det->p[k][1] - kOffset)).norm());
+        best = std::min(best, (uv - (det.corners[k] - Eigen::Vector2d::Constant(kOffset))).norm());
       }
       worst = std::max(worst, best);
     }
   }
   std::printf("tag %d detected: %d, worst corner error %.3f px\n", tag.id, found, worst);
-  apriltag_detections_destroy(dets);
-  apriltag_detector_destroy(td);
-  tag36h11_destroy(tf);
   ASSERT_TRUE(found);
   EXPECT_LT(worst, 0.5);
 }
