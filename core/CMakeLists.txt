@@ -16,6 +16,7 @@ tunnelsam_library(core
     io/map_io.cc
     io/dataset.cc
     io/tag_poses.cc
+    io/tagslam_io.cc
     imu/preintegration.cc
   PUBLIC_DEPS Eigen3::Eigen Ceres::ceres
   PRIVATE_DEPS ${PCL_LIBRARIES} opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp

@@ -1,0 +1,120 @@
+// TagSLAM's cameras.yaml and camera_poses.yaml: every shared tagslam_test case reads (each
+// camera with intrinsics, rig body and topics; each pose with a proper rotation and a
+// square-root information matrix); test_1's values as written in its files; test_14's
+// flexible extrinsics (wiggle 0.01); a write/read round trip; bad input names file and line.
+#include "core/io/tagslam_io.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "tests/test_util.h"
+
+namespace tunnelsam {
+namespace {
+
+std::string Case(const std::string& name) {
+  return test::SharedDataDir() + "/tagslam_test/" + name;
+}
+
+TEST(TagslamIo, EverySharedCaseReads) {
+  if (test::SharedDataDir().empty() || !std::filesystem::exists(Case(""))) {
+    GTEST_SKIP() << "../shared/data/tagslam_test not found";
+  }
+  int cases = 0;
+  for (const auto& e : std::filesystem::directory_iterator(Case(""))) {
+    if (!e.is_directory()) continue;
+    const std::string dir = e.path().string();
+    std::vector<TagslamCamera> cams;
+    const Status st = ReadTagslamCameras(dir + "/cameras.yaml", &cams);
+    ASSERT_TRUE(st.ok()) << st.message();
+    ASSERT_FALSE(cams.empty()) << dir;
+    for (const TagslamCamera& c : cams) {
+      EXPECT_FALSE(c.rig_body.empty()) << dir << " " << c.calibration.name;
+      EXPECT_FALSE(c.tagtopic.empty()) << dir << " " << c.calibration.name;
+      EXPECT_GT(c.calibration.model.width(), 0);
+    }
+    std::vector<TagslamCameraPose> poses;
+    const Status sp = ReadTagslamCameraPoses(dir + "/camera_poses.yaml", &poses);
+    ASSERT_TRUE(sp.ok()) << sp.message();
+    for (const TagslamCameraPose& p : poses) {
+      if (!p.T_rig_cam) continue;
+      EXPECT_NEAR(p.T_rig_cam->T.q.norm(), 1.0, 1e-12);
+      EXPECT_GT(p.T_rig_cam->sqrt_information.diagonal().minCoeff(), 0) << dir << " " << p.camera;
+    }
+    ++cases;
+  }
+  EXPECT_EQ(cases, 11);
+  std::vector<TagslamCamera> c1;
+  ASSERT_TRUE(ReadTagslamCameras(Case("test_1/cameras.yaml"), &c1).ok());
+  ASSERT_EQ(c1.size(), 1u);
+  EXPECT_EQ(c1[0].calibration.name, "cam0");
+  EXPECT_EQ(c1[0].rig_body, "rig");
+  EXPECT_EQ(c1[0].tagtopic, "/pg_16061245/tags");
+  EXPECT_EQ(c1[0].calibration.model.width(), 1280);
+  EXPECT_EQ(c1[0].wiggle_rotation, 0.0);
+  std::vector<TagslamCameraPose> p1;
+  ASSERT_TRUE(ReadTagslamCameraPoses(Case("test_1/camera_poses.yaml"), &p1).ok());
+  ASSERT_EQ(p1.size(), 1u);
+  ASSERT_TRUE(p1[0].T_rig_cam);
+  EXPECT_LT(p1[0].T_rig_cam->T.p.norm(), 1e-15);
+  EXPECT_LT(
+      (p1[0].T_rig_cam->sqrt_information - 1e6 * Eigen::Matrix<double, 6, 6>::Identity()).norm(),
+      1e-6);
+  std::vector<TagslamCamera> c14;
+  ASSERT_TRUE(ReadTagslamCameras(Case("test_14/cameras.yaml"), &c14).ok());
+  ASSERT_EQ(c14.size(), 4u);
+  EXPECT_EQ(c14[0].wiggle_rotation, 0.01);
+  EXPECT_EQ(c14[0].wiggle_translation, 0.01);
+}
+
+TEST(TagslamIo, RoundTripAndBadInput) {
+  const std::string dir = test::TempDir("tagslam_io");
+  TagslamCameraPose a;
+  a.camera = "cam0";
+  TagslamPose p;
+  p.T = Pose(Eigen::Quaterniond(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized())),
+             Eigen::Vector3d(0.1, -0.2, 0.3));
+  for (int i = 0; i < 6; ++i) {
+    for (int j = 0; j < 6; ++j) p.sqrt_information(i, j) = (i == j ? 100 : 0) + 0.1 * i + 0.01 * j;
+  }
+  a.T_rig_cam = p;
+  TagslamCameraPose b;
+  b.camera = "cam1";  // no pose: to be calibrated
+  ASSERT_TRUE(WriteTagslamCameraPoses(dir + "/camera_poses.yaml", {a, b}).ok());
+  std::vector<TagslamCameraPose> back;
+  std::vector<std::string> warnings;
+  ASSERT_TRUE(ReadTagslamCameraPoses(dir + "/camera_poses.yaml", &back, &warnings).ok());
+  ASSERT_EQ(back.size(), 2u);
+  ASSERT_TRUE(back[0].T_rig_cam);
+  EXPECT_FALSE(back[1].T_rig_cam);
+  EXPECT_LT((back[0].T_rig_cam->T.p - p.T.p).norm(), 1e-11);
+  EXPECT_LT(back[0].T_rig_cam->T.q.angularDistance(p.T.q), 1e-11);
+  EXPECT_LT((back[0].T_rig_cam->sqrt_information - p.sqrt_information).norm(), 1e-9);
+  EXPECT_EQ(warnings.size(), 1u);  // cam1 has no pose
+  // Bad input: a 5-number R, a missing position coordinate, a missing file.
+  std::ofstream(dir + "/bad.yaml") << "cam0:\n  pose:\n    position: {x: 0, y: 0, z: 0}\n"
+                                      "    rotation: {x: 0, y: 0, z: 0}\n    R: [1, 2, 3, 4, 5]\n";
+  Status st = ReadTagslamCameraPoses(dir + "/bad.yaml", &back);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("bad.yaml:5"), std::string::npos) << st.message();
+  std::ofstream(dir + "/bad2.yaml") << "cam0:\n  pose:\n    position: {x: 0, y: 0}\n"
+                                       "    rotation: {x: 0, y: 0, z: 0}\n";
+  st = ReadTagslamCameraPoses(dir + "/bad2.yaml", &back);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("bad2.yaml"), std::string::npos) << st.message();
+  EXPECT_FALSE(ReadTagslamCameraPoses(dir + "/missing.yaml", &back).ok());
+  std::vector<TagslamCamera> cams;
+  std::ofstream(dir + "/cams.yaml") << "cam0:\n  camera_model: pinhole\n"
+                                       "  intrinsics: [400, 400, 320, 240]\n"
+                                       "  distortion_model: radtan\n"
+                                       "  distortion_coeffs: [0, 0, 0, 0]\n"
+                                       "  resolution: [640, 480]\n";
+  st = ReadTagslamCameras(dir + "/cams.yaml", &cams);
+  ASSERT_FALSE(st.ok());  // no rig_body
+  EXPECT_NE(st.message().find("rig_body"), std::string::npos) << st.message();
+}
+
+}  // namespace
+}  // namespace tunnelsam
