@@ -52,7 +52,361 @@ Status ReadPose(const std::string& path, const YAML::Node& n, const std::string&
   return Status::Ok();
 }
 
+// A `pose:` with position/rotation and optional position_noise/rotation_noise maps.
+Status ReadPosePrior(const std::string& path, const YAML::Node& n, const std::string& what,
+                     TagslamPosePrior* out, std::vector<std::string>* warnings) {
+  Eigen::Vector3d p, r;
+  TS_RETURN_IF_ERROR(ReadVector3(path, n["position"], what + ".position", &p));
+  TS_RETURN_IF_ERROR(ReadVector3(path, n["rotation"], what + ".rotation", &r));
+  out->T = Pose(so3::ExpQuat<double>(r), p);
+  if (n["position_noise"]) {
+    TS_RETURN_IF_ERROR(
+        ReadVector3(path, n["position_noise"], what + ".position_noise", &out->position_noise));
+  }
+  if (n["rotation_noise"]) {
+    TS_RETURN_IF_ERROR(
+        ReadVector3(path, n["rotation_noise"], what + ".rotation_noise", &out->rotation_noise));
+  }
+  if ((out->position_noise.array() < 0).any() || (out->rotation_noise.array() < 0).any()) {
+    return Status::Error(Where(path, Line(n), what + ": noise must be >= 0"));
+  }
+  yaml_util::WarnUnknownKeys(path, n, {"position", "rotation", "position_noise", "rotation_noise"},
+                             warnings);
+  return Status::Ok();
+}
+
+Status GetInts(const std::string& path, const YAML::Node& n, const std::string& key,
+               std::vector<int>* out) {
+  std::vector<double> v;
+  TS_RETURN_IF_ERROR(GetDoubles(path, n, key, &v));
+  out->clear();
+  for (double x : v) {
+    if (x != std::floor(x)) {
+      return Status::Error(Where(path, Line(n[key]), key + ": expected integers"));
+    }
+    out->push_back(static_cast<int>(x));
+  }
+  return Status::Ok();
+}
+
+Status GetVector3(const std::string& path, const YAML::Node& n, const std::string& key,
+                  Eigen::Vector3d* out) {
+  std::vector<double> v;
+  TS_RETURN_IF_ERROR(GetDoubles(path, n, key, &v));
+  if (v.size() != 3 || !Eigen::Vector3d(v[0], v[1], v[2]).allFinite()) {
+    return Status::Error(Where(path, Line(n[key]), key + ": expected [x, y, z]"));
+  }
+  *out = Eigen::Vector3d(v[0], v[1], v[2]);
+  return Status::Ok();
+}
+
+Status GetBool(const std::string& path, const YAML::Node& n, const std::string& key, bool* out) {
+  if (!n[key]) return Status::Ok();
+  try {
+    *out = n[key].as<bool>();
+  } catch (const YAML::Exception&) {
+    return Status::Error(Where(path, Line(n[key]), key + ": expected true or false"));
+  }
+  return Status::Ok();
+}
+
+// A list of single-key maps (`- name: {...}`), TagSLAM's form for bodies and measurements.
+template <class F>
+Status ForEachNamed(const std::string& path, const YAML::Node& list, const std::string& what,
+                    F&& f) {
+  if (!list) return Status::Ok();
+  if (!list.IsSequence()) return Status::Error(Where(path, Line(list), what + ": expected a list"));
+  for (const YAML::Node& item : list) {
+    if (!item.IsMap() || item.size() != 1) {
+      return Status::Error(Where(path, Line(item), what + ": expected '- name: {...}'"));
+    }
+    const auto kv = *item.begin();
+    if (!kv.second.IsMap()) {
+      return Status::Error(Where(path, Line(kv.second), what + ": expected a map"));
+    }
+    TS_RETURN_IF_ERROR(f(kv.first.as<std::string>(), kv.second));
+  }
+  return Status::Ok();
+}
+
+Status ReadBody(const std::string& path, const std::string& name, const YAML::Node& n,
+                TagslamBody* b, std::vector<std::string>* warnings) {
+  b->name = name;
+  TS_RETURN_IF_ERROR(GetBool(path, n, "is_static", &b->is_static));
+  TS_RETURN_IF_ERROR(GetString(path, n, "type", &b->type, false));
+  if (b->type != "simple" && b->type != "board") {
+    return Status::Error(
+        Where(path, Line(n["type"]), name + ": type '" + b->type + "' (expected simple or board)"));
+  }
+  TS_RETURN_IF_ERROR(GetDouble(path, n, "default_tag_size", &b->default_tag_size, false));
+  TS_RETURN_IF_ERROR(
+      yaml_util::GetInt(path, n, "max_hamming_distance", &b->max_hamming_distance, false));
+  if (n["pose"]) {
+    TagslamPosePrior p;
+    TS_RETURN_IF_ERROR(ReadPosePrior(path, n["pose"], name + ".pose", &p, warnings));
+    b->pose = p;
+  }
+  if (n["ignore_tags"]) TS_RETURN_IF_ERROR(GetInts(path, n, "ignore_tags", &b->ignore_tags));
+  for (const char* k : {"override_tag_position_noise", "override_tag_rotation_noise",
+                        "fake_odom_translation_noise", "fake_odom_rotation_noise"}) {
+    if (!n[k]) continue;
+    double v = 0;
+    TS_RETURN_IF_ERROR(GetDouble(path, n, k, &v));
+    if (!(v > 0)) return Status::Error(Where(path, Line(n[k]), name + ": " + k + " must be > 0"));
+    const std::string key = k;
+    (key == "override_tag_position_noise"   ? b->override_tag_position_noise
+     : key == "override_tag_rotation_noise" ? b->override_tag_rotation_noise
+     : key == "fake_odom_translation_noise" ? b->fake_odom_translation_noise
+                                            : b->fake_odom_rotation_noise) = v;
+  }
+  TS_RETURN_IF_ERROR(GetString(path, n, "odom_topic", &b->odom_topic, false));
+  TS_RETURN_IF_ERROR(GetString(path, n, "odom_frame_id", &b->odom_frame_id, false));
+  if (n["T_body_odom"]) {
+    TagslamPosePrior p;
+    TS_RETURN_IF_ERROR(ReadPosePrior(path, n["T_body_odom"], name + ".T_body_odom", &p, warnings));
+    b->T_body_odom = p.T;
+  }
+  for (const auto& kv : n) {
+    const std::string k = kv.first.as<std::string>();
+    if (k.rfind("odom_", 0) == 0 && k != "odom_topic" && k != "odom_frame_id") {
+      double v = 0;
+      TS_RETURN_IF_ERROR(GetDouble(path, n, k, &v));
+      b->odom_parameters.emplace_back(k, v);
+    }
+  }
+  if (n["tags"]) {
+    if (!n["tags"].IsSequence()) {
+      return Status::Error(Where(path, Line(n["tags"]), name + ".tags: expected a list"));
+    }
+    for (const YAML::Node& t : n["tags"]) {
+      TagslamTag tag;
+      TS_RETURN_IF_ERROR(yaml_util::GetInt(path, t, "id", &tag.id));
+      TS_RETURN_IF_ERROR(GetDouble(path, t, "size", &tag.size, false));
+      TS_RETURN_IF_ERROR(yaml_util::GetInt(path, t, "bits", &tag.bits, false));
+      if (tag.id < 0 || !(tag.size >= 0)) {
+        return Status::Error(Where(path, Line(t), name + ": tag id >= 0 and size >= 0"));
+      }
+      if (t["pose"]) {
+        TagslamPosePrior p;
+        TS_RETURN_IF_ERROR(ReadPosePrior(
+            path, t["pose"], name + ".tag " + std::to_string(tag.id) + ".pose", &p, warnings));
+        tag.pose = p;
+      }
+      yaml_util::WarnUnknownKeys(path, t, {"id", "bits", "size", "pose"}, warnings);
+      b->tags.push_back(tag);
+    }
+  }
+  if (n["board"]) {
+    const YAML::Node bn = n["board"];
+    TagslamBoard bd;
+    TS_RETURN_IF_ERROR(yaml_util::GetInt(path, bn, "tag_start_id", &bd.tag_start_id));
+    TS_RETURN_IF_ERROR(yaml_util::GetInt(path, bn, "tag_bits", &bd.tag_bits, false));
+    TS_RETURN_IF_ERROR(yaml_util::GetInt(path, bn, "tag_rows", &bd.tag_rows));
+    TS_RETURN_IF_ERROR(yaml_util::GetInt(path, bn, "tag_columns", &bd.tag_columns));
+    TS_RETURN_IF_ERROR(GetDouble(path, bn, "tag_size", &bd.tag_size));
+    TS_RETURN_IF_ERROR(GetDouble(path, bn, "tag_spacing", &bd.tag_spacing));
+    TS_RETURN_IF_ERROR(GetDouble(path, bn, "tag_rotation_noise", &bd.tag_rotation_noise));
+    TS_RETURN_IF_ERROR(GetDouble(path, bn, "tag_position_noise", &bd.tag_position_noise));
+    if (bd.tag_rows < 1 || bd.tag_columns < 1 || !(bd.tag_size > 0) || !(bd.tag_spacing > 0)) {
+      return Status::Error(Where(path, Line(bn), name + ".board: rows, columns >= 1, sizes > 0"));
+    }
+    b->board = bd;
+  } else if (b->type == "board") {
+    return Status::Error(Where(path, Line(n), name + ": type board without a board section"));
+  }
+  yaml_util::WarnUnknownKeys(path, n,
+                             {"is_static",
+                              "type",
+                              "default_tag_size",
+                              "max_hamming_distance",
+                              "pose",
+                              "ignore_tags",
+                              "override_tag_position_noise",
+                              "override_tag_rotation_noise",
+                              "fake_odom_translation_noise",
+                              "fake_odom_rotation_noise",
+                              "odom_topic",
+                              "odom_frame_id",
+                              "odom_translation_noise",
+                              "odom_rotation_noise",
+                              "odom_acceleration",
+                              "odom_angular_acceleration",
+                              "odom_acceleration_noise_min",
+                              "odom_acceleration_noise_max",
+                              "odom_angular_acceleration_noise_min",
+                              "odom_angular_acceleration_noise_max",
+                              "tags",
+                              "board",
+                              "T_body_odom"},
+                             warnings);
+  return Status::Ok();
+}
+
 }  // namespace
+
+Status ParseTimeNs(const std::string& text, int64_t* ns) {
+  const size_t dot = text.find('.');
+  const std::string sec = text.substr(0, dot);
+  std::string frac = dot == std::string::npos ? "" : text.substr(dot + 1);
+  auto digits = [](const std::string& s) {
+    return !s.empty() && s.find_first_not_of("0123456789") == std::string::npos;
+  };
+  if (!digits(sec) || (!frac.empty() && !digits(frac)) || sec.size() > 11) {
+    return Status::Error("time '" + text + "': expected seconds[.fraction]");
+  }
+  frac = (frac + "000000000").substr(0, 9);
+  *ns = std::stoll(sec) * 1'000'000'000LL + std::stoll(frac);
+  return Status::Ok();
+}
+
+Status ReadTagslamConfig(const std::string& path, TagslamConfig* out,
+                         std::vector<std::string>* warnings) {
+  return yaml_util::Guard(path, [&]() -> Status {
+    *out = TagslamConfig();
+    YAML::Node root;
+    TS_RETURN_IF_ERROR(yaml_util::Load(path, &root));
+    if (!root.IsMap()) return Status::Error(Where(path, Line(root), "expected a map"));
+    const YAML::Node p = root["tagslam_parameters"];
+    if (p) {
+      TS_RETURN_IF_ERROR(GetString(path, p, "optimizer_mode", &out->optimizer_mode, false));
+      TS_RETURN_IF_ERROR(
+          GetDouble(path, p, "minimum_viewing_angle", &out->minimum_viewing_angle, false));
+      TS_RETURN_IF_ERROR(GetDouble(path, p, "pixel_noise", &out->pixel_noise, false));
+      TS_RETURN_IF_ERROR(GetDouble(path, p, "max_subgraph_error", &out->max_subgraph_error, false));
+      TS_RETURN_IF_ERROR(GetDouble(path, p, "subgraph_abs_prior_position_noise",
+                                   &out->subgraph_abs_prior_position_noise, false));
+      TS_RETURN_IF_ERROR(GetDouble(path, p, "subgraph_abs_prior_rotation_noise",
+                                   &out->subgraph_abs_prior_rotation_noise, false));
+      TS_RETURN_IF_ERROR(GetDouble(path, p, "minimum_tag_area", &out->minimum_tag_area, false));
+      TS_RETURN_IF_ERROR(yaml_util::GetInt(path, p, "max_num_incremental_opt",
+                                           &out->max_num_incremental_opt, false));
+      TS_RETURN_IF_ERROR(GetBool(path, p, "use_approximate_sync", &out->use_approximate_sync));
+      TS_RETURN_IF_ERROR(GetBool(path, p, "amnesia", &out->amnesia));
+      TS_RETURN_IF_ERROR(GetBool(path, p, "warn_unknown_tags", &out->warn_unknown_tags));
+      if (!(out->pixel_noise > 0)) {
+        return Status::Error(Where(path, Line(p["pixel_noise"]), "pixel_noise must be > 0"));
+      }
+      yaml_util::WarnUnknownKeys(
+          path, p,
+          {"optimizer_mode", "minimum_viewing_angle", "pixel_noise", "max_subgraph_error",
+           "subgraph_abs_prior_position_noise", "subgraph_abs_prior_rotation_noise",
+           "minimum_tag_area", "max_num_incremental_opt", "use_approximate_sync", "amnesia",
+           "warn_unknown_tags"},
+          warnings);
+    }
+    if (const YAML::Node d = root["body_defaults"]) {
+      TS_RETURN_IF_ERROR(
+          GetDouble(path, d, "position_noise", &out->body_default_position_noise, false));
+      TS_RETURN_IF_ERROR(
+          GetDouble(path, d, "rotation_noise", &out->body_default_rotation_noise, false));
+    }
+    TS_RETURN_IF_ERROR(GetString(path, root, "default_body", &out->default_body, false));
+    TS_RETURN_IF_ERROR(ForEachNamed(path, root["bodies"], "bodies",
+                                    [&](const std::string& name, const YAML::Node& n) {
+                                      TagslamBody b;
+                                      TS_RETURN_IF_ERROR(ReadBody(path, name, n, &b, warnings));
+                                      out->bodies.push_back(std::move(b));
+                                      return Status::Ok();
+                                    }));
+    if (out->bodies.empty()) return Status::Error(Where(path, 1, "no bodies"));
+    TS_RETURN_IF_ERROR(ForEachNamed(
+        path, root["distance_measurements"], "distance_measurements",
+        [&](const std::string& name, const YAML::Node& n) {
+          TagslamDistance m;
+          m.name = name;
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, n, "tag1", &m.tag1));
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, n, "tag2", &m.tag2));
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, n, "corner1", &m.corner1));
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, n, "corner2", &m.corner2));
+          TS_RETURN_IF_ERROR(GetDouble(path, n, "distance", &m.distance));
+          TS_RETURN_IF_ERROR(GetDouble(path, n, "noise", &m.noise));
+          if (m.corner1 < 0 || m.corner1 > 3 || m.corner2 < 0 || m.corner2 > 3 || !(m.noise > 0)) {
+            return Status::Error(Where(path, Line(n), name + ": corners 0..3, noise > 0"));
+          }
+          out->distances.push_back(m);
+          return Status::Ok();
+        }));
+    TS_RETURN_IF_ERROR(ForEachNamed(
+        path, root["coordinate_measurements"], "coordinate_measurements",
+        [&](const std::string& name, const YAML::Node& n) {
+          TagslamCoordinate m;
+          m.name = name;
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, n, "tag", &m.tag));
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, n, "corner", &m.corner));
+          TS_RETURN_IF_ERROR(GetDouble(path, n, "length", &m.length));
+          TS_RETURN_IF_ERROR(GetDouble(path, n, "noise", &m.noise));
+          TS_RETURN_IF_ERROR(GetVector3(path, n, "direction", &m.direction));
+          if (m.corner < 0 || m.corner > 3 || !(m.noise > 0) || m.direction.norm() < 1e-9) {
+            return Status::Error(
+                Where(path, Line(n), name + ": corner 0..3, noise > 0, direction"));
+          }
+          m.direction.normalize();
+          out->coordinates.push_back(m);
+          return Status::Ok();
+        }));
+    TS_RETURN_IF_ERROR(ForEachNamed(
+        path, root["plane_measurements"], "plane_measurements",
+        [&](const std::string& name, const YAML::Node& n) {
+          TagslamPlane m;
+          m.name = name;
+          TS_RETURN_IF_ERROR(GetInts(path, n, "tags", &m.tags));
+          TS_RETURN_IF_ERROR(GetDouble(path, n, "distance", &m.distance));
+          TS_RETURN_IF_ERROR(GetDouble(path, n, "noise", &m.noise));
+          TS_RETURN_IF_ERROR(GetVector3(path, n, "direction", &m.direction));
+          if (m.tags.empty() || !(m.noise > 0) || m.direction.norm() < 1e-9) {
+            return Status::Error(Where(path, Line(n), name + ": tags, noise > 0, direction"));
+          }
+          m.direction.normalize();
+          out->planes.push_back(m);
+          return Status::Ok();
+        }));
+    if (const YAML::Node r = root["tag_id_remap"]) {
+      if (!r.IsSequence()) return Status::Error(Where(path, Line(r), "tag_id_remap: a list"));
+      for (const YAML::Node& e : r) {
+        int id = -1;
+        TS_RETURN_IF_ERROR(yaml_util::GetInt(path, e, "id", &id));
+        if (!e["remaps"] || !e["remaps"].IsSequence()) {
+          return Status::Error(Where(path, Line(e), "tag_id_remap: remaps list missing"));
+        }
+        for (const YAML::Node& m : e["remaps"]) {
+          TagslamRemap rm;
+          rm.id = id;
+          TS_RETURN_IF_ERROR(yaml_util::GetInt(path, m, "remap_id", &rm.remap_id));
+          TS_RETURN_IF_ERROR(GetString(path, m, "camera", &rm.camera, false));
+          std::string t0, t1;
+          TS_RETURN_IF_ERROR(GetString(path, m, "start_time", &t0));
+          TS_RETURN_IF_ERROR(GetString(path, m, "end_time", &t1));
+          if (Status st = ParseTimeNs(t0, &rm.start_ns); !st.ok()) {
+            return Status::Error(Where(path, Line(m["start_time"]), st.message()));
+          }
+          if (Status st = ParseTimeNs(t1, &rm.end_ns); !st.ok()) {
+            return Status::Error(Where(path, Line(m["end_time"]), st.message()));
+          }
+          out->remaps.push_back(rm);
+        }
+      }
+    }
+    if (const YAML::Node q = root["squash"]) {
+      if (!q.IsSequence()) return Status::Error(Where(path, Line(q), "squash: expected a list"));
+      for (const YAML::Node& e : q) {
+        TagslamSquash sq;
+        std::string t;
+        TS_RETURN_IF_ERROR(GetString(path, e, "time", &t));
+        if (Status st = ParseTimeNs(t, &sq.t_ns); !st.ok()) {
+          return Status::Error(Where(path, Line(e["time"]), st.message()));
+        }
+        TS_RETURN_IF_ERROR(GetInts(path, e, "tags", &sq.tags));
+        out->squash.push_back(sq);
+      }
+    }
+    yaml_util::WarnUnknownKeys(
+        path, root,
+        {"tagslam_parameters", "body_defaults", "default_body", "bodies", "distance_measurements",
+         "coordinate_measurements", "plane_measurements", "tag_id_remap", "squash"},
+        warnings);
+    return Status::Ok();
+  });
+}
 
 Status ReadTagslamCameras(const std::string& path, std::vector<TagslamCamera>* out,
                           std::vector<std::string>* warnings) {

@@ -1,4 +1,6 @@
-// TagSLAM's cameras.yaml and camera_poses.yaml: every shared tagslam_test case reads (each
+// TagSLAM's tagslam.yaml, cameras.yaml and camera_poses.yaml: every shared tagslam_test
+// case reads (tagslam.yaml: bodies, tags, boards, measurements, remaps, squash with values
+// checked against the files; each
 // camera with intrinsics, rig body and topics; each pose with a proper rotation and a
 // square-root information matrix); test_1's values as written in its files; test_14's
 // flexible extrinsics (wiggle 0.01); a write/read round trip; bad input names file and line.
@@ -6,9 +8,11 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
+#include "core/geometry/so3.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -69,6 +73,77 @@ TEST(TagslamIo, EverySharedCaseReads) {
   EXPECT_EQ(c14[0].wiggle_translation, 0.01);
 }
 
+TEST(TagslamIo, TagslamYamlOfEverySharedCase) {
+  if (test::SharedDataDir().empty() || !std::filesystem::exists(Case(""))) {
+    GTEST_SKIP() << "../shared/data/tagslam_test not found";
+  }
+  int cases = 0;
+  for (const auto& e : std::filesystem::directory_iterator(Case(""))) {
+    if (!e.is_directory()) continue;
+    TagslamConfig c;
+    std::vector<std::string> warnings;
+    const Status st = ReadTagslamConfig(e.path().string() + "/tagslam.yaml", &c, &warnings);
+    ASSERT_TRUE(st.ok()) << st.message();
+    EXPECT_FALSE(c.bodies.empty());
+    for (const std::string& w : warnings) std::printf("%s\n", w.c_str());
+    EXPECT_TRUE(warnings.empty()) << e.path();  // every key of TagSLAM's files is read
+    ++cases;
+  }
+  EXPECT_EQ(cases, 11);
+  TagslamConfig t1;
+  ASSERT_TRUE(ReadTagslamConfig(Case("test_1/tagslam.yaml"), &t1).ok());
+  EXPECT_EQ(t1.default_body, "perch");
+  EXPECT_EQ(t1.minimum_viewing_angle, 12.0);
+  EXPECT_EQ(t1.pixel_noise, 1.0);
+  EXPECT_EQ(t1.max_subgraph_error, 50.0);
+  ASSERT_EQ(t1.bodies.size(), 2u);
+  const TagslamBody& perch = t1.bodies[0];
+  EXPECT_EQ(perch.name, "perch");
+  EXPECT_TRUE(perch.is_static);
+  ASSERT_TRUE(perch.pose);
+  EXPECT_NEAR(so3::LogQuat(perch.pose->T.q).y(), 1.507963, 1e-12);
+  EXPECT_EQ(perch.pose->position_noise, Eigen::Vector3d::Constant(1e-4));
+  ASSERT_EQ(perch.tags.size(), 1u);
+  EXPECT_EQ(perch.tags[0].id, 0);
+  EXPECT_EQ(perch.tags[0].size, 0.225);
+  EXPECT_FALSE(t1.bodies[1].is_static);
+  EXPECT_EQ(t1.bodies[1].name, "rig");
+  TagslamConfig t13;
+  ASSERT_TRUE(ReadTagslamConfig(Case("test_13/tagslam.yaml"), &t13).ok());
+  EXPECT_EQ(t13.bodies.size(), 17u);
+  int boards = 0;
+  for (const TagslamBody& b : t13.bodies) boards += b.board.has_value();
+  EXPECT_EQ(boards, 16);
+  ASSERT_TRUE(t13.bodies[1].board);
+  EXPECT_EQ(t13.bodies[1].board->tag_start_id, 6);
+  EXPECT_EQ(t13.bodies[1].board->tag_rows, 2);
+  EXPECT_EQ(t13.bodies[1].board->tag_columns, 3);
+  EXPECT_EQ(t13.distances.size(), 14u);
+  EXPECT_EQ(t13.distances[0].tag1, 24);
+  EXPECT_EQ(t13.distances[0].distance, 6.017);
+  EXPECT_EQ(t13.distances[0].noise, 0.0002);
+  EXPECT_EQ(t13.coordinates.size(), 21u);
+  EXPECT_EQ(t13.coordinates[0].tag, 6);
+  EXPECT_EQ(t13.coordinates[0].length, 2.070);
+  ASSERT_EQ(t13.squash.size(), 40u);
+  EXPECT_EQ(t13.squash[0].t_ns, 1527206556891942748LL);  // all nine decimals kept
+  EXPECT_EQ(t13.squash[0].tags, std::vector<int>{85});
+  TagslamConfig t14;
+  ASSERT_TRUE(ReadTagslamConfig(Case("test_14/tagslam.yaml"), &t14).ok());
+  ASSERT_EQ(t14.planes.size(), 1u);
+  EXPECT_EQ(t14.planes[0].tags.size(), 32u);
+  EXPECT_EQ(t14.planes[0].distance, 0.7);
+  EXPECT_EQ(t14.bodies[1].fake_odom_translation_noise.value_or(0), 1.0);
+  TagslamConfig t11;
+  ASSERT_TRUE(ReadTagslamConfig(Case("test_11/tagslam.yaml"), &t11).ok());
+  ASSERT_EQ(t11.remaps.size(), 2u);
+  EXPECT_EQ(t11.remaps[0].id, 20);
+  EXPECT_EQ(t11.remaps[0].remap_id, 420);
+  EXPECT_EQ(t11.remaps[0].start_ns, 1541686885999522770LL);
+  EXPECT_EQ(t11.bodies[0].ignore_tags.size(), 10u);
+  EXPECT_EQ(t11.bodies[0].override_tag_position_noise.value_or(0), 0.1);
+}
+
 TEST(TagslamIo, RoundTripAndBadInput) {
   const std::string dir = test::TempDir("tagslam_io");
   TagslamCameraPose a;
@@ -105,6 +180,24 @@ TEST(TagslamIo, RoundTripAndBadInput) {
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.message().find("bad2.yaml"), std::string::npos) << st.message();
   EXPECT_FALSE(ReadTagslamCameraPoses(dir + "/missing.yaml", &back).ok());
+  // tagslam.yaml: a board body without its board, a corner out of range, a bad time.
+  TagslamConfig tc;
+  std::ofstream(dir + "/t1.yaml") << "bodies:\n - b:\n     is_static: true\n     type: board\n";
+  st = ReadTagslamConfig(dir + "/t1.yaml", &tc);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("t1.yaml:3"), std::string::npos) << st.message();
+  std::ofstream(dir + "/t2.yaml")
+      << "bodies:\n - b:\n     is_static: true\ndistance_measurements:\n - d:\n"
+         "     tag1: 1\n     tag2: 2\n     corner1: 4\n     corner2: 0\n"
+         "     distance: 1\n     noise: 0.1\n";
+  st = ReadTagslamConfig(dir + "/t2.yaml", &tc);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("corners 0..3"), std::string::npos) << st.message();
+  int64_t ns = 0;
+  EXPECT_TRUE(ParseTimeNs("12.5", &ns).ok());
+  EXPECT_EQ(ns, 12'500'000'000LL);
+  EXPECT_FALSE(ParseTimeNs("12.5e3", &ns).ok());
+  EXPECT_FALSE(ParseTimeNs("-1", &ns).ok());
   std::vector<TagslamCamera> cams;
   std::ofstream(dir + "/cams.yaml") << "cam0:\n  camera_model: pinhole\n"
                                        "  intrinsics: [400, 400, 320, 240]\n"
