@@ -10,6 +10,7 @@
 #include "frontends/imu/static_initializer.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
+#include "frontends/tags/tag_detector.h"
 #include "solvers/estimator.h"
 #include "solvers/factor_config.h"
 #include "solvers/map_builder.h"
@@ -17,24 +18,25 @@
 namespace tunnelsam::app {
 
 struct Config {
-  MapConfig map;                 // generalized-cylinder map geometry
-  InfoConfig info;               // dataset inspection
-  SimulationConfig sim;          // synthetic flights
-  ImuPreintegrationConfig imu;   // IMU preintegration
-  StaticInitConfig static_init;  // static initialisation
-  LidarPreprocessConfig lidar;   // scan preprocessing
-  KnotFitConfig knots;           // per-scan knot fitting (chord from map.chord)
-  FactorsConfig factors;         // factor families of the graph (switches for ablations)
-  MapBuilderConfig map_builder;  // growing the world map from per-scan knots
-  WindowConfig window;           // the sliding-window smoother
-  BatchConfig batch;             // the full batch
-  KnotChainSigmas chain;         // knot chain smoothness (window and batch)
+  MapConfig map;                   // generalized-cylinder map geometry
+  InfoConfig info;                 // dataset inspection
+  SimulationConfig sim;            // synthetic flights
+  ImuPreintegrationConfig imu;     // IMU preintegration
+  StaticInitConfig static_init;    // static initialisation
+  LidarPreprocessConfig lidar;     // scan preprocessing
+  KnotFitConfig knots;             // per-scan knot fitting (chord from map.chord)
+  FactorsConfig factors;           // factor families of the graph (switches for ablations)
+  MapBuilderConfig map_builder;    // growing the world map from per-scan knots
+  WindowConfig window;             // the sliding-window smoother
+  BatchConfig batch;               // the full batch
+  KnotChainSigmas chain;           // knot chain smoothness (window and batch)
+  TagDetectorConfig tag_detector;  // AprilTag detection (libapriltag)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
            factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
-           batch.IsValid(why) && chain.IsValid(why);
+           batch.IsValid(why) && chain.IsValid(why) && tag_detector.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -50,6 +52,7 @@ struct Config {
     v.Section("window", window);
     v.Section("batch", batch);
     v.Section("chain", chain);
+    v.Section("tag_detector", tag_detector);
   }
 };
 

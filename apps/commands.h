@@ -22,5 +22,6 @@ void RegisterImu(CLI::App& app, GlobalOptions& g);
 void RegisterFit(CLI::App& app, GlobalOptions& g);
 void RegisterEvaluate(CLI::App& app, GlobalOptions& g);
 void RegisterOdometry(CLI::App& app, GlobalOptions& g);
+void RegisterTags(CLI::App& app, GlobalOptions& g);
 
 }  // namespace tunnelsam::app

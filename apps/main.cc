@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
   app::RegisterFit(app, g);
   app::RegisterEvaluate(app, g);
   app::RegisterOdometry(app, g);
+  app::RegisterTags(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

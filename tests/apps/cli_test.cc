@@ -192,4 +192,27 @@ TEST(Cli, BadInputGivesClearErrorsNotCrashes) {
 }
 
 }  // namespace
+// detect-tags: with upstream's settings (config tag_detector.refine_edges false) libapriltag's
+// regression image gives its 25 expected tag36h11 detections as JSON; a missing image is an
+// error naming it (exit code 2) while the others are reported.
+TEST(Cli, DetectTags) {
+  const std::string img =
+      tunnelsam::test::SharedDataDir() + "/apriltag_test_images/34085369442_304b6bafd9_c.jpg";
+  if (tunnelsam::test::SharedDataDir().empty() || !std::filesystem::exists(img)) {
+    GTEST_SKIP() << img << " not found";
+  }
+  const std::string cfg = tunnelsam::test::TempDir("detect_tags") + "/c.yaml";
+  std::ofstream(cfg) << "tag_detector:\n  refine_edges: false\n";
+  RunResult r = Exec("--config " + cfg + " detect-tags " + img);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out.substr(r.out.find("[\n")));
+  ASSERT_EQ(j.size(), 1u);
+  EXPECT_EQ(j[0]["detections"].size(), 25u);
+  EXPECT_EQ(j[0]["detections"][0]["corners"].size(), 4u);
+  r = Exec("detect-tags " + img + " /nonexistent/x.png");
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("/nonexistent/x.png"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\"detections\""), std::string::npos);
+}
+
 }  // namespace tunnelsam
