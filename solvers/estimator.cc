@@ -574,33 +574,27 @@ void Estimator::Marginalise() {
   }
 }
 
-std::optional<KeyframeEstimate> Estimator::LatestState() const {
-  if (window_.empty()) return std::nullopt;
-  const Keyframe& kf = *window_.back();
+KeyframeEstimate Estimator::EstimateOf(const Keyframe& kf) {
   KeyframeEstimate e;
   e.t_ns = kf.state.t_ns;
   e.T_W_B = kf.state.T_W_B();
   e.v_W = kf.state.v_W();
   e.bias = kf.state.Bias();
   e.T_W_B_realtime = kf.T_realtime;
+  e.covariance = kf.covariance;
+  e.local = kf.local;
   return e;
+}
+
+std::optional<KeyframeEstimate> Estimator::LatestState() const {
+  if (window_.empty()) return std::nullopt;
+  return EstimateOf(*window_.back());
 }
 
 std::vector<KeyframeEstimate> Estimator::Keyframes() const {
   std::vector<KeyframeEstimate> out;
-  auto add = [&](const Keyframe& kf) {
-    KeyframeEstimate e;
-    e.t_ns = kf.state.t_ns;
-    e.T_W_B = kf.state.T_W_B();
-    e.v_W = kf.state.v_W();
-    e.bias = kf.state.Bias();
-    e.T_W_B_realtime = kf.T_realtime;
-    e.covariance = kf.covariance;
-    e.local = kf.local;
-    out.push_back(e);
-  };
-  for (const auto& kf : history_) add(*kf);
-  for (const auto& kf : window_) add(*kf);
+  for (const auto& kf : history_) out.push_back(EstimateOf(*kf));
+  for (const auto& kf : window_) out.push_back(EstimateOf(*kf));
   return out;
 }
 

@@ -215,6 +215,7 @@ class Estimator {
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
   void AddKnotsFromMap();
   void Reactivate(int id);
+  static KeyframeEstimate EstimateOf(const Keyframe& kf);
 
   EstimatorConfig config_;
   ImuCalibration imu_calib_;
