@@ -29,6 +29,14 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
+# ROS1 bags without ROS (Debian's librosbag-storage-dev): rosbag/bag.h pulls in the ROS 2
+# pluginlib Debian ships, hence the extra include paths (../shared/docs/ENVIRONMENT.md).
+find_package(BZip2 REQUIRED)
+find_path(TUNNELSAM_ROSBAG_INCLUDE rosbag/bag.h REQUIRED)
+set(TUNNELSAM_ROSBAG_INCLUDE_DIRS /usr/include/pluginlib /usr/include/class_loader
+    /usr/include/rcpputils /usr/include/rcutils /usr/include/ament_index_cpp)
+set(TUNNELSAM_ROSBAG_LIBRARIES rosbag_storage roscpp_serialization rostime console_bridge
+    class_loader rcpputils rcutils ament_index_cpp boost_filesystem BZip2::BZip2)
 
 set(TUNNELSAM_VERSION_STRING ${PROJECT_VERSION})
 include(cmake/TunnelsamLibrary.cmake)

@@ -17,9 +17,11 @@ tunnelsam_library(core
     io/dataset.cc
     io/tag_poses.cc
     io/tagslam_io.cc
+    io/ros_bag.cc
     imu/preintegration.cc
   PUBLIC_DEPS Eigen3::Eigen Ceres::ceres
   PRIVATE_DEPS ${PCL_LIBRARIES} opencv_core opencv_imgproc opencv_imgcodecs yaml-cpp
-               nlohmann_json::nlohmann_json)
-target_include_directories(tunnelsam_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+               nlohmann_json::nlohmann_json ${TUNNELSAM_ROSBAG_LIBRARIES})
+target_include_directories(tunnelsam_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS}
+                           ${TUNNELSAM_ROSBAG_INCLUDE_DIRS})
 target_compile_definitions(tunnelsam_core PRIVATE ${PCL_DEFINITIONS})

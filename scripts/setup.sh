@@ -9,6 +9,8 @@ PACKAGES=(
   libyaml-cpp-dev libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libopenmpi-dev
+  librosbag-storage-dev libroscpp-core-dev librcpputils-dev librcutils-dev
+  libament-index-cpp-dev libclass-loader-dev libbz2-dev
   python3-matplotlib python3-numpy
 )
 missing=()

@@ -16,6 +16,7 @@ tunnelsam_test(knot_chain_test core/knot_chain_test.cc LIBS tunnelsam::core tunn
 tunnelsam_test(camera_test core/camera_test.cc LIBS tunnelsam::core opencv_core opencv_calib3d)
 tunnelsam_test(io_test core/io_test.cc LIBS tunnelsam::core)
 tunnelsam_test(tagslam_io_test core/tagslam_io_test.cc LIBS tunnelsam::core)
+tunnelsam_test(ros_bag_test core/ros_bag_test.cc LIBS tunnelsam::core)
 tunnelsam_test(config_test apps/config_test.cc LIBS tunnelsam_app_lib)
 tunnelsam_test(evaluation_test apps/evaluation_test.cc LIBS tunnelsam_app_lib)
 tunnelsam_test(cli_test apps/cli_test.cc LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)
