@@ -42,6 +42,7 @@ tunnelsam_test(marginalizer_test solvers/marginalizer_test.cc LIBS tunnelsam::so
 tunnelsam_test(estimator_test solvers/estimator_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(map_builder_test solvers/map_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)
+tunnelsam_test(tag_corner_factor_test factors/tag_corner_factor_test.cc LIBS tunnelsam::factors)
 tunnelsam_test(tunnel_factors_test factors/tunnel_factors_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 find_package(PCL 1.10 REQUIRED COMPONENTS common search segmentation sample_consensus)
 tunnelsam_test(mug_cylinder_test frontends/mug_cylinder_test.cc
