@@ -1,7 +1,10 @@
-// Tag poses in TagSLAM's poses.yaml form (a re-loadable `bodies:` section): used for the
-// simulator's ground truth and for tag-SLAM results.
+// Tag poses in TagSLAM's poses.yaml form (a re-loadable `bodies:` section, read back by
+// ReadTagslamConfig): used for the simulator's ground truth and for tag-SLAM results; and
+// TagSLAM's tag_corners.txt (one line per corner: time tagid cameraid corner u v).
 #pragma once
 
+#include <Eigen/Core>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -14,10 +17,21 @@ struct TagPose {
   int id = 0;
   double size = 0;
   Pose T_body_tag;
+  // Sigmas (sqrt of the marginal diagonal, as TagSLAM writes them); zero: not written.
+  Eigen::Vector3d position_sigma = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rotation_sigma = Eigen::Vector3d::Zero();
+};
+
+struct TagCornerRecord {
+  int64_t t_ns = 0;
+  int tag_id = 0, camera = 0, corner = 0;
+  Eigen::Vector2d uv = Eigen::Vector2d::Zero();
 };
 
 // One static body `body` (at the identity) holding `tags`; rotations as rotation vectors.
 Status WriteTagPosesYaml(const std::string& path, const std::string& body,
                          const std::vector<TagPose>& tags);
+// Times as seconds with nine decimals (exact).
+Status WriteTagCornersTxt(const std::string& path, const std::vector<TagCornerRecord>& corners);
 
 }  // namespace tunnelsam

@@ -13,6 +13,7 @@
 #include <fstream>
 
 #include "core/geometry/so3.h"
+#include "core/io/tag_poses.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -207,6 +208,51 @@ TEST(TagslamIo, RoundTripAndBadInput) {
   st = ReadTagslamCameras(dir + "/cams.yaml", &cams);
   ASSERT_FALSE(st.ok());  // no rig_body
   EXPECT_NE(st.message().find("rig_body"), std::string::npos) << st.message();
+}
+
+// Our poses.yaml writer's output reads back through the tagslam.yaml reader (TagSLAM's
+// re-loadable form): body, tag ids, sizes, poses and sigmas; tag_corners.txt lines.
+TEST(TagslamIo, PosesYamlReadsBackAndCornersTxt) {
+  const std::string dir = test::TempDir("tagslam_poses");
+  std::vector<TagPose> tags(2);
+  tags[0].id = 7;
+  tags[0].size = 0.165;
+  tags[0].T_body_tag = Pose(Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitY())),
+                            Eigen::Vector3d(1, 2, 3));
+  tags[1].id = 9;
+  tags[1].size = 0.2;
+  tags[1].position_sigma = Eigen::Vector3d(0.01, 0.02, 0.03);
+  tags[1].rotation_sigma = Eigen::Vector3d(0.001, 0.002, 0.003);
+  ASSERT_TRUE(WriteTagPosesYaml(dir + "/poses.yaml", "tunnel", tags).ok());
+  TagslamConfig c;
+  std::vector<std::string> warnings;
+  const Status st = ReadTagslamConfig(dir + "/poses.yaml", &c, &warnings);
+  ASSERT_TRUE(st.ok()) << st.message();
+  EXPECT_TRUE(warnings.empty());
+  ASSERT_EQ(c.bodies.size(), 1u);
+  EXPECT_EQ(c.bodies[0].name, "tunnel");
+  ASSERT_EQ(c.bodies[0].tags.size(), 2u);
+  const TagslamTag& t0 = c.bodies[0].tags[0];
+  EXPECT_EQ(t0.id, 7);
+  EXPECT_EQ(t0.size, 0.165);
+  ASSERT_TRUE(t0.pose);
+  EXPECT_LT((t0.pose->T.p - tags[0].T_body_tag.p).norm(), 1e-9);
+  EXPECT_LT(t0.pose->T.q.angularDistance(tags[0].T_body_tag.q), 1e-9);
+  EXPECT_TRUE(t0.pose->position_noise.isZero());
+  ASSERT_TRUE(c.bodies[0].tags[1].pose);
+  EXPECT_LT((c.bodies[0].tags[1].pose->position_noise - tags[1].position_sigma).norm(), 1e-12);
+  EXPECT_LT((c.bodies[0].tags[1].pose->rotation_noise - tags[1].rotation_sigma).norm(), 1e-12);
+  TagCornerRecord r;
+  r.t_ns = 1530733607618506167LL;
+  r.tag_id = 3;
+  r.camera = 1;
+  r.corner = 2;
+  r.uv = Eigen::Vector2d(12.25, 800.5);
+  ASSERT_TRUE(WriteTagCornersTxt(dir + "/tag_corners.txt", {r}).ok());
+  std::ifstream f(dir + "/tag_corners.txt");
+  std::string line;
+  ASSERT_TRUE(std::getline(f, line));
+  EXPECT_EQ(line, "1530733607.618506167 3 1 2 12.2500 800.5000");
 }
 
 }  // namespace
