@@ -259,6 +259,20 @@ Status ParseTimeNs(const std::string& text, int64_t* ns) {
   return Status::Ok();
 }
 
+namespace {
+
+// A time given as "seconds.fraction" (string or number), to the nanosecond.
+Status GetTime(const std::string& path, const YAML::Node& n, const std::string& key, int64_t* ns) {
+  std::string t;
+  TS_RETURN_IF_ERROR(GetString(path, n, key, &t));
+  if (Status st = ParseTimeNs(t, ns); !st.ok()) {
+    return Status::Error(Where(path, Line(n[key]), st.message()));
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status ReadTagslamConfig(const std::string& path, TagslamConfig* out,
                          std::vector<std::string>* warnings) {
   return yaml_util::Guard(path, [&]() -> Status {
@@ -373,15 +387,8 @@ Status ReadTagslamConfig(const std::string& path, TagslamConfig* out,
           rm.id = id;
           TS_RETURN_IF_ERROR(yaml_util::GetInt(path, m, "remap_id", &rm.remap_id));
           TS_RETURN_IF_ERROR(GetString(path, m, "camera", &rm.camera, false));
-          std::string t0, t1;
-          TS_RETURN_IF_ERROR(GetString(path, m, "start_time", &t0));
-          TS_RETURN_IF_ERROR(GetString(path, m, "end_time", &t1));
-          if (Status st = ParseTimeNs(t0, &rm.start_ns); !st.ok()) {
-            return Status::Error(Where(path, Line(m["start_time"]), st.message()));
-          }
-          if (Status st = ParseTimeNs(t1, &rm.end_ns); !st.ok()) {
-            return Status::Error(Where(path, Line(m["end_time"]), st.message()));
-          }
+          TS_RETURN_IF_ERROR(GetTime(path, m, "start_time", &rm.start_ns));
+          TS_RETURN_IF_ERROR(GetTime(path, m, "end_time", &rm.end_ns));
           out->remaps.push_back(rm);
         }
       }
@@ -390,11 +397,7 @@ Status ReadTagslamConfig(const std::string& path, TagslamConfig* out,
       if (!q.IsSequence()) return Status::Error(Where(path, Line(q), "squash: expected a list"));
       for (const YAML::Node& e : q) {
         TagslamSquash sq;
-        std::string t;
-        TS_RETURN_IF_ERROR(GetString(path, e, "time", &t));
-        if (Status st = ParseTimeNs(t, &sq.t_ns); !st.ok()) {
-          return Status::Error(Where(path, Line(e["time"]), st.message()));
-        }
+        TS_RETURN_IF_ERROR(GetTime(path, e, "time", &sq.t_ns));
         TS_RETURN_IF_ERROR(GetInts(path, e, "tags", &sq.tags));
         out->squash.push_back(sq);
       }

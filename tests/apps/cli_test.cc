@@ -10,24 +10,15 @@
 #include <sstream>
 #include <vector>
 
+#include "tests/apps/run_cli.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
 namespace {
 
-struct RunResult {
-  int code;
-  std::string out;
-};
-
-RunResult Exec(const std::string& args) {
-  const std::string cmd = std::string(TUNNELSAM_BIN) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  while (size_t n = fread(buf.data(), 1, buf.size(), p)) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+using tunnelsam::test::RunResult;
+RunResult Exec(const std::string& args, const std::string& prefix = "") {
+  return tunnelsam::test::RunCli(args, prefix);
 }
 
 TEST(Cli, HelpAndVersion) {

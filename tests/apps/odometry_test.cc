@@ -22,23 +22,14 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "tests/apps/run_cli.h"
 #include "tests/test_util.h"
 
 namespace {
 
-struct RunResult {
-  int code;
-  std::string out;
-};
-
+using tunnelsam::test::RunResult;
 RunResult Exec(const std::string& args, const std::string& prefix = "") {
-  const std::string cmd = prefix + std::string(TUNNELSAM_BIN) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  while (size_t n = fread(buf.data(), 1, buf.size(), p)) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  return tunnelsam::test::RunCli(args, prefix);
 }
 
 nlohmann::json ReadJson(const std::string& path) {
