@@ -14,6 +14,7 @@
 #include "solvers/estimator.h"
 #include "solvers/factor_config.h"
 #include "solvers/map_builder.h"
+#include "solvers/tag_slam.h"
 
 namespace tunnelsam::app {
 
@@ -31,12 +32,14 @@ struct Config {
   BatchConfig batch;               // the full batch
   KnotChainSigmas chain;           // knot chain smoothness (window and batch)
   TagDetectorConfig tag_detector;  // AprilTag detection (libapriltag)
+  TagSlamConfig tagslam;           // TagSLAM-compatible tag SLAM (gates, families, batch)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
            factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
-           batch.IsValid(why) && chain.IsValid(why) && tag_detector.IsValid(why);
+           batch.IsValid(why) && chain.IsValid(why) && tag_detector.IsValid(why) &&
+           tagslam.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -53,6 +56,7 @@ struct Config {
     v.Section("batch", batch);
     v.Section("chain", chain);
     v.Section("tag_detector", tag_detector);
+    v.Section("tagslam", tagslam);
   }
 };
 

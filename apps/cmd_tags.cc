@@ -1,15 +1,30 @@
+// Tag commands (issue 7):
 // `tunnelsam detect-tags <image>...`: AprilTag detections of images (libapriltag through
 // frontends/tags, settings from the config's `tag_detector` section) as JSON on stdout;
 // a missing or undecodable image is an error naming the file (the others are still
 // reported).
+// `tunnelsam tags <tagslam case> --out <dir>`: TagSLAM-compatible full-batch tag SLAM
+// (solvers/tag_slam, config section `tagslam`): poses.yaml, camera_poses.yaml,
+// trajectory_<body>.tum, solution.csv, tag_corners.txt, summary.json, config.yaml.
+// `tunnelsam tags compare <dir> <reference.bag>`: our solution against TagSLAM's (rig
+// trajectory, tags, extrinsics) and the corner residuals at both; compare.md/json.
 #include <spdlog/spdlog.h>
 
+#include <Eigen/Cholesky>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "apps/commands.h"
+#include "apps/config_yaml.h"
+#include "core/geometry/so3.h"
+#include "core/io/csv.h"
 #include "core/io/image.h"
+#include "core/io/tag_poses.h"
 #include "frontends/tags/tag_detector.h"
+#include "solvers/tag_slam.h"
 
 namespace tunnelsam::app {
 namespace {
@@ -56,6 +71,303 @@ int RunDetectTags(const DetectTagsOptions& o, const Config& cfg) {
   return failed ? 2 : 0;
 }
 
+struct TagsOptions {
+  std::string case_dir, out;
+};
+struct CompareOptions {
+  std::string dir, reference, case_dir;
+};
+
+nlohmann::json CornerJson(const CornerStats& c) {
+  return {{"detections", c.detections}, {"corners", c.corners}, {"missing", c.missing},
+          {"rms_px", c.rms_px},         {"median_px", c.median_px}, {"p95_px", c.p95_px},
+          {"max_px", c.max_px}};
+}
+
+long PeakRssKb() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
+  }
+  return 0;
+}
+
+Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
+                        const TagSlamReport& rep, const Config& cfg, double wall_s) {
+  const TagSlamSolution& s = slam.solution();
+  const TagSlamSigmas& sig = slam.sigmas();
+  TS_RETURN_IF_ERROR(WriteTagSlamSolution(out + "/solution.csv", s));
+  // poses.yaml: static bodies with their poses, every body's tags.
+  std::vector<BodyPoses> bodies;
+  for (const TagslamBody& b : in.config.bodies) {
+    BodyPoses bp;
+    bp.name = b.name;
+    bp.is_static = b.is_static;
+    if (auto it = s.static_bodies.find(b.name); it != s.static_bodies.end()) {
+      bp.pose = it->second;
+      if (auto js = sig.static_bodies.find(b.name); js != sig.static_bodies.end()) {
+        bp.rotation_sigma = js->second.head<3>();
+        bp.position_sigma = js->second.tail<3>();
+      }
+    }
+    bodies.push_back(bp);
+  }
+  std::map<std::string, size_t> body_of;
+  for (size_t i = 0; i < bodies.size(); ++i) body_of[bodies[i].name] = i;
+  std::map<int, std::pair<std::string, double>> tag_body;  // id -> body, size
+  for (const TagslamBody& b : in.config.bodies) {
+    for (const TagslamTag& t : b.tags) tag_body[t.id] = {b.name, t.size > 0 ? t.size : b.default_tag_size};
+  }
+  const TagslamBody* def = nullptr;
+  for (const TagslamBody& b : in.config.bodies) {
+    if (b.name == in.config.default_body) def = &b;
+  }
+  for (const auto& [id, T] : s.tags) {
+    auto it = tag_body.find(id);
+    std::string body = it != tag_body.end() ? it->second.first : (def ? def->name : "");
+    if (body.empty()) continue;
+    TagPose tp;
+    tp.id = id;
+    tp.size = it != tag_body.end() ? it->second.second : def->default_tag_size;
+    tp.T_body_tag = T;
+    if (auto js = sig.tags.find(id); js != sig.tags.end()) {
+      tp.rotation_sigma = js->second.head<3>();
+      tp.position_sigma = js->second.tail<3>();
+    }
+    bodies[body_of[body]].tags.push_back(tp);
+  }
+  TS_RETURN_IF_ERROR(WriteBodiesYaml(out + "/poses.yaml", bodies));
+  // camera_poses.yaml: R = upper Cholesky factor of the marginal information.
+  std::vector<TagslamCameraPose> cps;
+  for (const TagslamCamera& c : in.cameras) {
+    TagslamCameraPose cp;
+    cp.camera = c.calibration.name;
+    if (auto it = s.cameras.find(cp.camera); it != s.cameras.end()) {
+      TagslamPose tp;
+      tp.T = it->second;
+      if (auto jt = sig.camera_covariances.find(cp.camera); jt != sig.camera_covariances.end()) {
+        Eigen::LLT<Matrix6d> llt(jt->second.inverse());
+        if (llt.info() == Eigen::Success) tp.sqrt_information = llt.matrixU();
+      }
+      cp.T_rig_cam = tp;
+    }
+    cps.push_back(cp);
+  }
+  TS_RETURN_IF_ERROR(WriteTagslamCameraPoses(out + "/camera_poses.yaml", cps));
+  for (const auto& [name, m] : s.dynamic_bodies) {
+    std::vector<StampedPose> tum;
+    for (const auto& [t, T] : m) tum.push_back({t * 1e-9, T});
+    TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory_" + name + ".tum", tum));
+  }
+  std::vector<TagCornerRecord> rec;
+  for (const TagSlam::CornerRecord& r : slam.AcceptedDetections()) {
+    for (int k = 0; k < 4; ++k) rec.push_back({r.t_ns, r.tag_id, r.camera, k, r.uv[k]});
+  }
+  TS_RETURN_IF_ERROR(WriteTagCornersTxt(out + "/tag_corners.txt", rec));
+  nlohmann::json j;
+  j["case"] = std::filesystem::absolute(in.dir).string();
+  j["frames"] = rep.frames;
+  j["detections"] = rep.detections;
+  j["accepted_detections"] = rep.accepted;
+  j["rejected"] = rep.rejected;
+  j["factors"] = {{"corner", rep.corner_factors},
+                  {"prior", rep.prior_factors},
+                  {"relative", rep.relative_factors},
+                  {"measurement", rep.measurement_factors}};
+  j["variables"] = rep.variables;
+  j["iterations"] = rep.iterations;
+  j["converged"] = rep.converged;
+  j["cost"] = {{"initial", rep.initial_cost}, {"final", rep.final_cost}};
+  j["time_s"] = {{"init", rep.init_s},
+                 {"final_batch", rep.solve_s},
+                 {"covariances", rep.covariance_s},
+                 {"wall", wall_s}};
+  j["peak_rss_mb"] = PeakRssKb() / 1024.0;
+  j["unconstrained"] = rep.unconstrained;
+  j["covariances"] = rep.covariance_status;
+  j["corners"] = CornerJson(rep.corners);
+  std::ofstream(out + "/summary.json") << j.dump(2) << '\n';
+  std::ofstream(out + "/config.yaml") << ConfigToYaml(cfg);
+  return Status::Ok();
+}
+
+int RunTags(const TagsOptions& o, const Config& cfg) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.case_dir.empty() || o.out.empty()) {
+    spdlog::error("tags: usage: tunnelsam tags <tagslam case dir> --out <dir>");
+    return 2;
+  }
+  TagSlamInputs in;
+  std::unique_ptr<TagSlam> slam;
+  Status st = LoadTagslamCase(o.case_dir, &in);
+  if (st.ok()) st = TagSlam::Create(in, cfg.tagslam, &slam);
+  if (!st.ok()) {
+    spdlog::error("tags: {}", st.message());
+    return 2;
+  }
+  std::error_code ec;
+  std::filesystem::create_directories(o.out, ec);
+  if (ec) {
+    spdlog::error("tags: cannot create {}: {}", o.out, ec.message());
+    return 2;
+  }
+  TagSlamReport rep;
+  st = slam->Run(&rep);
+  if (!st.ok()) {
+    spdlog::error("tags: {}", st.message());
+    return 2;
+  }
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (Status w = WriteTagsOutputs(o.out, in, *slam, rep, cfg, wall); !w.ok()) {
+    spdlog::error("tags: {}", w.message());
+    return 2;
+  }
+  std::string rej;
+  for (const auto& [k, n] : rep.rejected) rej += " " + k + " " + std::to_string(n);
+  std::printf(
+      "tags: %d frames, %d detections, %d used (rejected:%s); %d variables; corner RMS %.3f px; "
+      "wall %.2f s (final batch %.2f s, %d iterations%s); peak RSS %.0f MB\n",
+      rep.frames, rep.detections, rep.accepted, rej.empty() ? " none" : rej.c_str(),
+      rep.variables, rep.corners.rms_px, wall, rep.solve_s, rep.iterations,
+      rep.converged ? "" : ", not converged", PeakRssKb() / 1024.0);
+  if (!rep.unconstrained.empty()) {
+    std::printf("tags: %zu variables not constrained by their factors, e.g. %s\n",
+                rep.unconstrained.size(), rep.unconstrained.front().c_str());
+  }
+  std::printf("tags: outputs in %s\n", o.out.c_str());
+  return 0;
+}
+
+double AngleDeg(const Eigen::Quaterniond& a, const Eigen::Quaterniond& b) {
+  return so3::LogQuat(Eigen::Quaterniond(a.conjugate() * b)).norm() * 180.0 / M_PI;
+}
+
+int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
+  std::string case_dir = o.case_dir;
+  if (case_dir.empty()) {
+    std::ifstream f(o.dir + "/summary.json");
+    if (!f) {
+      spdlog::error("tags compare: {}/summary.json missing (give --case)", o.dir);
+      return 2;
+    }
+    try {
+      case_dir = nlohmann::json::parse(f).at("case").get<std::string>();
+    } catch (const std::exception& e) {
+      spdlog::error("tags compare: {}/summary.json: {}", o.dir, e.what());
+      return 2;
+    }
+  }
+  TagSlamInputs in;
+  std::unique_ptr<TagSlam> slam;
+  TagSlamSolution ours, ref;
+  BagContents ref_bag;
+  Status st = LoadTagslamCase(case_dir, &in);
+  if (st.ok()) st = ReadTagSlamSolution(o.dir + "/solution.csv", &ours);
+  if (st.ok()) st = ReadRosBag(o.reference, &ref_bag);
+  if (st.ok()) st = SolutionFromReferenceBag(ref_bag, in, &ref);
+  if (st.ok()) st = TagSlam::Create(in, cfg.tagslam, &slam);
+  TagSlamReport rep;
+  // The accepted detections (for the residuals) come from the same initialisation.
+  if (st.ok()) {
+    TagSlamConfig c = cfg.tagslam;
+    st = slam->Run(&rep);
+  }
+  if (!st.ok()) {
+    spdlog::error("tags compare: {}", st.message());
+    return 2;
+  }
+  nlohmann::json j;
+  std::string md = "# tags compare: " + o.dir + " vs " + o.reference + "\n\n";
+  md += "| body | frames (ours / TagSLAM / both) | mean position diff [cm] | max [cm] | mean "
+        "rotation diff [deg] | max [deg] |\n|---|---|---|---|---|---|\n";
+  for (const auto& [name, m] : ref.dynamic_bodies) {
+    const auto it = ours.dynamic_bodies.find(name);
+    int both = 0;
+    double sp = 0, mp = 0, sr = 0, mr = 0;
+    if (it != ours.dynamic_bodies.end()) {
+      for (const auto& [t, T] : m) {
+        auto jt = it->second.find(t);
+        if (jt == it->second.end()) continue;
+        ++both;
+        const double dp = (jt->second.p - T.p).norm(), dr = AngleDeg(jt->second.q, T.q);
+        sp += dp;
+        sr += dr;
+        mp = std::max(mp, dp);
+        mr = std::max(mr, dr);
+      }
+    }
+    const int n_ours = it != ours.dynamic_bodies.end() ? static_cast<int>(it->second.size()) : 0;
+    const double mean_p = both ? sp / both : NAN, mean_r = both ? sr / both : NAN;
+    j["bodies"][name] = {{"frames_ours", n_ours},
+                         {"frames_reference", m.size()},
+                         {"frames_both", both},
+                         {"mean_position_diff_m", mean_p},
+                         {"max_position_diff_m", mp},
+                         {"mean_rotation_diff_deg", mean_r},
+                         {"max_rotation_diff_deg", mr}};
+    char line[256];
+    std::snprintf(line, sizeof line, "| %s | %d / %zu / %d | %.3f | %.3f | %.4f | %.4f |\n",
+                  name.c_str(), n_ours, m.size(), both, 100 * mean_p, 100 * mp, mean_r, mr);
+    md += line;
+  }
+  auto diffs = [&](const auto& a, const auto& b, const char* key, const std::string& label) {
+    int n = 0;
+    double sp = 0, mp = 0, sr = 0, mr = 0;
+    for (const auto& [k, T] : b) {
+      auto it = a.find(k);
+      if (it == a.end()) continue;
+      ++n;
+      const double dp = (it->second.p - T.p).norm(), dr = AngleDeg(it->second.q, T.q);
+      sp += dp;
+      sr += dr;
+      mp = std::max(mp, dp);
+      mr = std::max(mr, dr);
+    }
+    j[key] = {{"ours", a.size()},
+              {"reference", b.size()},
+              {"both", n},
+              {"mean_position_diff_m", n ? sp / n : NAN},
+              {"max_position_diff_m", mp},
+              {"mean_rotation_diff_deg", n ? sr / n : NAN},
+              {"max_rotation_diff_deg", mr}};
+    char line[256];
+    std::snprintf(line, sizeof line, "| %s | %zu / %zu / %d | %.3f | %.3f | %.4f | %.4f |\n",
+                  label.c_str(), a.size(), b.size(), n, n ? 100 * sp / n : NAN, 100 * mp,
+                  n ? sr / n : NAN, mr);
+    md += line;
+  };
+  diffs(ours.tags, ref.tags, "tags", "tags (T_body_tag)");
+  diffs(ours.cameras, ref.cameras, "cameras", "cameras (T_rig_cam)");
+  diffs(ours.static_bodies, ref.static_bodies, "static_bodies", "static bodies");
+  const CornerStats at_ours = slam->EvaluateCorners(ours, false);
+  const CornerStats at_ref = slam->EvaluateCorners(ref, true);
+  TagSlamSolution ours_static = ours;
+  ours_static.camera_frames.clear();
+  const CornerStats at_ours_static = slam->EvaluateCorners(ours_static, false);
+  const CornerStats at_ref_static = slam->EvaluateCorners(ref, false);
+  j["corners"] = {{"ours", CornerJson(at_ours)},
+                  {"reference", CornerJson(at_ref)},
+                  {"ours_static_extrinsics", CornerJson(at_ours_static)},
+                  {"reference_static_extrinsics", CornerJson(at_ref_static)}};
+  md += "\nCorner residuals of our accepted detections (per corner |duv|):\n\n| at | "
+        "detections | missing | RMS [px] | median | p95 | max |\n|---|---|---|---|---|---|---|\n";
+  auto crow = [&](const char* label, const CornerStats& c) {
+    char line[256];
+    std::snprintf(line, sizeof line, "| %s | %d | %d | %.4f | %.4f | %.4f | %.3f |\n", label,
+                  c.detections, c.missing, c.rms_px, c.median_px, c.p95_px, c.max_px);
+    md += line;
+  };
+  crow("ours", at_ours);
+  crow("TagSLAM (per-frame cameras re-fitted if wiggle)", at_ref);
+  crow("ours, static extrinsics", at_ours_static);
+  crow("TagSLAM, static extrinsics", at_ref_static);
+  std::ofstream(o.dir + "/compare.json") << j.dump(2) << '\n';
+  std::ofstream(o.dir + "/compare.md") << md;
+  std::printf("%s", md.c_str());
+  return 0;
+}
+
 }  // namespace
 
 void RegisterTags(CLI::App& app, GlobalOptions& g) {
@@ -64,6 +376,24 @@ void RegisterTags(CLI::App& app, GlobalOptions& g) {
       "detect-tags", "AprilTag detections of images (JSON; settings: config section tag_detector)");
   c->add_option("images", o->images, "image files (any format OpenCV reads)")->required();
   c->callback([o, &g] { g.exit_code = RunDetectTags(*o, g.config); });
+
+  auto t = std::make_shared<TagsOptions>();
+  CLI::App* ts = app.add_subcommand(
+      "tags", "TagSLAM-compatible full-batch tag SLAM on a TagSLAM case (config section tagslam)");
+  ts->add_option("case", t->case_dir,
+                 "folder with tagslam.yaml, cameras.yaml, camera_poses.yaml, tag_detections.bag");
+  ts->add_option("--out", t->out, "output folder");
+  ts->require_subcommand(0, 1);
+  auto co = std::make_shared<CompareOptions>();
+  CLI::App* cmp = ts->add_subcommand(
+      "compare", "compare a `tags` result with TagSLAM's reference.bag (poses and residuals)");
+  cmp->add_option("dir", co->dir, "output folder of `tunnelsam tags`")->required();
+  cmp->add_option("reference", co->reference, "TagSLAM's reference.bag(.bz2)")->required();
+  cmp->add_option("--case", co->case_dir, "the TagSLAM case (default: from summary.json)");
+  cmp->callback([co, &g] { g.exit_code = RunTagsCompare(*co, g.config); });
+  ts->callback([t, ts, &g] {
+    if (ts->get_subcommands().empty()) g.exit_code = RunTags(*t, g.config);
+  });
 }
 
 }  // namespace tunnelsam::app

@@ -258,6 +258,7 @@ Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses) 
   std::ofstream f;
   if (Status st = OpenForWrite(path, &f); !st.ok()) return st;
   f << "# timestamp tx ty tz qx qy qz qw\n";
+  f.precision(12);
   for (const StampedPose& p : poses) {
     char buf[64];
     std::snprintf(buf, sizeof(buf), "%.9f", p.t);

@@ -7,8 +7,7 @@
 
 namespace tunnelsam {
 
-Status WriteTagPosesYaml(const std::string& path, const std::string& body,
-                         const std::vector<TagPose>& tags) {
+Status WriteBodiesYaml(const std::string& path, const std::vector<BodyPoses>& bodies) {
   std::ofstream o(path);
   if (!o) return Status::Error(path + ": cannot open for writing");
   o.precision(10);
@@ -34,15 +33,28 @@ Status WriteTagPosesYaml(const std::string& path, const std::string& body,
       << ind << "    y: " << sr.y() << "\n"
       << ind << "    z: " << sr.z() << "\n";
   };
-  const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
-  o << "bodies:\n - " << body << ":\n     is_static: true\n     type: simple\n";
-  pose(Pose(), "     ", zero, zero);
-  o << "     tags:\n";
-  for (const TagPose& t : tags) {
-    o << "       - id: " << t.id << "\n         size: " << t.size << "\n";
-    pose(t.T_body_tag, "         ", t.position_sigma, t.rotation_sigma);
+  o << "bodies:\n";
+  for (const BodyPoses& b : bodies) {
+    o << " - " << b.name << ":\n     is_static: " << (b.is_static ? "true" : "false")
+      << "\n     type: simple\n";
+    if (b.pose) pose(*b.pose, "     ", b.position_sigma, b.rotation_sigma);
+    if (b.tags.empty()) continue;
+    o << "     tags:\n";
+    for (const TagPose& t : b.tags) {
+      o << "       - id: " << t.id << "\n         size: " << t.size << "\n";
+      pose(t.T_body_tag, "         ", t.position_sigma, t.rotation_sigma);
+    }
   }
   return o ? Status::Ok() : Status::Error(path + ": write failed");
+}
+
+Status WriteTagPosesYaml(const std::string& path, const std::string& body,
+                         const std::vector<TagPose>& tags) {
+  BodyPoses b;
+  b.name = body;
+  b.pose = Pose();
+  b.tags = tags;
+  return WriteBodiesYaml(path, {b});
 }
 
 Status WriteTagCornersTxt(const std::string& path, const std::vector<TagCornerRecord>& corners) {

@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -28,7 +29,19 @@ struct TagCornerRecord {
   Eigen::Vector2d uv = Eigen::Vector2d::Zero();
 };
 
-// One static body `body` (at the identity) holding `tags`; rotations as rotation vectors.
+// A body of a tag-SLAM solution: static bodies carry their pose (T_map_body) and sigmas.
+struct BodyPoses {
+  std::string name;
+  bool is_static = true;
+  std::optional<Pose> pose;
+  Eigen::Vector3d position_sigma = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rotation_sigma = Eigen::Vector3d::Zero();
+  std::vector<TagPose> tags;
+};
+
+// TagSLAM's poses.yaml: a `bodies:` list; rotations as rotation vectors.
+Status WriteBodiesYaml(const std::string& path, const std::vector<BodyPoses>& bodies);
+// One static body `body` (at the identity) holding `tags`.
 Status WriteTagPosesYaml(const std::string& path, const std::string& body,
                          const std::vector<TagPose>& tags);
 // Times as seconds with nine decimals (exact).

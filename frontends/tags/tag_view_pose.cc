@@ -1,0 +1,84 @@
+#include "frontends/tags/tag_view_pose.h"
+
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+
+#include <cmath>
+#include <vector>
+
+#include "factors/tag_corner_factor.h"
+
+namespace tunnelsam {
+
+Status EstimateTagViewPose(const CameraModel& camera, double tag_size,
+                           const std::array<Eigen::Vector2d, 4>& corners, TagViewPose* out) {
+  if (!(tag_size > 0)) return Status::Error("tag size must be > 0");
+  std::vector<cv::Point3d> obj;
+  std::vector<cv::Point2d> img;
+  for (int k = 0; k < 4; ++k) {
+    Eigen::Vector3d ray;
+    if (!camera.Unproject(corners[k], &ray) || ray.z() < 1e-3) {
+      return Status::Error("corner " + std::to_string(k) + " outside the camera's field of view");
+    }
+    const Eigen::Vector3d c = TagCornerFactor::Corner(k, tag_size);
+    obj.emplace_back(c.x(), c.y(), c.z());
+    img.emplace_back(ray.x() / ray.z(), ray.y() / ray.z());
+  }
+  std::vector<cv::Mat> rvecs, tvecs;
+  cv::Mat errors;
+  const cv::Matx33d K = cv::Matx33d::eye();
+  int n = 0;
+  try {
+    n = cv::solvePnPGeneric(obj, img, K, cv::noArray(), rvecs, tvecs, false, cv::SOLVEPNP_IPPE,
+                            cv::noArray(), cv::noArray(), errors);
+  } catch (const cv::Exception& e) {
+    return Status::Error(std::string("IPPE failed: ") + e.what());
+  }
+  if (n < 1) return Status::Error("IPPE found no pose");
+  // solvePnPGeneric sorts the solutions by reprojection error.
+  cv::Matx33d R;
+  cv::Rodrigues(rvecs[0], R);
+  Eigen::Matrix3d Re;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) Re(i, j) = R(i, j);
+  const cv::Vec3d t(tvecs[0]);
+  out->T_cam_tag = Pose(Re, Eigen::Vector3d(t[0], t[1], t[2]));
+  const double e0 = errors.at<double>(0);
+  const double e1 = n > 1 ? errors.at<double>(1) : 0.0;
+  out->ambiguity_ratio = e1 > 1e-15 ? (e0 / e1) * (e0 / e1) : 0.0;
+  const Eigen::Vector3d d = out->T_cam_tag.p.normalized();
+  const Eigen::Vector3d normal = Re.col(2);
+  out->viewing_angle_deg = std::asin(std::min(1.0, std::abs(normal.dot(d)))) * 180.0 / M_PI;
+  double ss = 0;
+  for (int k = 0; k < 4; ++k) {
+    Eigen::Vector2d uv;
+    if (!camera.Project(out->T_cam_tag * TagCornerFactor::Corner(k, tag_size), &uv)) {
+      return Status::Error("IPPE pose does not project corner " + std::to_string(k));
+    }
+    ss += (uv - corners[k]).squaredNorm();
+  }
+  out->rms_px = std::sqrt(ss / 4);
+  // Shoelace area of the quadrilateral.
+  double a = 0;
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector2d& p = corners[k];
+    const Eigen::Vector2d& q = corners[(k + 1) % 4];
+    a += p.x() * q.y() - q.x() * p.y();
+  }
+  out->area_px = 0.5 * std::abs(a);
+  return Status::Ok();
+}
+
+std::string FailedGate(const TagViewPose& view, const TagViewGates& gates) {
+  if (gates.min_viewing_angle_deg > 0 && view.viewing_angle_deg < gates.min_viewing_angle_deg) {
+    return "viewing_angle";
+  }
+  if (gates.min_area_px > 0 && view.area_px < gates.min_area_px) return "area";
+  if (gates.ambiguity && view.viewing_angle_deg < gates.ambiguity_angle_deg &&
+      view.ambiguity_ratio > gates.max_ambiguity_ratio) {
+    return "ambiguity";
+  }
+  return "";
+}
+
+}  // namespace tunnelsam

@@ -1,0 +1,1127 @@
+#include "solvers/tag_slam.h"
+
+#include <ceres/ceres.h>
+#include <ceres/covariance.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <set>
+
+#include "core/common/progress.h"
+#include "core/geometry/manifolds.h"
+#include "core/io/csv.h"
+#include "factors/pose_prior_factor.h"
+#include "factors/relative_pose_factor.h"
+#include "factors/tag_coordinate_factor.h"
+#include "factors/tag_corner_factor.h"
+#include "factors/tag_distance_factor.h"
+#include "frontends/tags/tag_view_pose.h"
+
+namespace tunnelsam {
+
+bool TagSlamConfig::IsValid(std::string* why) const {
+  auto fail = [why](const std::string& m) {
+    if (why) *why = "tagslam." + m;
+    return false;
+  };
+  if (corner_loss != "none" && corner_loss != "huber" && corner_loss != "cauchy") {
+    return fail("corner_loss must be none, huber or cauchy (got " + corner_loss + ")");
+  }
+  if (!(corner_loss_scale > 0)) return fail("corner_loss_scale must be > 0");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
+  if (threads < 1) return fail("threads must be >= 1");
+  if (!(max_ambiguity_ratio > 0)) return fail("max_ambiguity_ratio must be > 0");
+  return true;
+}
+
+Status LoadTagslamCase(const std::string& dir, TagSlamInputs* out) {
+  namespace fs = std::filesystem;
+  out->dir = dir;
+  if (!fs::is_directory(dir)) return Status::Error(dir + ": not a directory");
+  TS_RETURN_IF_ERROR(ReadTagslamConfig(dir + "/tagslam.yaml", &out->config));
+  TS_RETURN_IF_ERROR(ReadTagslamCameras(dir + "/cameras.yaml", &out->cameras));
+  const std::string poses = dir + "/camera_poses.yaml";
+  if (fs::exists(poses)) TS_RETURN_IF_ERROR(ReadTagslamCameraPoses(poses, &out->camera_poses));
+  std::string bag = dir + "/tag_detections.bag";
+  if (!fs::exists(bag)) bag += ".bz2";
+  if (!fs::exists(bag)) return Status::Error(dir + ": no tag_detections.bag(.bz2)");
+  return ReadRosBag(bag, &out->bag);
+}
+
+namespace {
+
+Pose PoseOf(const double* x) {
+  return Pose(Eigen::Quaterniond(x[6], x[3], x[4], x[5]).normalized(),
+              Eigen::Vector3d(x[0], x[1], x[2]));
+}
+void SetPose(const Pose& T, double* x) {
+  x[0] = T.p.x();
+  x[1] = T.p.y();
+  x[2] = T.p.z();
+  const Eigen::Quaterniond q = T.q.normalized();
+  x[3] = q.x();
+  x[4] = q.y();
+  x[5] = q.z();
+  x[6] = q.w();
+}
+
+Matrix6d DiagSqrtInfo(double rot_sigma, double pos_sigma) {
+  return PosePriorFactor::SqrtInformation(Eigen::Vector3d::Constant(rot_sigma),
+                                          Eigen::Vector3d::Constant(pos_sigma));
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+}  // namespace
+
+struct TagSlam::Impl {
+  struct Var {
+    std::array<double, 7> x{0, 0, 0, 0, 0, 0, 1};
+    bool known = false;
+    std::string name;
+  };
+  struct Camera {
+    std::string name;
+    CameraModel model;
+    int rig = -1;
+    bool wiggle = false;
+    double wiggle_rot = 0, wiggle_trans = 0;
+  };
+  struct Body {
+    const TagslamBody* cfg = nullptr;
+    bool fake_odom = false;
+    Matrix6d fake_odom_S = Matrix6d::Zero();
+  };
+  struct Tag {
+    int id = -1, body = -1;
+    double size = 0;
+  };
+  struct Obs {  // one detection
+    int cam = -1, tag = -1;
+    int hamming = 0;
+    std::array<Eigen::Vector2d, 4> uv;
+  };
+  struct Frame {
+    int64_t t_ns = 0;
+    std::vector<Obs> obs;
+  };
+  struct CornerFac {
+    int frame, cam, tag;
+    std::array<Eigen::Vector2d, 4> uv;
+    Var *rig, *camv, *body, *tagv;
+  };
+  struct PriorFac {
+    Var* v;
+    Pose T0;
+    Matrix6d S;
+  };
+  struct RelFac {
+    Var *a, *b;
+    Pose D;
+    Matrix6d S;
+  };
+  struct CoordFac {
+    Var *body, *tag;
+    Eigen::Vector3d c, n;
+    double length, sigma;
+  };
+  struct DistFac {
+    Var *body1, *tag1, *body2, *tag2;
+    Eigen::Vector3d c1, c2;
+    double distance, sigma;
+  };
+
+  const TagSlamInputs& in;
+  TagSlamConfig cfg;
+  double pixel_noise = 1;
+  std::vector<Camera> cams;
+  std::vector<Body> bodies;
+  std::map<int, Tag> tags;
+  std::vector<Frame> frames;
+  int unknown_tag_detections = 0;
+  std::map<std::string, int> rejected;
+  int detections = 0;
+
+  std::deque<Var> vars;  // stable addresses
+  std::vector<Var*> static_body_var;
+  std::vector<std::map<int, Var*>> dyn_var;  // per body: frame -> var
+  std::map<int, Var*> tag_var;
+  std::vector<Var*> cam_var;
+  std::vector<std::map<int, Var*>> cam_frame_var;
+  std::vector<CornerFac> corners;
+  std::vector<PriorFac> priors;
+  std::vector<RelFac> rels;
+  std::vector<CoordFac> coords;
+  std::vector<DistFac> dists;
+
+  TagSlamSolution solution;
+  TagSlamSigmas sigmas;
+  PoseManifold manifold;  // shared, not owned by problems
+
+  explicit Impl(const TagSlamInputs& inputs) : in(inputs) {}
+
+  Var* NewVar(const std::string& name) {
+    vars.emplace_back();
+    vars.back().name = name;
+    return &vars.back();
+  }
+  static void Set(Var* v, const Pose& T) {
+    SetPose(T, v->x.data());
+    v->known = true;
+  }
+  static Pose Get(const Var* v) { return PoseOf(v->x.data()); }
+
+  Status Setup();
+  Var* BodyVar(int b, int frame, bool create);
+  Var* CamVar(int c, int frame, std::vector<RelFac>* new_rels);
+  void ProcessFrame(int f, TagSlamReport* rep);
+  ceres::LossFunction* CornerLoss() const;
+  void AddCorner(ceres::Problem* p, const CornerFac& c, std::set<Var*>* used) const;
+  Status FinalBatch(TagSlamReport* rep);
+  void Covariances(ceres::Problem* p, TagSlamReport* rep);
+  void FindUnconstrained(ceres::Problem* p, TagSlamReport* rep);
+  void FillSolution();
+  CornerStats Evaluate(const TagSlamSolution& s, bool complete_wiggle) const;
+};
+
+Status TagSlam::Impl::Setup() {
+  const TagslamConfig& c = in.config;
+  pixel_noise = c.pixel_noise > 0 ? c.pixel_noise : 1.0;
+  std::map<std::string, int> body_index;
+  for (const TagslamBody& b : c.bodies) {
+    Body body;
+    body.cfg = &b;
+    if (b.fake_odom_translation_noise && b.fake_odom_rotation_noise && cfg.fake_odometry) {
+      body.fake_odom = true;
+      body.fake_odom_S = DiagSqrtInfo(*b.fake_odom_rotation_noise, *b.fake_odom_translation_noise);
+    }
+    if (b.type == "board") {
+      spdlog::warn("{}/tagslam.yaml: body {} is a board; board layouts are not supported yet, its "
+                   "tags are treated as unknown",
+                   in.dir, b.name);
+    }
+    body_index[b.name] = static_cast<int>(bodies.size());
+    bodies.push_back(body);
+  }
+  static_body_var.assign(bodies.size(), nullptr);
+  dyn_var.resize(bodies.size());
+  const double def_pos = c.body_default_position_noise > 0 ? c.body_default_position_noise : 0.05;
+  const double def_rot = c.body_default_rotation_noise > 0 ? c.body_default_rotation_noise : 0.01;
+  auto prior_S = [&](const TagslamPosePrior& p, std::optional<double> over_pos,
+                     std::optional<double> over_rot) {
+    Eigen::Vector3d sp = p.position_noise, sr = p.rotation_noise;
+    for (int i = 0; i < 3; ++i) {
+      if (over_pos) sp[i] = *over_pos;
+      if (over_rot) sr[i] = *over_rot;
+      if (!(sp[i] > 0)) sp[i] = def_pos;
+      if (!(sr[i] > 0)) sr[i] = def_rot;
+    }
+    return PosePriorFactor::SqrtInformation(sr, sp);
+  };
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    const TagslamBody& cb = *bodies[b].cfg;
+    if (cb.is_static) {
+      static_body_var[b] = NewVar("body " + cb.name);
+      if (cb.pose) {
+        Set(static_body_var[b], cb.pose->T);
+        priors.push_back({static_body_var[b], cb.pose->T, prior_S(*cb.pose, {}, {})});
+      }
+    }
+    for (const TagslamTag& t : cb.tags) {
+      if (tags.count(t.id)) {
+        return Status::Error(in.dir + "/tagslam.yaml: tag " + std::to_string(t.id) +
+                             " is listed on two bodies");
+      }
+      Tag tag{t.id, static_cast<int>(b), t.size > 0 ? t.size : cb.default_tag_size};
+      if (!(tag.size > 0)) {
+        return Status::Error(in.dir + "/tagslam.yaml: tag " + std::to_string(t.id) +
+                             " has no size (and body " + cb.name + " no default_tag_size)");
+      }
+      tags[t.id] = tag;
+      Var* v = NewVar("tag " + std::to_string(t.id));
+      tag_var[t.id] = v;
+      if (t.pose) {
+        Set(v, t.pose->T);
+        priors.push_back({v, t.pose->T,
+                          prior_S(*t.pose, cb.override_tag_position_noise,
+                                  cb.override_tag_rotation_noise)});
+      }
+    }
+  }
+  // Cameras.
+  std::map<std::string, const TagslamCameraPose*> pose_of;
+  for (const TagslamCameraPose& p : in.camera_poses) pose_of[p.camera] = &p;
+  std::map<std::string, int> cam_of_topic;
+  for (const TagslamCamera& tc : in.cameras) {
+    Camera cam;
+    cam.name = tc.calibration.name;
+    cam.model = tc.calibration.model;
+    auto it = body_index.find(tc.rig_body);
+    if (it == body_index.end()) {
+      return Status::Error(in.dir + "/cameras.yaml: camera " + cam.name + " has rig_body '" +
+                           tc.rig_body + "', which tagslam.yaml does not define");
+    }
+    cam.rig = it->second;
+    cam.wiggle = cfg.wiggle && (tc.wiggle_rotation > 1e-5 || tc.wiggle_translation > 1e-5);
+    cam.wiggle_rot = std::max(tc.wiggle_rotation, 1e-5);
+    cam.wiggle_trans = std::max(tc.wiggle_translation, 1e-5);
+    cam_of_topic[tc.tagtopic] = static_cast<int>(cams.size());
+    Var* v = NewVar("camera " + cam.name);
+    auto p = pose_of.find(cam.name);
+    if (p != pose_of.end() && p->second->T_rig_cam) {
+      Set(v, p->second->T_rig_cam->T);
+      if (!p->second->T_rig_cam->sqrt_information.isZero()) {
+        priors.push_back({v, p->second->T_rig_cam->T, p->second->T_rig_cam->sqrt_information});
+      }
+    }
+    cam_var.push_back(v);
+    cams.push_back(cam);
+  }
+  cam_frame_var.resize(cams.size());
+  // Default body for tags not listed.
+  int default_body = -1;
+  if (!c.default_body.empty()) {
+    auto it = body_index.find(c.default_body);
+    if (it == body_index.end()) {
+      return Status::Error(in.dir + "/tagslam.yaml: default_body '" + c.default_body +
+                           "' is not a body");
+    }
+    default_body = it->second;
+  }
+  // Frames: detections grouped by header stamp (TagSLAM's bags are exactly synchronised).
+  std::map<int64_t, Frame> by_time;
+  std::set<std::string> unknown_topics;
+  std::set<int> warned;
+  for (const BagTagArray& a : in.bag.tag_arrays) {
+    auto ci = cam_of_topic.find(a.topic);
+    if (ci == cam_of_topic.end()) {
+      unknown_topics.insert(a.topic);
+      continue;
+    }
+    Frame& fr = by_time[a.stamp_ns];
+    fr.t_ns = a.stamp_ns;
+    for (const BagTag& bt : a.tags) {
+      ++detections;
+      int id = bt.id;
+      for (const TagslamRemap& r : c.remaps) {
+        if (r.id == id && a.stamp_ns >= r.start_ns && a.stamp_ns <= r.end_ns &&
+            (r.camera.empty() || r.camera == cams[ci->second].name)) {
+          id = r.remap_id;
+          break;
+        }
+      }
+      bool squashed = false;
+      for (const TagslamSquash& s : c.squash) {
+        if (s.t_ns == a.stamp_ns && std::count(s.tags.begin(), s.tags.end(), id)) squashed = true;
+      }
+      if (squashed) {
+        ++rejected["squash"];
+        continue;
+      }
+      auto ti = tags.find(id);
+      if (ti == tags.end()) {
+        if (default_body < 0) {
+          ++rejected["unknown_tag"];
+          if (c.warn_unknown_tags && warned.insert(id).second) {
+            spdlog::warn("{}: tag {} on {} belongs to no body and there is no default_body; "
+                         "its detections are skipped",
+                         in.dir, id, a.topic);
+          }
+          continue;
+        }
+        const TagslamBody& db = *bodies[default_body].cfg;
+        if (!(db.default_tag_size > 0)) {
+          ++rejected["unknown_tag"];
+          continue;
+        }
+        tags[id] = Tag{id, default_body, db.default_tag_size};
+        tag_var[id] = NewVar("tag " + std::to_string(id));
+        ti = tags.find(id);
+      }
+      const TagslamBody& tb = *bodies[ti->second.body].cfg;
+      if (std::count(tb.ignore_tags.begin(), tb.ignore_tags.end(), id)) {
+        ++rejected["ignored"];
+        continue;
+      }
+      if (tb.max_hamming_distance >= 0 && bt.hamming > tb.max_hamming_distance) {
+        ++rejected["hamming"];
+        continue;
+      }
+      bool finite = true;
+      for (const Eigen::Vector2d& p : bt.corners) finite = finite && p.allFinite();
+      if (!finite) {
+        ++rejected["non_finite"];
+        continue;
+      }
+      fr.obs.push_back({ci->second, id, bt.hamming, bt.corners});
+    }
+  }
+  for (const std::string& t : unknown_topics) {
+    spdlog::warn("{}: detections on topic {} belong to no camera in cameras.yaml; skipped", in.dir,
+                 t);
+  }
+  for (auto& [t, fr] : by_time) frames.push_back(std::move(fr));
+  // Measurements between tags on static bodies.
+  if (cfg.measurements) {
+    auto static_tag = [&](int id, Var** body, Var** tag, const std::string& what) -> bool {
+      auto it = tags.find(id);
+      if (it == tags.end() || !bodies[it->second.body].cfg->is_static) {
+        spdlog::warn("{}: {} refers to tag {}, which is not on a static body; skipped", in.dir,
+                     what, id);
+        return false;
+      }
+      *body = static_body_var[it->second.body];
+      *tag = tag_var[id];
+      return true;
+    };
+    for (const TagslamDistance& d : c.distances) {
+      DistFac f;
+      if (!static_tag(d.tag1, &f.body1, &f.tag1, "distance " + d.name) ||
+          !static_tag(d.tag2, &f.body2, &f.tag2, "distance " + d.name))
+        continue;
+      f.c1 = TagCornerFactor::Corner(d.corner1, tags[d.tag1].size);
+      f.c2 = TagCornerFactor::Corner(d.corner2, tags[d.tag2].size);
+      f.distance = d.distance;
+      f.sigma = d.noise > 0 ? d.noise : 1e-3;
+      dists.push_back(f);
+    }
+    for (const TagslamCoordinate& m : c.coordinates) {
+      CoordFac f;
+      if (!static_tag(m.tag, &f.body, &f.tag, "coordinate " + m.name)) continue;
+      f.c = TagCornerFactor::Corner(m.corner, tags[m.tag].size);
+      f.n = m.direction;
+      f.length = m.length;
+      f.sigma = m.noise > 0 ? m.noise : 1e-3;
+      coords.push_back(f);
+    }
+    for (const TagslamPlane& pl : c.planes) {  // every plane listed (TagSLAM: only the last)
+      for (int id : pl.tags) {
+        CoordFac f;
+        if (!static_tag(id, &f.body, &f.tag, "plane " + pl.name)) continue;
+        f.c = Eigen::Vector3d::Zero();
+        f.n = pl.direction;
+        f.length = pl.distance;
+        f.sigma = pl.noise > 0 ? pl.noise : 1e-3;
+        coords.push_back(f);
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+TagSlam::Impl::Var* TagSlam::Impl::BodyVar(int b, int frame, bool create) {
+  if (bodies[b].cfg->is_static) return static_body_var[b];
+  auto it = dyn_var[b].find(frame);
+  if (it != dyn_var[b].end()) return it->second;
+  if (!create) return nullptr;
+  Var* v = NewVar("body " + bodies[b].cfg->name + " at " + std::to_string(frames[frame].t_ns));
+  dyn_var[b][frame] = v;
+  return v;
+}
+
+TagSlam::Impl::Var* TagSlam::Impl::CamVar(int c, int frame, std::vector<RelFac>* new_rels) {
+  if (!cams[c].wiggle) return cam_var[c];
+  auto it = cam_frame_var[c].find(frame);
+  if (it != cam_frame_var[c].end()) return it->second;
+  Var* v = NewVar("camera " + cams[c].name + " at " + std::to_string(frames[frame].t_ns));
+  cam_frame_var[c][frame] = v;
+  new_rels->push_back({cam_var[c], v, Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)});
+  return v;
+}
+
+ceres::LossFunction* TagSlam::Impl::CornerLoss() const {
+  if (cfg.corner_loss == "huber") return new ceres::HuberLoss(cfg.corner_loss_scale);
+  if (cfg.corner_loss == "cauchy") return new ceres::CauchyLoss(cfg.corner_loss_scale);
+  return nullptr;
+}
+
+void TagSlam::Impl::AddCorner(ceres::Problem* p, const CornerFac& c, std::set<Var*>* used) const {
+  const Tag& t = tags.at(c.tag);
+  p->AddResidualBlock(new TagCornerFactor(&cams[c.cam].model, t.size, c.uv, pixel_noise),
+                      CornerLoss(), c.rig->x.data(), c.body->x.data(), c.tagv->x.data(),
+                      c.camv->x.data());
+  for (Var* v : {c.rig, c.body, c.tagv, c.camv}) used->insert(v);
+}
+
+void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
+  Frame& fr = frames[f];
+  const TagslamConfig& c = in.config;
+  TagViewGates gates;
+  gates.min_viewing_angle_deg = cfg.gate_viewing_angle ? c.minimum_viewing_angle : 0;
+  gates.min_area_px = cfg.gate_area ? c.minimum_tag_area : 0;
+  gates.ambiguity = cfg.gate_ambiguity;
+  gates.ambiguity_angle_deg = cfg.ambiguity_angle_deg;
+  gates.max_ambiguity_ratio = cfg.max_ambiguity_ratio;
+  struct Cand {
+    const Obs* o;
+    TagViewPose view;
+    bool done = false;
+  };
+  std::vector<Cand> cand;
+  for (const Obs& o : fr.obs) {
+    TagViewPose view;
+    if (!EstimateTagViewPose(cams[o.cam].model, tags[o.tag].size, o.uv, &view).ok()) {
+      ++rejected["no_pose"];
+      continue;
+    }
+    const std::string gate = FailedGate(view, gates);
+    if (!gate.empty()) {
+      ++rejected[gate];
+      continue;
+    }
+    cand.push_back({&o, view});
+  }
+  // Largest tags first: their single-view poses are the most accurate initial values.
+  std::stable_sort(cand.begin(), cand.end(),
+                   [](const Cand& a, const Cand& b) { return a.view.area_px > b.view.area_px; });
+  std::vector<Var*> created;  // new values of this frame (to undo if the frame is dropped)
+  std::vector<RelFac> new_rels;
+  std::vector<CornerFac> new_corners;
+  std::set<Var*> new_known;
+  auto mark = [&](Var* v, const Pose& T) {
+    Set(v, T);
+    new_known.insert(v);
+  };
+  // Dynamic bodies with fake odometry continue from their last pose.
+  std::vector<std::pair<int, Var*>> odom_prev;
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    if (bodies[b].cfg->is_static || !bodies[b].fake_odom || dyn_var[b].empty()) continue;
+    odom_prev.push_back({static_cast<int>(b), dyn_var[b].rbegin()->second});
+  }
+  auto vars_of = [&](const Obs& o, std::array<Var*, 4>* v) {
+    const size_t before = vars.size();
+    (*v)[0] = BodyVar(cams[o.cam].rig, f, true);
+    (*v)[1] = CamVar(o.cam, f, &new_rels);
+    (*v)[2] = BodyVar(tags[o.tag].body, f, true);
+    (*v)[3] = tag_var[o.tag];
+    for (size_t i = before; i < vars.size(); ++i) created.push_back(&vars[i]);
+  };
+  bool anchored_any = false;
+  for (const Var& v : vars) anchored_any = anchored_any || v.known;
+  for (int sweep = 0; sweep < 100; ++sweep) {
+    bool progress = false;
+    // Wiggle priors establish a per-frame camera from its static extrinsic and back.
+    for (const RelFac& r : new_rels) {
+      if (r.a->known && !r.b->known) {
+        mark(r.b, Get(r.a));
+        progress = true;
+      } else if (!r.a->known && r.b->known) {
+        mark(r.a, Get(r.b));
+        progress = true;
+      }
+    }
+    for (Cand& cd : cand) {
+      if (cd.done) continue;
+      std::array<Var*, 4> v;
+      vars_of(*cd.o, &v);
+      // Wiggle priors created just now may already establish the camera.
+      for (const RelFac& r : new_rels) {
+        if (r.b == v[1] && r.a->known && !r.b->known) mark(r.b, Get(r.a));
+      }
+      int unknown = 0, which = -1;
+      std::set<Var*> distinct;
+      for (int i = 0; i < 4; ++i) {
+        if (!v[i]->known && distinct.insert(v[i]).second) {
+          ++unknown;
+          which = i;
+        }
+      }
+      if (unknown == 1 && std::count(v.begin(), v.end(), v[which]) > 1) continue;
+      if (unknown > 1) continue;
+      const Pose& Tct = cd.view.T_cam_tag;
+      if (unknown == 1) {
+        const Pose Tr = Get(v[0]), Tc = Get(v[1]), Tb = Get(v[2]), Tt = Get(v[3]);
+        Pose T;
+        switch (which) {
+          case 0: T = Tb * Tt * Tct.Inverse() * Tc.Inverse(); break;
+          case 1: T = Tr.Inverse() * Tb * Tt * Tct.Inverse(); break;
+          case 2: T = Tr * Tc * Tct * Tt.Inverse(); break;
+          default: T = Tb.Inverse() * Tr * Tc * Tct; break;
+        }
+        mark(v[which], T);
+      }
+      cd.done = true;
+      progress = true;
+      new_corners.push_back({f, cd.o->cam, cd.o->tag, cd.o->uv, v[0], v[1], v[2], v[3]});
+    }
+    if (progress) continue;
+    // Odometry fallback for dynamic bodies not established by a detection.
+    for (auto& [b, prev] : odom_prev) {
+      Var* cur = BodyVar(b, f, true);
+      if (std::find(created.begin(), created.end(), cur) == created.end() && !cur->known) {
+        created.push_back(cur);
+      }
+      if (!cur->known) {
+        mark(cur, Get(prev));
+        progress = true;
+      }
+    }
+    if (progress) continue;
+    // Nothing anchors the graph yet: TagSLAM's subgraph prior on the first rig pose.
+    if (!anchored_any && !cand.empty()) {
+      std::array<Var*, 4> v;
+      vars_of(*cand.front().o, &v);
+      Var* anchor = v[0]->known ? v[2] : v[0];
+      if (!anchor->known) {
+        mark(anchor, Pose());
+        priors.push_back({anchor, Pose(), DiagSqrtInfo(c.subgraph_abs_prior_rotation_noise > 0
+                                                           ? c.subgraph_abs_prior_rotation_noise
+                                                           : 0.1,
+                                                       c.subgraph_abs_prior_position_noise > 0
+                                                           ? c.subgraph_abs_prior_position_noise
+                                                           : 0.1)});
+        anchored_any = true;
+        continue;
+      }
+    }
+    break;
+  }
+  for (const Cand& cd : cand) {
+    if (!cd.done) ++rejected["not_established"];
+  }
+  // Fake-odometry factors to this frame's poses.
+  for (auto& [b, prev] : odom_prev) {
+    Var* cur = BodyVar(b, f, false);
+    if (cur && cur->known) new_rels.push_back({prev, cur, Pose(), bodies[b].fake_odom_S});
+  }
+  // Keep only wiggle priors whose per-frame camera is used by an accepted corner.
+  std::vector<RelFac> rels_kept;
+  for (const RelFac& r : new_rels) {
+    bool used = r.a->known && r.b->known;
+    if (used && cam_var.end() != std::find(cam_var.begin(), cam_var.end(), r.a)) {
+      used = std::any_of(new_corners.begin(), new_corners.end(),
+                         [&](const CornerFac& cf) { return cf.camv == r.b; });
+    }
+    if (used) rels_kept.push_back(r);
+  }
+  // Refine this frame's new values with the known ones fixed; TagSLAM's subgraph gate.
+  if (!new_corners.empty() || !rels_kept.empty()) {
+    ceres::Problem::Options po;
+    po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
+    ceres::Problem p(po);
+    std::set<Var*> used;
+    for (const CornerFac& cf : new_corners) AddCorner(&p, cf, &used);
+    for (const RelFac& r : rels_kept) {
+      p.AddResidualBlock(RelativePoseFactor::Create(r.D, r.S), nullptr, r.a->x.data(),
+                         r.b->x.data());
+      used.insert(r.a);
+      used.insert(r.b);
+    }
+    // Known values enter as copies held by TagSLAM's subgraph priors, so that a frame is not
+    // rejected only because an earlier estimate (say a tag seen once) is still off.
+    const Matrix6d S_old = DiagSqrtInfo(
+        c.subgraph_abs_prior_rotation_noise > 0 ? c.subgraph_abs_prior_rotation_noise : 0.1,
+        c.subgraph_abs_prior_position_noise > 0 ? c.subgraph_abs_prior_position_noise : 0.1);
+    std::map<Var*, std::array<double, 7>> saved;
+    for (Var* v : used) {
+      p.SetManifold(v->x.data(), &manifold);
+      if (!new_known.count(v)) {
+        saved[v] = v->x;
+        p.AddResidualBlock(PosePriorFactor::Create(Get(v), S_old), nullptr, v->x.data());
+      }
+    }
+    double cost = 0;
+    {
+      ceres::Solver::Options so;
+      so.max_num_iterations = 20;
+      so.linear_solver_type = ceres::DENSE_QR;
+      so.num_threads = 1;
+      so.logging_type = ceres::SILENT;
+      ceres::Solver::Summary sum;
+      ceres::Solve(so, &p, &sum);
+      cost = sum.final_cost;
+    }
+    for (auto& [v, x] : saved) v->x = x;  // the known values stay as the graph has them
+    const double limit = c.max_subgraph_error > 0 ? c.max_subgraph_error : 1e300;
+    if (cfg.gate_subgraph && cost > limit) {
+      rejected["subgraph"] += static_cast<int>(new_corners.size());
+      for (Var* v : new_known) v->known = false;
+      new_corners.clear();
+      rels_kept.clear();
+    }
+  }
+  // Forget values created this frame that stayed unknown.
+  for (Var* v : created) {
+    if (v->known) continue;
+    for (auto& m : dyn_var) {
+      for (auto it = m.begin(); it != m.end();) it = it->second == v ? m.erase(it) : std::next(it);
+    }
+    for (auto& m : cam_frame_var) {
+      for (auto it = m.begin(); it != m.end();) it = it->second == v ? m.erase(it) : std::next(it);
+    }
+  }
+  for (const CornerFac& cf : new_corners) corners.push_back(cf);
+  for (const RelFac& r : rels_kept) rels.push_back(r);
+  (void)rep;
+}
+
+Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  std::set<Var*> used;
+  for (const CornerFac& cf : corners) AddCorner(&p, cf, &used);
+  for (const RelFac& r : rels) {
+    p.AddResidualBlock(RelativePoseFactor::Create(r.D, r.S), nullptr, r.a->x.data(),
+                       r.b->x.data());
+    used.insert(r.a);
+    used.insert(r.b);
+  }
+  int n_prior = 0, n_meas = 0;
+  for (const PriorFac& pr : priors) {
+    if (!pr.v->known) continue;
+    p.AddResidualBlock(PosePriorFactor::Create(pr.T0, pr.S), nullptr, pr.v->x.data());
+    used.insert(pr.v);
+    ++n_prior;
+  }
+  for (const CoordFac& m : coords) {
+    if (!m.body->known || !m.tag->known) continue;
+    p.AddResidualBlock(TagCoordinateFactor::Create(m.c, m.n, m.length, m.sigma), nullptr,
+                       m.body->x.data(), m.tag->x.data());
+    used.insert(m.body);
+    used.insert(m.tag);
+    ++n_meas;
+  }
+  for (const DistFac& d : dists) {
+    if (!d.body1->known || !d.tag1->known || !d.body2->known || !d.tag2->known) continue;
+    std::vector<Var*> distinct;
+    std::array<int, 4> idx;
+    const std::array<Var*, 4> v = {d.body1, d.tag1, d.body2, d.tag2};
+    for (int i = 0; i < 4; ++i) {
+      auto it = std::find(distinct.begin(), distinct.end(), v[i]);
+      idx[i] = static_cast<int>(it - distinct.begin());
+      if (it == distinct.end()) distinct.push_back(v[i]);
+    }
+    std::vector<double*> blocks;
+    for (Var* x : distinct) {
+      blocks.push_back(x->x.data());
+      used.insert(x);
+    }
+    p.AddResidualBlock(TagDistanceFactor::Create(d.c1, d.c2, d.distance, d.sigma, idx,
+                                                 static_cast<int>(distinct.size())),
+                       nullptr, blocks);
+    ++n_meas;
+  }
+  for (Var* v : used) p.SetManifold(v->x.data(), &manifold);
+  rep->corner_factors = static_cast<int>(corners.size());
+  rep->relative_factors = static_cast<int>(rels.size());
+  rep->prior_factors = n_prior;
+  rep->measurement_factors = n_meas;
+  rep->variables = static_cast<int>(used.size());
+  if (used.empty()) return Status::Error(in.dir + ": no detection could be used");
+
+  ceres::Solver::Options so;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  so.max_num_iterations = cfg.max_iterations;
+  so.function_tolerance = cfg.function_tolerance;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-12;
+  so.num_threads = cfg.threads;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary sum;
+  const auto t0 = std::chrono::steady_clock::now();
+  ceres::Solve(so, &p, &sum);
+  rep->solve_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  rep->iterations = static_cast<int>(sum.iterations.size()) - 1;
+  rep->initial_cost = sum.initial_cost;
+  rep->final_cost = sum.final_cost;
+  rep->converged = sum.termination_type == ceres::CONVERGENCE;
+  spdlog::info("tags: final batch {} iterations, cost {:.6g} -> {:.6g} ({}), {:.3f} s",
+               rep->iterations, sum.initial_cost, sum.final_cost,
+               ceres::TerminationTypeToString(sum.termination_type), rep->solve_s);
+  FindUnconstrained(&p, rep);
+  FillSolution();
+  if (cfg.covariances) {
+    const auto t1 = std::chrono::steady_clock::now();
+    Covariances(&p, rep);
+    rep->covariance_s =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  }
+  return Status::Ok();
+}
+
+// A variable whose own information block J_b^T J_b has a (numerically) zero eigenvalue is
+// not pinned down by its factors (necessary, not sufficient: couplings can still leave the
+// joint system singular, which the covariance step then reports).
+void TagSlam::Impl::FindUnconstrained(ceres::Problem* p, TagSlamReport* rep) {
+  std::vector<double*> blocks;
+  p->GetParameterBlocks(&blocks);
+  std::map<const double*, const Var*> of;
+  for (const Var& v : vars) of[v.x.data()] = &v;
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = blocks;
+  ceres::CRSMatrix J;
+  if (!p->Evaluate(eo, nullptr, nullptr, nullptr, &J)) {
+    rep->unconstrained.push_back("(Jacobian evaluation failed)");
+    return;
+  }
+  std::vector<Eigen::Matrix<double, 6, 6>> H(blocks.size(), Matrix6d::Zero());
+  std::vector<int> col_block(J.num_cols);
+  int col = 0;
+  for (size_t b = 0; b < blocks.size(); ++b) {
+    const int n = p->ParameterBlockTangentSize(blocks[b]);
+    for (int i = 0; i < n; ++i) col_block[col + i] = static_cast<int>(b);
+    col += n;
+  }
+  std::vector<int> col_start(blocks.size());
+  col = 0;
+  for (size_t b = 0; b < blocks.size(); ++b) {
+    col_start[b] = col;
+    col += p->ParameterBlockTangentSize(blocks[b]);
+  }
+  for (int r = 0; r < J.num_rows; ++r) {
+    for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) {
+      for (int k = J.rows[r]; k < J.rows[r + 1]; ++k) {
+        const int bi = col_block[J.cols[i]], bk = col_block[J.cols[k]];
+        if (bi != bk) continue;
+        H[bi](J.cols[i] - col_start[bi], J.cols[k] - col_start[bk]) += J.values[i] * J.values[k];
+      }
+    }
+  }
+  for (size_t b = 0; b < blocks.size(); ++b) {
+    if (p->IsParameterBlockConstant(blocks[b])) continue;
+    Eigen::SelfAdjointEigenSolver<Matrix6d> es(H[b]);
+    const double lo = es.eigenvalues()(0);
+    if (!(lo > 1e-10)) rep->unconstrained.push_back(of.at(blocks[b])->name);
+  }
+}
+
+void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
+  std::vector<std::pair<const double*, const double*>> pairs;
+  std::vector<std::pair<std::string, const Var*>> want;
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    const Var* v = static_body_var[b];
+    if (v && v->known && p->HasParameterBlock(v->x.data())) {
+      want.push_back({"body:" + bodies[b].cfg->name, v});
+    }
+  }
+  for (const auto& [id, v] : tag_var) {
+    if (v->known && p->HasParameterBlock(v->x.data())) {
+      want.push_back({"tag:" + std::to_string(id), v});
+    }
+  }
+  for (size_t c = 0; c < cams.size(); ++c) {
+    if (cam_var[c]->known && p->HasParameterBlock(cam_var[c]->x.data())) {
+      want.push_back({"cam:" + cams[c].name, cam_var[c]});
+    }
+  }
+  for (const auto& w : want) pairs.push_back({w.second->x.data(), w.second->x.data()});
+  ceres::Covariance::Options co;
+  co.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  co.algorithm_type = ceres::SPARSE_QR;
+  co.num_threads = cfg.threads;
+  co.apply_loss_function = true;
+  ceres::Covariance cov(co);
+  if (!cov.Compute(pairs, p)) {
+    rep->covariance_status = "failed: the problem is rank deficient (see unconstrained)";
+    spdlog::warn("tags: covariances failed, the system is singular");
+    return;
+  }
+  rep->covariance_status = "ok";
+  for (const auto& [name, v] : want) {
+    Matrix6d C;
+    if (!cov.GetCovarianceBlockInTangentSpace(v->x.data(), v->x.data(), C.data())) continue;
+    C = 0.5 * (C + C.transpose()).eval();
+    const Vector6d s = C.diagonal().cwiseMax(0).cwiseSqrt();
+    if (name.rfind("body:", 0) == 0) sigmas.static_bodies[name.substr(5)] = s;
+    if (name.rfind("tag:", 0) == 0) sigmas.tags[std::stoi(name.substr(4))] = s;
+    if (name.rfind("cam:", 0) == 0) sigmas.camera_covariances[name.substr(4)] = C;
+  }
+}
+
+void TagSlam::Impl::FillSolution() {
+  solution = TagSlamSolution();
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    const std::string& name = bodies[b].cfg->name;
+    if (static_body_var[b]) {
+      if (static_body_var[b]->known) solution.static_bodies[name] = Get(static_body_var[b]);
+      continue;
+    }
+    for (const auto& [f, v] : dyn_var[b]) {
+      if (v->known) solution.dynamic_bodies[name][frames[f].t_ns] = Get(v);
+    }
+  }
+  for (const auto& [id, v] : tag_var) {
+    if (v->known) solution.tags[id] = Get(v);
+  }
+  for (size_t c = 0; c < cams.size(); ++c) {
+    if (cam_var[c]->known) solution.cameras[cams[c].name] = Get(cam_var[c]);
+    for (const auto& [f, v] : cam_frame_var[c]) {
+      if (v->known) solution.camera_frames[cams[c].name][frames[f].t_ns] = Get(v);
+    }
+  }
+}
+
+CornerStats TagSlam::Impl::Evaluate(const TagSlamSolution& s, bool complete_wiggle) const {
+  CornerStats st;
+  std::vector<double> err;
+  auto body_pose = [&](int b, int64_t t, Pose* T) {
+    const std::string& name = bodies[b].cfg->name;
+    if (bodies[b].cfg->is_static) {
+      auto it = s.static_bodies.find(name);
+      if (it == s.static_bodies.end()) return false;
+      *T = it->second;
+      return true;
+    }
+    auto it = s.dynamic_bodies.find(name);
+    if (it == s.dynamic_bodies.end()) return false;
+    auto jt = it->second.find(t);
+    if (jt == it->second.end()) return false;
+    *T = jt->second;
+    return true;
+  };
+  // Group by (frame, camera) so that a missing per-frame camera can be completed once.
+  std::map<std::pair<int, int>, std::vector<const CornerFac*>> groups;
+  for (const CornerFac& cf : corners) groups[{cf.frame, cf.cam}].push_back(&cf);
+  for (const auto& [key, facs] : groups) {
+    const auto [f, c] = key;
+    const int64_t t = frames[f].t_ns;
+    struct Item {
+      const CornerFac* cf;
+      Pose rig, body, tag;
+    };
+    std::vector<Item> items;
+    for (const CornerFac* cf : facs) {
+      Item it{cf, Pose(), Pose(), Pose()};
+      auto tg = s.tags.find(cf->tag);
+      if (!body_pose(cams[c].rig, t, &it.rig) || !body_pose(tags.at(cf->tag).body, t, &it.body) ||
+          tg == s.tags.end()) {
+        ++st.missing;
+        continue;
+      }
+      it.tag = tg->second;
+      items.push_back(it);
+    }
+    if (items.empty()) continue;
+    Pose cam;
+    auto sc = s.cameras.find(cams[c].name);
+    auto fc = s.camera_frames.find(cams[c].name);
+    bool have_frame_cam = false;
+    if (cams[c].wiggle && fc != s.camera_frames.end()) {
+      auto jt = fc->second.find(t);
+      if (jt != fc->second.end()) {
+        cam = jt->second;
+        have_frame_cam = true;
+      }
+    }
+    if (!have_frame_cam) {
+      if (sc == s.cameras.end()) {
+        st.missing += static_cast<int>(items.size());
+        continue;
+      }
+      cam = sc->second;
+      if (cams[c].wiggle && complete_wiggle) {
+        // The per-frame camera pose that fits this frame best with the rest held at s.
+        std::vector<std::array<double, 7>> held(3 * items.size());
+        std::array<double, 7> xc;
+        SetPose(cam, xc.data());
+        ceres::Problem::Options po;
+        po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+        ceres::Problem p(po);
+        for (size_t i = 0; i < items.size(); ++i) {
+          SetPose(items[i].rig, held[3 * i].data());
+          SetPose(items[i].body, held[3 * i + 1].data());
+          SetPose(items[i].tag, held[3 * i + 2].data());
+          p.AddResidualBlock(new TagCornerFactor(&cams[c].model, tags.at(items[i].cf->tag).size,
+                                                 items[i].cf->uv, pixel_noise),
+                             nullptr, held[3 * i].data(), held[3 * i + 1].data(),
+                             held[3 * i + 2].data(), xc.data());
+          for (int k = 0; k < 3; ++k) p.SetParameterBlockConstant(held[3 * i + k].data());
+        }
+        // The wiggle prior ties the per-frame camera to the static extrinsic (held).
+        std::array<double, 7> xs;
+        SetPose(cam, xs.data());
+        p.AddResidualBlock(
+            RelativePoseFactor::Create(Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)),
+            nullptr, xs.data(), xc.data());
+        p.SetParameterBlockConstant(xs.data());
+        p.SetManifold(xc.data(), const_cast<PoseManifold*>(&manifold));
+        p.SetManifold(xs.data(), const_cast<PoseManifold*>(&manifold));
+        ceres::Solver::Options so;
+        so.max_num_iterations = 20;
+        so.linear_solver_type = ceres::DENSE_QR;
+        so.logging_type = ceres::SILENT;
+        ceres::Solver::Summary sum;
+        ceres::Solve(so, &p, &sum);
+        cam = PoseOf(xc.data());
+      }
+    }
+    for (const Item& it : items) {
+      const Pose T_cam_tag = cam.Inverse() * it.rig.Inverse() * it.body * it.tag;
+      const double size = tags.at(it.cf->tag).size;
+      ++st.detections;
+      for (int k = 0; k < 4; ++k) {
+        Eigen::Vector2d uv;
+        if (!cams[c].model.Project(T_cam_tag * TagCornerFactor::Corner(k, size), &uv)) {
+          uv = Eigen::Vector2d::Constant(1e6);
+        }
+        err.push_back((uv - it.cf->uv[k]).norm());
+      }
+    }
+  }
+  st.corners = static_cast<int>(err.size());
+  if (!err.empty()) {
+    double ss = 0;
+    for (double e : err) ss += e * e;
+    st.rms_px = std::sqrt(ss / err.size());
+    st.median_px = Percentile(err, 0.5);
+    st.p95_px = Percentile(err, 0.95);
+    st.max_px = *std::max_element(err.begin(), err.end());
+  }
+  return st;
+}
+
+TagSlam::TagSlam(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+TagSlam::~TagSlam() = default;
+
+Status TagSlam::Create(const TagSlamInputs& in, const TagSlamConfig& cfg,
+                       std::unique_ptr<TagSlam>* out) {
+  std::string why;
+  if (!cfg.IsValid(&why)) return Status::Error(why);
+  auto impl = std::make_unique<Impl>(in);
+  impl->cfg = cfg;
+  TS_RETURN_IF_ERROR(impl->Setup());
+  out->reset(new TagSlam(std::move(impl)));
+  return Status::Ok();
+}
+
+Status TagSlam::Run(TagSlamReport* rep) {
+  Impl& m = *impl_;
+  *rep = TagSlamReport();
+  const auto t0 = std::chrono::steady_clock::now();
+  ProgressBar bar("tags: initialising", m.frames.size());
+  for (size_t f = 0; f < m.frames.size(); ++f) {
+    m.ProcessFrame(static_cast<int>(f), rep);
+    bar.Update(f + 1);
+  }
+  bar.Finish();
+  rep->init_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  rep->frames = static_cast<int>(m.frames.size());
+  rep->detections = m.detections;
+  rep->accepted = static_cast<int>(m.corners.size());
+  rep->rejected = m.rejected;
+  TS_RETURN_IF_ERROR(m.FinalBatch(rep));
+  rep->corners = m.Evaluate(m.solution, false);
+  return Status::Ok();
+}
+
+const TagSlamSolution& TagSlam::solution() const { return impl_->solution; }
+const TagSlamSigmas& TagSlam::sigmas() const { return impl_->sigmas; }
+
+CornerStats TagSlam::EvaluateCorners(const TagSlamSolution& s, bool complete_wiggle) const {
+  return impl_->Evaluate(s, complete_wiggle);
+}
+
+std::vector<TagSlam::CornerRecord> TagSlam::AcceptedDetections() const {
+  std::vector<CornerRecord> out;
+  for (const Impl::CornerFac& cf : impl_->corners) {
+    out.push_back({impl_->frames[cf.frame].t_ns, cf.tag, cf.cam, cf.uv});
+  }
+  return out;
+}
+
+Status WriteTagSlamSolution(const std::string& path, const TagSlamSolution& s) {
+  std::ofstream f(path);
+  if (!f) return Status::Error(path + ": cannot open for writing");
+  f.precision(15);
+  f << "# kind,name,t_ns,px,py,pz,qx,qy,qz,qw\n";
+  auto row = [&](const char* kind, const std::string& name, int64_t t, const Pose& T) {
+    const Eigen::Quaterniond q = T.q.normalized();
+    f << kind << ',' << name << ',' << t << ',' << T.p.x() << ',' << T.p.y() << ',' << T.p.z()
+      << ',' << q.x() << ',' << q.y() << ',' << q.z() << ',' << q.w() << '\n';
+  };
+  for (const auto& [n, T] : s.static_bodies) row("static", n, 0, T);
+  for (const auto& [n, m] : s.dynamic_bodies)
+    for (const auto& [t, T] : m) row("dynamic", n, t, T);
+  for (const auto& [id, T] : s.tags) row("tag", std::to_string(id), 0, T);
+  for (const auto& [n, T] : s.cameras) row("camera", n, 0, T);
+  for (const auto& [n, m] : s.camera_frames)
+    for (const auto& [t, T] : m) row("camera_frame", n, t, T);
+  return f ? Status::Ok() : Status::Error(path + ": write failed");
+}
+
+Status ReadTagSlamSolution(const std::string& path, TagSlamSolution* s) {
+  *s = TagSlamSolution();
+  std::vector<CsvRow> rows;
+  TS_RETURN_IF_ERROR(ReadCsv(path, 10, &rows));
+  for (const CsvRow& r : rows) {
+    int64_t t = 0;
+    double v[7];
+    TS_RETURN_IF_ERROR(ParseInt64(path, r, 2, &t));
+    for (int i = 0; i < 7; ++i) TS_RETURN_IF_ERROR(ParseDouble(path, r, 3 + i, &v[i]));
+    const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
+    if (!(std::abs(q.norm() - 1) < 1e-6)) {
+      return Status::Error(Where(path, r.line, "quaternion is not unit"));
+    }
+    const Pose T(q, Eigen::Vector3d(v[0], v[1], v[2]));
+    const std::string& kind = r.fields[0];
+    const std::string& name = r.fields[1];
+    if (kind == "static") {
+      s->static_bodies[name] = T;
+    } else if (kind == "dynamic") {
+      s->dynamic_bodies[name][t] = T;
+    } else if (kind == "tag") {
+      int64_t id = 0;
+      CsvRow idrow{r.line, {name}};
+      TS_RETURN_IF_ERROR(ParseInt64(path, idrow, 0, &id));
+      s->tags[static_cast<int>(id)] = T;
+    } else if (kind == "camera") {
+      s->cameras[name] = T;
+    } else if (kind == "camera_frame") {
+      s->camera_frames[name][t] = T;
+    } else {
+      return Status::Error(Where(path, r.line, "unknown kind '" + kind + "'"));
+    }
+  }
+  return Status::Ok();
+}
+
+Status SolutionFromReferenceBag(const BagContents& ref, const TagSlamInputs& in,
+                                TagSlamSolution* out) {
+  *out = TagSlamSolution();
+  std::set<std::string> static_names, dynamic_names, camera_names;
+  for (const TagslamBody& b : in.config.bodies) (b.is_static ? static_names : dynamic_names).insert(b.name);
+  for (const TagslamCamera& c : in.cameras) camera_names.insert(c.calibration.name);
+  const std::string prefix = "/tagslam/odom/body_";
+  for (const BagOdometry& o : ref.odometry) {
+    if (o.topic.rfind(prefix, 0) != 0) continue;
+    out->dynamic_bodies[o.topic.substr(prefix.size())][o.stamp_ns] = o.pose;
+  }
+  // The final /tf: the last transform of each (parent, child) pair.
+  for (const BagTransform& t : ref.transforms) {
+    const std::string parent = t.frame_id.rfind('/', 0) == 0 ? t.frame_id.substr(1) : t.frame_id;
+    const std::string child =
+        t.child_frame_id.rfind('/', 0) == 0 ? t.child_frame_id.substr(1) : t.child_frame_id;
+    if (child.rfind("tag_", 0) == 0) {
+      try {
+        out->tags[std::stoi(child.substr(4))] = t.T;
+      } catch (const std::exception&) {
+      }
+    } else if (camera_names.count(child)) {
+      out->cameras[child] = t.T;
+    } else if (static_names.count(child)) {
+      out->static_bodies[child] = t.T;
+    }
+  }
+  if (out->dynamic_bodies.empty() && out->tags.empty()) {
+    return Status::Error("reference bag has no /tagslam/odom/body_* and no tag transforms");
+  }
+  return Status::Ok();
+}
+
+}  // namespace tunnelsam

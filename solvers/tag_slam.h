@@ -1,0 +1,162 @@
+// TagSLAM-compatible full-batch tag SLAM (issue 7; ../shared/docs/TAGSLAM.md): from TagSLAM's
+// inputs (tagslam.yaml, cameras.yaml, camera_poses.yaml, a detection bag) to the poses of
+// every body, tag and camera, with TagSLAM's factor families and measurement gates.
+//
+// How it runs: frames (one per header stamp) are taken in time order. A frame's detections
+// are filtered (tag id remaps, squash, ignored/unknown tags, hamming) and gated (viewing
+// angle, area, pose ambiguity; frontends/tags/tag_view_pose). Values are then established as
+// TagSLAM does: a detection whose chain rig-camera-tag-body has one unknown pose sets it from
+// the tag's single-view pose (IPPE), repeatedly; dynamic bodies with (fake) odometry fall
+// back on their previous pose. The frame's new values are refined with the already known
+// ones held fixed, and a frame whose corner error (GTSAM's 0.5 r^2) exceeds
+// max_subgraph_error is dropped (TagSLAM's subgraph gate). Finally all accepted factors go
+// into one Levenberg-Marquardt solve (Ceres, sparse Cholesky by SuiteSparse), TagSLAM's
+// published result being a final full batch too. Covariances of tags, static bodies and
+// extrinsics follow (ceres::Covariance); a rank-deficient problem is reported by naming the
+// variables without enough constraints instead of failing.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/camera/camera_model.h"
+#include "core/common/status.h"
+#include "core/geometry/se3.h"
+#include "core/io/ros_bag.h"
+#include "core/io/tagslam_io.h"
+
+namespace tunnelsam {
+
+struct TagSlamConfig {
+  // TagSLAM's gates (thresholds from tagslam_parameters), each switchable.
+  bool gate_viewing_angle = true;
+  bool gate_area = true;
+  bool gate_ambiguity = true;
+  bool gate_subgraph = true;
+  double ambiguity_angle_deg = 60;  // TagSLAM's fixed values
+  double max_ambiguity_ratio = 0.3;
+  // Factor families (ablations).
+  bool wiggle = true;         // per-frame camera poses where cameras.yaml asks for them
+  bool odometry = true;       // relative priors from odometry messages
+  bool fake_odometry = true;  // identity relative priors where the body asks for them
+  bool measurements = true;   // distance, coordinate and plane measurements
+  std::string corner_loss = "none";  // none | huber | cauchy (TagSLAM: none)
+  double corner_loss_scale = 3;      // in units of pixel_noise
+  // Final batch.
+  int max_iterations = 100;
+  double function_tolerance = 1e-10;
+  int threads = 1;
+  bool covariances = true;
+
+  bool IsValid(std::string* why) const;
+  template <class V>
+  void Visit(V& v) {
+    v("gate_viewing_angle", gate_viewing_angle, "drop tags seen at less than minimum_viewing_angle");
+    v("gate_area", gate_area, "drop tags smaller than minimum_tag_area [px^2]");
+    v("gate_ambiguity", gate_ambiguity, "drop tags whose pose could flip (ratio, below angle)");
+    v("gate_subgraph", gate_subgraph, "drop frames whose corner error exceeds max_subgraph_error");
+    v("ambiguity_angle_deg", ambiguity_angle_deg, "ambiguity gate applies below this view angle");
+    v("max_ambiguity_ratio", max_ambiguity_ratio, "largest accepted flip error ratio");
+    v("wiggle", wiggle, "per-frame camera poses (flexible extrinsics) where configured");
+    v("odometry", odometry, "relative pose priors from odometry messages");
+    v("fake_odometry", fake_odometry, "identity relative priors between frames where configured");
+    v("measurements", measurements, "distance, coordinate and plane measurements");
+    v("corner_loss", corner_loss, "robust loss on corner factors: none | huber | cauchy");
+    v("corner_loss_scale", corner_loss_scale, "robust loss scale [pixel_noise]");
+    v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
+    v("function_tolerance", function_tolerance, "relative cost change that ends the batch");
+    v("threads", threads, "Ceres threads");
+    v("covariances", covariances, "marginal covariances of tags, static bodies, extrinsics");
+  }
+};
+
+struct TagSlamInputs {
+  std::string dir;
+  TagslamConfig config;
+  std::vector<TagslamCamera> cameras;
+  std::vector<TagslamCameraPose> camera_poses;
+  BagContents bag;
+};
+// dir/tagslam.yaml, cameras.yaml, camera_poses.yaml, tag_detections.bag(.bz2).
+Status LoadTagslamCase(const std::string& dir, TagSlamInputs* out);
+
+// Poses by name: what a solve produces and what TagSLAM's reference.bag holds.
+struct TagSlamSolution {
+  std::map<std::string, Pose> static_bodies;                      // T_map_body
+  std::map<std::string, std::map<int64_t, Pose>> dynamic_bodies;  // t_ns -> T_map_body
+  std::map<int, Pose> tags;                                       // T_body_tag
+  std::map<std::string, Pose> cameras;                            // T_rig_cam
+  std::map<std::string, std::map<int64_t, Pose>> camera_frames;   // per-frame T_rig_cam
+};
+// TagSLAM's out.bag / reference.bag: /tagslam/odom/body_<name> per frame and the final /tf
+// (map->body, body->tag_<id>, rig->cam).
+Status SolutionFromReferenceBag(const BagContents& ref, const TagSlamInputs& in,
+                                TagSlamSolution* out);
+
+// solution.csv: kind,name,t_ns,px,py,pz,qx,qy,qz,qw (kind: static | dynamic | tag | camera |
+// camera_frame; t_ns 0 where not per frame), exact to the nanosecond and 1e-12.
+Status WriteTagSlamSolution(const std::string& path, const TagSlamSolution& s);
+Status ReadTagSlamSolution(const std::string& path, TagSlamSolution* s);
+
+struct CornerStats {
+  int detections = 0, corners = 0;
+  int missing = 0;  // accepted detections whose poses the solution lacks
+  double rms_px = 0, median_px = 0, p95_px = 0, max_px = 0;  // per-corner |duv|
+};
+
+struct TagSlamReport {
+  int frames = 0, detections = 0, accepted = 0;
+  std::map<std::string, int> rejected;  // by reason
+  int corner_factors = 0, prior_factors = 0, relative_factors = 0, measurement_factors = 0;
+  int variables = 0, iterations = 0;
+  double initial_cost = 0, final_cost = 0;  // 0.5 r^2 (GTSAM's error)
+  double init_s = 0, solve_s = 0, covariance_s = 0;
+  bool converged = false;
+  std::vector<std::string> unconstrained;  // variables the factors do not pin down
+  std::string covariance_status;
+  CornerStats corners;
+};
+
+// Sigmas (sqrt of the marginal diagonal) [rotation (3), translation (3)].
+struct TagSlamSigmas {
+  std::map<std::string, Vector6d> static_bodies;
+  std::map<int, Vector6d> tags;
+  std::map<std::string, Matrix6d> camera_covariances;  // [rotation, translation]
+};
+
+class TagSlam {
+ public:
+  static Status Create(const TagSlamInputs& in, const TagSlamConfig& cfg,
+                       std::unique_ptr<TagSlam>* out);
+  ~TagSlam();
+
+  // Initialisation and the final batch. Errors only for inconsistent inputs; a problem
+  // that cannot be fully solved still leaves its best solution in solution().
+  Status Run(TagSlamReport* report);
+
+  const TagSlamSolution& solution() const;
+  const TagSlamSigmas& sigmas() const;
+  // Corner residuals of the accepted detections at `s`. When `s` lacks per-frame camera
+  // poses although wiggle is on, `complete_wiggle` solves each of them with everything else
+  // held at `s` (what TagSLAM's reference.bag does not store); otherwise the static
+  // extrinsics are used.
+  CornerStats EvaluateCorners(const TagSlamSolution& s, bool complete_wiggle) const;
+  // Accepted corner observations (for tag_corners.txt).
+  struct CornerRecord {
+    int64_t t_ns;
+    int tag_id, camera;
+    std::array<Eigen::Vector2d, 4> uv;
+  };
+  std::vector<CornerRecord> AcceptedDetections() const;
+
+ private:
+  struct Impl;
+  explicit TagSlam(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace tunnelsam
