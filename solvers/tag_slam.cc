@@ -14,6 +14,7 @@
 
 #include "core/common/progress.h"
 #include "core/geometry/manifolds.h"
+#include "core/geometry/so3.h"
 #include "core/io/csv.h"
 #include "factors/pose_prior_factor.h"
 #include "factors/relative_pose_factor.h"
@@ -49,6 +50,13 @@ Status LoadTagslamCase(const std::string& dir, TagSlamInputs* out) {
   const std::string poses = dir + "/camera_poses.yaml";
   if (fs::exists(poses)) TS_RETURN_IF_ERROR(ReadTagslamCameraPoses(poses, &out->camera_poses));
   std::string bag = dir + "/tag_detections.bag";
+  // tagslam_test shares bags between cases through "symlink -> ../test_N/file" text files.
+  if (std::ifstream link(bag + ".SYMLINK.txt"); link && !fs::exists(bag) && !fs::exists(bag + ".bz2")) {
+    std::string word, target;
+    link >> word >> word >> target;
+    if (target.empty()) return Status::Error(bag + ".SYMLINK.txt: expected 'symlink -> <path>'");
+    bag = (fs::path(dir) / target).lexically_normal().string();
+  }
   if (!fs::exists(bag)) bag += ".bz2";
   if (!fs::exists(bag)) return Status::Error(dir + ": no tag_detections.bag(.bz2)");
   return ReadRosBag(bag, &out->bag);
@@ -102,6 +110,12 @@ struct TagSlam::Impl {
     const TagslamBody* cfg = nullptr;
     bool fake_odom = false;
     Matrix6d fake_odom_S = Matrix6d::Zero();
+    // Odometry (TagSLAM's odometry_processor): the body's odometry pose per frame, and the
+    // delta and square-root information from frame f-1 to f (index f; f = 0 unused).
+    std::vector<std::optional<Pose>> odom;
+    std::vector<Pose> odom_D;
+    std::vector<Matrix6d> odom_S;
+    bool has_odom() const { return !odom.empty(); }
   };
   struct Tag {
     int id = -1, body = -1;
@@ -111,6 +125,7 @@ struct TagSlam::Impl {
     int cam = -1, tag = -1;
     int hamming = 0;
     std::array<Eigen::Vector2d, 4> uv;
+    int state = 0;  // 0: pending, 1: accepted, 2: gated
   };
   struct Frame {
     int64_t t_ns = 0;
@@ -185,7 +200,15 @@ struct TagSlam::Impl {
   Status Setup();
   Var* BodyVar(int b, int frame, bool create);
   Var* CamVar(int c, int frame, std::vector<RelFac>* new_rels);
-  void ProcessFrame(int f, TagSlamReport* rep);
+  // Returns the number of detections accepted. A revisit (after later frames established
+  // more values, TagSLAM's re-examination of remembered factors) adds no odometry.
+  int ProcessFrame(int f, bool revisit);
+  Status SetupOdometry();
+  // Odometry delta and square-root information from frame fa to fb > fa (composed over the
+  // frames between, variances added); false if a frame between has no odometry.
+  bool OdomDelta(int b, int fa, int fb, Pose* D, Matrix6d* S) const;
+  // Odometry chains extended backwards from the first established pose and across gaps.
+  void FillOdometryChains();
   ceres::LossFunction* CornerLoss() const;
   void AddCorner(ceres::Problem* p, const CornerFac& c, std::set<Var*>* used) const;
   Status FinalBatch(TagSlamReport* rep);
@@ -300,17 +323,51 @@ Status TagSlam::Impl::Setup() {
     default_body = it->second;
   }
   // Frames: detections grouped by header stamp (TagSLAM's bags are exactly synchronised).
+  // Frame stamp of each detection array: its header stamp, or with use_approximate_sync the
+  // nearest stamp of the first camera within half its median period (message_filters'
+  // ApproximateTime pairs messages similarly, without a fixed bound).
+  std::vector<int64_t> pivot;
+  for (const BagTagArray& a : in.bag.tag_arrays) {
+    if (!cams.empty() && a.topic == in.cameras[0].tagtopic) pivot.push_back(a.stamp_ns);
+  }
+  std::sort(pivot.begin(), pivot.end());
+  int64_t period = 100'000'000;
+  if (pivot.size() > 1) {
+    std::vector<int64_t> d;
+    for (size_t i = 1; i < pivot.size(); ++i) d.push_back(pivot[i] - pivot[i - 1]);
+    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+    period = std::max<int64_t>(d[d.size() / 2], 1);
+  }
+  auto nearest = [](const std::vector<int64_t>& v, int64_t t, int64_t tol, int64_t* out) {
+    auto it = std::lower_bound(v.begin(), v.end(), t);
+    int64_t best = -1, bd = INT64_MAX;
+    if (it != v.end()) best = *it, bd = *it - t;
+    if (it != v.begin() && t - *std::prev(it) < bd) best = *std::prev(it), bd = t - best;
+    if (best < 0 || bd > tol) return false;
+    *out = best;
+    return true;
+  };
   std::map<int64_t, Frame> by_time;
   std::set<std::string> unknown_topics;
   std::set<int> warned;
+  std::map<int64_t, std::set<int>> cams_at;
   for (const BagTagArray& a : in.bag.tag_arrays) {
     auto ci = cam_of_topic.find(a.topic);
     if (ci == cam_of_topic.end()) {
       unknown_topics.insert(a.topic);
       continue;
     }
-    Frame& fr = by_time[a.stamp_ns];
-    fr.t_ns = a.stamp_ns;
+    int64_t key = a.stamp_ns;
+    if (c.use_approximate_sync && ci->second != 0 && !nearest(pivot, a.stamp_ns, period / 2, &key)) {
+      rejected["unsynchronised"] += static_cast<int>(a.tags.size());
+      continue;
+    }
+    if (!cams_at[key].insert(ci->second).second) {
+      rejected["unsynchronised"] += static_cast<int>(a.tags.size());  // second array per frame
+      continue;
+    }
+    Frame& fr = by_time[key];
+    fr.t_ns = key;
     for (const BagTag& bt : a.tags) {
       ++detections;
       int id = bt.id;
@@ -367,11 +424,66 @@ Status TagSlam::Impl::Setup() {
       fr.obs.push_back({ci->second, id, bt.hamming, bt.corners});
     }
   }
+  if (getenv("TS_DEBUG")) {
+    std::map<std::string, std::vector<int64_t>> ot;
+    for (const BagOdometry& o : in.bag.odometry) ot[o.topic].push_back(o.stamp_ns);
+    for (auto& [topic, v] : ot) {
+      int exact = 0;
+      for (int64_t t : v) exact += by_time.count(t);
+      spdlog::info("odom {}: {} msgs, {} at frame stamps, first {} last {}; frames {} .. {}", topic,
+                   v.size(), exact, v.front(), v.back(), by_time.begin()->first,
+                   by_time.rbegin()->first);
+    }
+  }
   for (const std::string& t : unknown_topics) {
     spdlog::warn("{}: detections on topic {} belong to no camera in cameras.yaml; skipped", in.dir,
                  t);
   }
-  for (auto& [t, fr] : by_time) frames.push_back(std::move(fr));
+  // TagSLAM synchronises the cameras' detection topics exactly (message_filters): a stamp
+  // is a frame only when every camera has a message at it.
+  // Odometry topics are part of the synchronisation (exact, or the nearest message within
+  // the first camera's median period with use_approximate_sync).
+  std::map<int, std::vector<std::pair<int64_t, Pose>>> odom_msgs;
+  for (size_t b = 0; b < bodies.size() && cfg.odometry; ++b) {
+    const TagslamBody& cb = *bodies[b].cfg;
+    if (cb.is_static || cb.odom_topic.empty()) continue;
+    auto& v = odom_msgs[static_cast<int>(b)];
+    for (const BagOdometry& o : in.bag.odometry) {
+      if (o.topic == cb.odom_topic) v.push_back({o.stamp_ns, o.pose});
+    }
+    std::sort(v.begin(), v.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+    if (v.empty()) {
+      spdlog::warn("{}: body {} has odom_topic {}, but the bag has no messages on it; no odometry",
+                   in.dir, cb.name, cb.odom_topic);
+      odom_msgs.erase(static_cast<int>(b));
+    }
+  }
+  auto odom_at = [&](const std::vector<std::pair<int64_t, Pose>>& v, int64_t t) -> const Pose* {
+    auto it = std::lower_bound(v.begin(), v.end(), t,
+                               [](const auto& x, int64_t y) { return x.first < y; });
+    if (!c.use_approximate_sync) return it != v.end() && it->first == t ? &it->second : nullptr;
+    const std::pair<int64_t, Pose>* best = nullptr;
+    if (it != v.end()) best = &*it;
+    if (it != v.begin() && (!best || t - std::prev(it)->first < best->first - t)) best = &*std::prev(it);
+    return best && std::abs(best->first - t) <= period ? &best->second : nullptr;
+  };
+  for (auto& [t, fr] : by_time) {
+    bool synced = cams_at[t].size() >= cams.size();
+    for (const auto& [b, v] : odom_msgs) synced = synced && odom_at(v, t);
+    if (!synced) {
+      if (getenv("TS_DEBUG")) {
+        int64_t dmin = INT64_MAX;
+        for (const auto& [b, v] : odom_msgs)
+          for (const auto& m : v) dmin = std::min(dmin, std::abs(m.first - t));
+        spdlog::info("unsynced frame {}: {} cams, nearest odom {} ms", t, cams_at[t].size(), dmin * 1e-6);
+      }
+      rejected["unsynchronised"] += static_cast<int>(fr.obs.size());
+      continue;
+    }
+    for (const auto& [b, v] : odom_msgs) bodies[b].odom.push_back(*odom_at(v, t));
+    frames.push_back(std::move(fr));
+  }
+  SetupOdometry();
   // Measurements between tags on static bodies.
   if (cfg.measurements) {
     auto static_tag = [&](int id, Var** body, Var** tag, const std::string& what) -> bool {
@@ -420,6 +532,85 @@ Status TagSlam::Impl::Setup() {
   return Status::Ok();
 }
 
+// TagSLAM's odometry noise: fixed (odom_rotation_noise, odom_translation_noise) when both are
+// given, else adaptive: the deviation of the delta from constant velocity, clamped to
+// [min, max] * dt^2 (odom_acceleration_noise_min/max and the angular pair).
+Status TagSlam::Impl::SetupOdometry() {
+  for (Body& body : bodies) {
+    if (!body.has_odom()) continue;
+    double rot = -1, trans = -1, amin = 5, aamin = 5;
+    std::optional<double> amax, aamax;
+    for (const auto& [k, v] : body.cfg->odom_parameters) {
+      if (k == "odom_rotation_noise") rot = v;
+      if (k == "odom_translation_noise") trans = v;
+      if (k == "odom_acceleration" || k == "odom_acceleration_noise_min") amin = v;
+      if (k == "odom_angular_acceleration" || k == "odom_angular_acceleration_noise_min") aamin = v;
+      if (k == "odom_acceleration_noise_max") amax = v;
+      if (k == "odom_angular_acceleration_noise_max") aamax = v;
+    }
+    const double amx = amax.value_or(10 * amin), aamx = aamax.value_or(10 * aamin);
+    const Pose Tbo = body.cfg->T_body_odom.value_or(Pose());
+    body.odom_D.assign(frames.size(), Pose());
+    body.odom_S.assign(frames.size(), Matrix6d::Identity());
+    Eigen::Vector3d v_last = Eigen::Vector3d::Zero(), w_last = Eigen::Vector3d::Zero();
+    for (size_t f = 1; f < frames.size(); ++f) {
+      const Pose D = Tbo * body.odom[f - 1]->Inverse() * *body.odom[f] * Tbo.Inverse();
+      body.odom_D[f] = D;
+      const double dt = std::max(1e-9 * (frames[f].t_ns - frames[f - 1].t_ns), 1e-3);
+      const Eigen::Vector3d da = so3::LogQuat(D.q);
+      double sr = rot, st = trans;
+      if (!(rot > 0 && trans > 0)) {
+        const double dpos = (D.p - v_last * dt).norm(), dang = (da - w_last * dt).norm();
+        st = std::clamp(dpos, amin * dt * dt, amx * dt * dt);
+        sr = std::clamp(dang, aamin * dt * dt, aamx * dt * dt);
+      }
+      v_last = D.p / dt;
+      w_last = da / dt;
+      body.odom_S[f] = DiagSqrtInfo(sr, st);
+    }
+  }
+  return Status::Ok();
+}
+
+bool TagSlam::Impl::OdomDelta(int b, int fa, int fb, Pose* D, Matrix6d* S) const {
+  const Body& body = bodies[b];
+  Pose acc;
+  Vector6d var = Vector6d::Zero();
+  for (int f = fa + 1; f <= fb; ++f) {
+    acc = acc * body.odom_D[f];
+    var += body.odom_S[f].diagonal().cwiseInverse().cwiseAbs2();
+  }
+  *D = acc;
+  *S = var.cwiseSqrt().cwiseInverse().asDiagonal();
+  return true;
+}
+
+void TagSlam::Impl::FillOdometryChains() {
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    if (!bodies[b].has_odom() || dyn_var[b].empty()) continue;
+    const int bi = static_cast<int>(b);
+    // Backwards from the first pose, then every frame missing between known ones.
+    for (int f = dyn_var[b].begin()->first - 1; f >= 0; --f) {
+      Var* next = dyn_var[b].at(f + 1);
+      Var* cur = BodyVar(bi, f, true);
+      Set(cur, Get(next) * bodies[b].odom_D[f + 1].Inverse());
+      rels.push_back({cur, next, bodies[b].odom_D[f + 1], bodies[b].odom_S[f + 1]});
+    }
+    for (int f = 1; f < static_cast<int>(frames.size()); ++f) {
+      if (dyn_var[b].count(f) || !dyn_var[b].count(f - 1)) continue;
+      auto nx = dyn_var[b].upper_bound(f);
+      Var* prev = dyn_var[b].at(f - 1);
+      Var* cur = BodyVar(bi, f, true);
+      Set(cur, Get(prev) * bodies[b].odom_D[f]);
+      rels.push_back({prev, cur, bodies[b].odom_D[f], bodies[b].odom_S[f]});
+      if (nx != dyn_var[b].end() && nx->first == f + 1) {
+        // Re-link to the next pose (its factor from before the gap spans it).
+        rels.push_back({cur, nx->second, bodies[b].odom_D[f + 1], bodies[b].odom_S[f + 1]});
+      }
+    }
+  }
+}
+
 TagSlam::Impl::Var* TagSlam::Impl::BodyVar(int b, int frame, bool create) {
   if (bodies[b].cfg->is_static) return static_body_var[b];
   auto it = dyn_var[b].find(frame);
@@ -454,7 +645,7 @@ void TagSlam::Impl::AddCorner(ceres::Problem* p, const CornerFac& c, std::set<Va
   for (Var* v : {c.rig, c.body, c.tagv, c.camv}) used->insert(v);
 }
 
-void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
+int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
   Frame& fr = frames[f];
   const TagslamConfig& c = in.config;
   TagViewGates gates;
@@ -464,20 +655,23 @@ void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
   gates.ambiguity_angle_deg = cfg.ambiguity_angle_deg;
   gates.max_ambiguity_ratio = cfg.max_ambiguity_ratio;
   struct Cand {
-    const Obs* o;
+    Obs* o;
     TagViewPose view;
     bool done = false;
   };
   std::vector<Cand> cand;
-  for (const Obs& o : fr.obs) {
+  for (Obs& o : fr.obs) {
+    if (o.state != 0) continue;
     TagViewPose view;
     if (!EstimateTagViewPose(cams[o.cam].model, tags[o.tag].size, o.uv, &view).ok()) {
       ++rejected["no_pose"];
+      o.state = 2;
       continue;
     }
     const std::string gate = FailedGate(view, gates);
     if (!gate.empty()) {
       ++rejected[gate];
+      o.state = 2;
       continue;
     }
     cand.push_back({&o, view});
@@ -493,12 +687,29 @@ void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
     Set(v, T);
     new_known.insert(v);
   };
-  // Dynamic bodies with fake odometry continue from their last pose.
-  std::vector<std::pair<int, Var*>> odom_prev;
-  for (size_t b = 0; b < bodies.size(); ++b) {
-    if (bodies[b].cfg->is_static || !bodies[b].fake_odom || dyn_var[b].empty()) continue;
-    odom_prev.push_back({static_cast<int>(b), dyn_var[b].rbegin()->second});
+  // Dynamic bodies with (fake) odometry continue from their last pose.
+  struct OdomLink {
+    int b;
+    Var* prev;
+    Pose D;
+    Matrix6d S;
+  };
+  std::vector<OdomLink> odom_prev;
+  for (size_t b = 0; b < bodies.size() && !revisit; ++b) {
+    const Body& body = bodies[b];
+    if (body.cfg->is_static || (!body.fake_odom && !body.has_odom()) || dyn_var[b].empty()) continue;
+    const auto last = dyn_var[b].rbegin();
+    if (last->first >= f) continue;
+    if (body.has_odom()) {
+      Pose D;
+      Matrix6d S;
+      if (!OdomDelta(static_cast<int>(b), last->first, f, &D, &S)) continue;
+      odom_prev.push_back({static_cast<int>(b), last->second, D, S});
+    } else {
+      odom_prev.push_back({static_cast<int>(b), last->second, Pose(), body.fake_odom_S});
+    }
   }
+  if (cand.empty() && odom_prev.empty()) return 0;
   auto vars_of = [&](const Obs& o, std::array<Var*, 4>* v) {
     const size_t before = vars.size();
     (*v)[0] = BodyVar(cams[o.cam].rig, f, true);
@@ -557,13 +768,13 @@ void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
     }
     if (progress) continue;
     // Odometry fallback for dynamic bodies not established by a detection.
-    for (auto& [b, prev] : odom_prev) {
-      Var* cur = BodyVar(b, f, true);
+    for (const OdomLink& l : odom_prev) {
+      Var* cur = BodyVar(l.b, f, true);
       if (std::find(created.begin(), created.end(), cur) == created.end() && !cur->known) {
         created.push_back(cur);
       }
       if (!cur->known) {
-        mark(cur, Get(prev));
+        mark(cur, Get(l.prev) * l.D);
         progress = true;
       }
     }
@@ -587,13 +798,10 @@ void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
     }
     break;
   }
-  for (const Cand& cd : cand) {
-    if (!cd.done) ++rejected["not_established"];
-  }
   // Fake-odometry factors to this frame's poses.
-  for (auto& [b, prev] : odom_prev) {
-    Var* cur = BodyVar(b, f, false);
-    if (cur && cur->known) new_rels.push_back({prev, cur, Pose(), bodies[b].fake_odom_S});
+  for (const OdomLink& l : odom_prev) {
+    Var* cur = BodyVar(l.b, f, false);
+    if (cur && cur->known) new_rels.push_back({l.prev, cur, l.D, l.S});
   }
   // Keep only wiggle priors whose per-frame camera is used by an accepted corner.
   std::vector<RelFac> rels_kept;
@@ -647,6 +855,9 @@ void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
     const double limit = c.max_subgraph_error > 0 ? c.max_subgraph_error : 1e300;
     if (cfg.gate_subgraph && cost > limit) {
       rejected["subgraph"] += static_cast<int>(new_corners.size());
+      for (const Cand& cd : cand) {
+        if (cd.done) cd.o->state = 2;
+      }
       for (Var* v : new_known) v->known = false;
       new_corners.clear();
       rels_kept.clear();
@@ -662,9 +873,12 @@ void TagSlam::Impl::ProcessFrame(int f, TagSlamReport* rep) {
       for (auto it = m.begin(); it != m.end();) it = it->second == v ? m.erase(it) : std::next(it);
     }
   }
+  for (const Cand& cd : cand) {
+    if (cd.done && cd.o->state == 0) cd.o->state = 1;
+  }
   for (const CornerFac& cf : new_corners) corners.push_back(cf);
   for (const RelFac& r : rels_kept) rels.push_back(r);
-  (void)rep;
+  return static_cast<int>(new_corners.size());
 }
 
 Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
@@ -1006,10 +1220,29 @@ Status TagSlam::Run(TagSlamReport* rep) {
   const auto t0 = std::chrono::steady_clock::now();
   ProgressBar bar("tags: initialising", m.frames.size());
   for (size_t f = 0; f < m.frames.size(); ++f) {
-    m.ProcessFrame(static_cast<int>(f), rep);
+    m.ProcessFrame(static_cast<int>(f), false);
     bar.Update(f + 1);
   }
   bar.Finish();
+  m.FillOdometryChains();
+  // Values established later (an extrinsic calibrated, a tag discovered) can make earlier
+  // detections usable: revisit frames with pending detections until nothing changes.
+  for (int pass = 0; pass < 10; ++pass) {
+    int added = 0;
+    for (size_t f = 0; f < m.frames.size(); ++f) {
+      const auto& obs = m.frames[f].obs;
+      if (std::any_of(obs.begin(), obs.end(), [](const Impl::Obs& o) { return o.state == 0; })) {
+        added += m.ProcessFrame(static_cast<int>(f), true);
+      }
+    }
+    if (added == 0) break;
+    spdlog::info("tags: revisit {} accepted {} more detections", pass + 1, added);
+  }
+  for (const Impl::Frame& fr : m.frames) {
+    for (const Impl::Obs& o : fr.obs) {
+      if (o.state == 0) ++m.rejected["not_established"];
+    }
+  }
   rep->init_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   rep->frames = static_cast<int>(m.frames.size());
   rep->detections = m.detections;
