@@ -79,7 +79,7 @@ struct CompareOptions {
 };
 
 nlohmann::json CornerJson(const CornerStats& c) {
-  return {{"detections", c.detections}, {"corners", c.corners}, {"missing", c.missing},
+  return {{"detections", c.detections}, {"corners", c.corners},     {"missing", c.missing},
           {"rms_px", c.rms_px},         {"median_px", c.median_px}, {"p95_px", c.p95_px},
           {"max_px", c.max_px}};
 }
@@ -117,7 +117,8 @@ Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const T
   for (size_t i = 0; i < bodies.size(); ++i) body_of[bodies[i].name] = i;
   std::map<int, std::pair<std::string, double>> tag_body;  // id -> body, size
   for (const TagslamBody& b : in.config.bodies) {
-    for (const TagslamTag& t : b.tags) tag_body[t.id] = {b.name, t.size > 0 ? t.size : b.default_tag_size};
+    for (const TagslamTag& t : b.tags)
+      tag_body[t.id] = {b.name, t.size > 0 ? t.size : b.default_tag_size};
   }
   const TagslamBody* def = nullptr;
   for (const TagslamBody& b : in.config.bodies) {
@@ -228,9 +229,9 @@ int RunTags(const TagsOptions& o, const Config& cfg) {
   std::printf(
       "tags: %d frames, %d detections, %d used (rejected:%s); %d variables; corner RMS %.3f px; "
       "wall %.2f s (final batch %.2f s, %d iterations%s); peak RSS %.0f MB\n",
-      rep.frames, rep.detections, rep.accepted, rej.empty() ? " none" : rej.c_str(),
-      rep.variables, rep.corners.rms_px, wall, rep.solve_s, rep.iterations,
-      rep.converged ? "" : ", not converged", PeakRssKb() / 1024.0);
+      rep.frames, rep.detections, rep.accepted, rej.empty() ? " none" : rej.c_str(), rep.variables,
+      rep.corners.rms_px, wall, rep.solve_s, rep.iterations, rep.converged ? "" : ", not converged",
+      PeakRssKb() / 1024.0);
   if (!rep.unconstrained.empty()) {
     std::printf("tags: %zu variables not constrained by their factors, e.g. %s\n",
                 rep.unconstrained.size(), rep.unconstrained.front().c_str());
@@ -279,8 +280,9 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
   }
   nlohmann::json j;
   std::string md = "# tags compare: " + o.dir + " vs " + o.reference + "\n\n";
-  md += "| body | frames (ours / TagSLAM / both) | mean position diff [cm] | max [cm] | mean "
-        "rotation diff [deg] | max [deg] |\n|---|---|---|---|---|---|\n";
+  md +=
+      "| body | frames (ours / TagSLAM / both) | mean position diff [cm] | max [cm] | mean "
+      "rotation diff [deg] | max [deg] |\n|---|---|---|---|---|---|\n";
   for (const auto& [name, m] : ref.dynamic_bodies) {
     const auto it = ours.dynamic_bodies.find(name);
     int both = 0;
@@ -299,12 +301,9 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
     }
     const int n_ours = it != ours.dynamic_bodies.end() ? static_cast<int>(it->second.size()) : 0;
     const double mean_p = both ? sp / both : NAN, mean_r = both ? sr / both : NAN;
-    j["bodies"][name] = {{"frames_ours", n_ours},
-                         {"frames_reference", m.size()},
-                         {"frames_both", both},
-                         {"mean_position_diff_m", mean_p},
-                         {"max_position_diff_m", mp},
-                         {"mean_rotation_diff_deg", mean_r},
+    j["bodies"][name] = {{"frames_ours", n_ours},      {"frames_reference", m.size()},
+                         {"frames_both", both},        {"mean_position_diff_m", mean_p},
+                         {"max_position_diff_m", mp},  {"mean_rotation_diff_deg", mean_r},
                          {"max_rotation_diff_deg", mr}};
     char line[256];
     std::snprintf(line, sizeof line, "| %s | %d / %zu / %d | %.3f | %.3f | %.4f | %.4f |\n",
@@ -350,8 +349,9 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
                   {"reference", CornerJson(at_ref)},
                   {"ours_static_extrinsics", CornerJson(at_ours_static)},
                   {"reference_static_extrinsics", CornerJson(at_ref_static)}};
-  md += "\nCorner residuals of our accepted detections (per corner |duv|):\n\n| at | "
-        "detections | missing | RMS [px] | median | p95 | max |\n|---|---|---|---|---|---|---|\n";
+  md +=
+      "\nCorner residuals of our accepted detections (per corner |duv|):\n\n| at | "
+      "detections | missing | RMS [px] | median | p95 | max |\n|---|---|---|---|---|---|---|\n";
   auto crow = [&](const char* label, const CornerStats& c) {
     char line[256];
     std::snprintf(line, sizeof line, "| %s | %d | %d | %.4f | %.4f | %.4f | %.3f |\n", label,

@@ -5,16 +5,15 @@
 // camera model (intrinsics fixed); r = (uv(X_C) - uv_measured) / pixel_noise, 8 residuals.
 // Blocks (PoseManifold, [p, q]): T_map_rig, T_map_body, T_body_tag, T_rig_cam — set the ones
 // that are fixed constant (a static body at the map origin, calibrated extrinsics).
-// Jacobians: the pose chain in a 28-wide Jet (the four 7-vectors), chained with the camera
-// model's analytic d uv / d X_C (the model is not templated). A corner outside the model's
-// valid field of view makes the evaluation fail (Ceres rejects that step).
+// Jacobians: analytic (a 28-wide Jet through the pose chain cost 60 % of a TagSLAM-size
+// batch), on the tangent space of PoseManifold, chained with the model's d uv / d X_C. A corner
+// outside the model's valid field of view makes the evaluation fail (Ceres rejects that step).
 // Measured corners are in the camera model's pixel convention (pixel centres at integers);
 // libapriltag reports pixel centres at +0.5 (tests/datasets/simulator_test.cc measures it),
 // so its corners need 0.5 px subtracted; which convention TagSLAM's bags use is still to be
 // checked against its reference solutions.
 #pragma once
 
-#include <ceres/jet.h>
 #include <ceres/sized_cost_function.h>
 
 #include <Eigen/Core>
@@ -39,45 +38,64 @@ class TagCornerFactor final : public ceres::SizedCostFunction<8, 7, 7, 7, 7> {
   }
 
   bool Evaluate(double const* const* x, double* residuals, double** jacobians) const override {
-    using J28 = ceres::Jet<double, 28>;
-    using V3 = Eigen::Matrix<J28, 3, 1>;
-    using Q = Eigen::Quaternion<J28>;
-    V3 p[4];
-    Q q[4];
+    Eigen::Vector3d p[4];
+    Eigen::Quaterniond q[4];
     for (int b = 0; b < 4; ++b) {
-      for (int i = 0; i < 3; ++i) p[b][i] = J28(x[b][i], 7 * b + i);
-      q[b] = Q(J28(x[b][6], 7 * b + 6), J28(x[b][3], 7 * b + 3), J28(x[b][4], 7 * b + 4),
-               J28(x[b][5], 7 * b + 5));
+      p[b] = Eigen::Vector3d(x[b][0], x[b][1], x[b][2]);
+      q[b] = Eigen::Quaterniond(x[b][6], x[b][3], x[b][4], x[b][5]);
     }
-    // T_cam_tag = T_rig_cam^-1 T_map_rig^-1 T_map_body T_body_tag.
-    const Q q_map_tag = q[1] * q[2];
-    const V3 p_map_tag = q[1] * p[2] + p[1];
-    const Q q_rig_inv = q[0].conjugate(), q_cam_inv = q[3].conjugate();
+    const Eigen::Matrix3d Rr = q[0].toRotationMatrix(), Rb = q[1].toRotationMatrix(),
+                          Rt = q[2].toRotationMatrix(), Rc = q[3].toRotationMatrix();
+    const Eigen::Matrix3d RcT = Rc.transpose(), RcT_RrT = RcT * Rr.transpose();
+    const Eigen::Matrix3d M_body = RcT_RrT * Rb;  // d X_cam / d (point in the body)
     for (int k = 0; k < 4; ++k) {
-      const V3 c = Corner(k, 2 * half_).cast<J28>();
-      const V3 X_map = q_map_tag * c + p_map_tag;
-      const V3 X_rig = q_rig_inv * (X_map - p[0]);
-      const V3 X_cam = q_cam_inv * (X_rig - p[3]);
-      const Eigen::Vector3d Xc(X_cam[0].a, X_cam[1].a, X_cam[2].a);
+      const Eigen::Vector3d c = Corner(k, 2 * half_);
+      const Eigen::Vector3d a = Rt * c + p[2];                // in the body
+      const Eigen::Vector3d m = Rb * a + p[1];                // in the map
+      const Eigen::Vector3d g = Rr.transpose() * (m - p[0]);  // in the rig
+      const Eigen::Vector3d X = RcT * (g - p[3]);             // in the camera
       Eigen::Vector2d uv;
       Eigen::Matrix<double, 2, 3> J_uv;
-      if (!camera_->Project(Xc, &uv, jacobians ? &J_uv : nullptr)) return false;
+      if (!camera_->Project(X, &uv, jacobians ? &J_uv : nullptr)) return false;
       residuals[2 * k] = (uv.x() - uv_[k].x()) * inv_sigma_;
       residuals[2 * k + 1] = (uv.y() - uv_[k].y()) * inv_sigma_;
       if (!jacobians) continue;
-      Eigen::Matrix<double, 3, 28> dX;
-      for (int i = 0; i < 3; ++i) dX.row(i) = X_cam[i].v.transpose();
-      const Eigen::Matrix<double, 2, 28> J = inv_sigma_ * J_uv * dX;
+      // Tangent Jacobians [d phi, d rho] (PoseManifold: R Exp(phi), p + R rho), written into
+      // the ambient [p, q] columns so that J_ambient * PlusJacobian = J_tangent (the position
+      // columns times R^T, the quaternion columns times the pseudo-inverse 4 Q^T of the
+      // quaternion part Q of PlusJacobian).
+      const Eigen::Matrix<double, 2, 3> Js = inv_sigma_ * J_uv;
+      Eigen::Matrix<double, 3, 6> JX[4];
+      JX[3] << Skew(X), -Eigen::Matrix3d::Identity();
+      JX[0] << RcT * Skew(g), -RcT;
+      JX[1] << -M_body * Skew(a), M_body;
+      JX[2] << -M_body * Rt * Skew(c), M_body * Rt;
+      const Eigen::Matrix3d* R[4] = {&Rr, &Rb, &Rt, &Rc};
       for (int b = 0; b < 4; ++b) {
         if (!jacobians[b]) continue;
+        const Eigen::Matrix<double, 2, 6> Jt = Js * JX[b];
         Eigen::Map<Eigen::Matrix<double, 8, 7, Eigen::RowMajor>> Jb(jacobians[b]);
-        Jb.middleRows<2>(2 * k) = J.middleCols<7>(7 * b);
+        Jb.block<2, 3>(2 * k, 0) = Jt.rightCols<3>() * R[b]->transpose();
+        Jb.block<2, 4>(2 * k, 3) = 4.0 * Jt.leftCols<3>() * QuatPlus(q[b]).transpose();
       }
     }
     return true;
   }
 
  private:
+  static Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
+    Eigen::Matrix3d S;
+    S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+    return S;
+  }
+  // d (q * Exp(phi)) / d phi at phi = 0, rows in Eigen's coefficient order [x y z w].
+  static Eigen::Matrix<double, 4, 3> QuatPlus(const Eigen::Quaterniond& q) {
+    Eigen::Matrix<double, 4, 3> Q;
+    Q.topRows<3>() = 0.5 * (q.w() * Eigen::Matrix3d::Identity() + Skew(q.vec()));
+    Q.bottomRows<1>() = -0.5 * q.vec().transpose();
+    return Q;
+  }
+
   const CameraModel* camera_;
   double half_;
   std::array<Eigen::Vector2d, 4> uv_;

@@ -38,8 +38,8 @@ class TagDistanceFactor {
   }
 
   static ceres::CostFunction* Create(const Eigen::Vector3d& c1, const Eigen::Vector3d& c2,
-                                     double distance, double sigma,
-                                     const std::array<int, 4>& index, int num_blocks) {
+                                     double distance, double sigma, const std::array<int, 4>& index,
+                                     int num_blocks) {
     auto* f = new ceres::DynamicAutoDiffCostFunction<TagDistanceFactor, 7>(
         new TagDistanceFactor(c1, c2, distance, sigma, index));
     for (int b = 0; b < num_blocks; ++b) f->AddParameterBlock(7);

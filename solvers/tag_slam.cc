@@ -51,7 +51,8 @@ Status LoadTagslamCase(const std::string& dir, TagSlamInputs* out) {
   if (fs::exists(poses)) TS_RETURN_IF_ERROR(ReadTagslamCameraPoses(poses, &out->camera_poses));
   std::string bag = dir + "/tag_detections.bag";
   // tagslam_test shares bags between cases through "symlink -> ../test_N/file" text files.
-  if (std::ifstream link(bag + ".SYMLINK.txt"); link && !fs::exists(bag) && !fs::exists(bag + ".bz2")) {
+  if (std::ifstream link(bag + ".SYMLINK.txt");
+      link && !fs::exists(bag) && !fs::exists(bag + ".bz2")) {
     std::string word, target;
     link >> word >> word >> target;
     if (target.empty()) return Status::Error(bag + ".SYMLINK.txt: expected 'symlink -> <path>'");
@@ -135,6 +136,7 @@ struct TagSlam::Impl {
     int frame, cam, tag;
     std::array<Eigen::Vector2d, 4> uv;
     Var *rig, *camv, *body, *tagv;
+    Obs* obs;
   };
   struct PriorFac {
     Var* v;
@@ -210,8 +212,16 @@ struct TagSlam::Impl {
   // Odometry chains extended backwards from the first established pose and across gaps.
   void FillOdometryChains();
   ceres::LossFunction* CornerLoss() const;
+  bool CornerProjects(const CornerFac& c) const {
+    const double* x[4] = {c.rig->x.data(), c.body->x.data(), c.tagv->x.data(), c.camv->x.data()};
+    double r[8];
+    return TagCornerFactor(&cams[c.cam].model, tags.at(c.tag).size, c.uv, pixel_noise)
+        .Evaluate(x, r, nullptr);
+  }
   void AddCorner(ceres::Problem* p, const CornerFac& c, std::set<Var*>* used) const;
   Status FinalBatch(TagSlamReport* rep);
+  int BuildProblem(ceres::Problem* p, int* n_prior, int* n_meas);
+  void Refine(int iterations);
   void Covariances(ceres::Problem* p, TagSlamReport* rep);
   void FindUnconstrained(ceres::Problem* p, TagSlamReport* rep);
   void FillSolution();
@@ -228,11 +238,6 @@ Status TagSlam::Impl::Setup() {
     if (b.fake_odom_translation_noise && b.fake_odom_rotation_noise && cfg.fake_odometry) {
       body.fake_odom = true;
       body.fake_odom_S = DiagSqrtInfo(*b.fake_odom_rotation_noise, *b.fake_odom_translation_noise);
-    }
-    if (b.type == "board") {
-      spdlog::warn("{}/tagslam.yaml: body {} is a board; board layouts are not supported yet, its "
-                   "tags are treated as unknown",
-                   in.dir, b.name);
     }
     body_index[b.name] = static_cast<int>(bodies.size());
     bodies.push_back(body);
@@ -261,7 +266,29 @@ Status TagSlam::Impl::Setup() {
         priors.push_back({static_body_var[b], cb.pose->T, prior_S(*cb.pose, {}, {})});
       }
     }
-    for (const TagslamTag& t : cb.tags) {
+    // A board (TagSLAM's layout): ids row by row from tag_start_id, centres at
+    // (col, row) * size * (1 + spacing), tags parallel to the board, with a prior each.
+    std::vector<TagslamTag> board_tags;
+    if (cb.board) {
+      const TagslamBoard& bd = *cb.board;
+      for (int row = 0; row < bd.tag_rows; ++row) {
+        for (int col = 0; col < bd.tag_columns; ++col) {
+          TagslamTag t;
+          t.id = bd.tag_start_id + row * bd.tag_columns + col;
+          t.size = bd.tag_size;
+          TagslamPosePrior pr;
+          pr.T = Pose(Eigen::Quaterniond::Identity(),
+                      Eigen::Vector3d(col, row, 0) * bd.tag_size * (1 + bd.tag_spacing));
+          pr.position_noise.setConstant(std::max(bd.tag_position_noise, 1e-6));
+          pr.rotation_noise.setConstant(std::max(bd.tag_rotation_noise, 1e-6));
+          t.pose = pr;
+          board_tags.push_back(t);
+        }
+      }
+    }
+    std::vector<TagslamTag> all_tags = cb.tags;
+    all_tags.insert(all_tags.end(), board_tags.begin(), board_tags.end());
+    for (const TagslamTag& t : all_tags) {
       if (tags.count(t.id)) {
         return Status::Error(in.dir + "/tagslam.yaml: tag " + std::to_string(t.id) +
                              " is listed on two bodies");
@@ -276,9 +303,9 @@ Status TagSlam::Impl::Setup() {
       tag_var[t.id] = v;
       if (t.pose) {
         Set(v, t.pose->T);
-        priors.push_back({v, t.pose->T,
-                          prior_S(*t.pose, cb.override_tag_position_noise,
-                                  cb.override_tag_rotation_noise)});
+        priors.push_back(
+            {v, t.pose->T,
+             prior_S(*t.pose, cb.override_tag_position_noise, cb.override_tag_rotation_noise)});
       }
     }
   }
@@ -358,7 +385,8 @@ Status TagSlam::Impl::Setup() {
       continue;
     }
     int64_t key = a.stamp_ns;
-    if (c.use_approximate_sync && ci->second != 0 && !nearest(pivot, a.stamp_ns, period / 2, &key)) {
+    if (c.use_approximate_sync && ci->second != 0 &&
+        !nearest(pivot, a.stamp_ns, period / 2, &key)) {
       rejected["unsynchronised"] += static_cast<int>(a.tags.size());
       continue;
     }
@@ -391,9 +419,10 @@ Status TagSlam::Impl::Setup() {
         if (default_body < 0) {
           ++rejected["unknown_tag"];
           if (c.warn_unknown_tags && warned.insert(id).second) {
-            spdlog::warn("{}: tag {} on {} belongs to no body and there is no default_body; "
-                         "its detections are skipped",
-                         in.dir, id, a.topic);
+            spdlog::warn(
+                "{}: tag {} on {} belongs to no body and there is no default_body; "
+                "its detections are skipped",
+                in.dir, id, a.topic);
           }
           continue;
         }
@@ -422,17 +451,6 @@ Status TagSlam::Impl::Setup() {
         continue;
       }
       fr.obs.push_back({ci->second, id, bt.hamming, bt.corners});
-    }
-  }
-  if (getenv("TS_DEBUG")) {
-    std::map<std::string, std::vector<int64_t>> ot;
-    for (const BagOdometry& o : in.bag.odometry) ot[o.topic].push_back(o.stamp_ns);
-    for (auto& [topic, v] : ot) {
-      int exact = 0;
-      for (int64_t t : v) exact += by_time.count(t);
-      spdlog::info("odom {}: {} msgs, {} at frame stamps, first {} last {}; frames {} .. {}", topic,
-                   v.size(), exact, v.front(), v.back(), by_time.begin()->first,
-                   by_time.rbegin()->first);
     }
   }
   for (const std::string& t : unknown_topics) {
@@ -464,19 +482,14 @@ Status TagSlam::Impl::Setup() {
     if (!c.use_approximate_sync) return it != v.end() && it->first == t ? &it->second : nullptr;
     const std::pair<int64_t, Pose>* best = nullptr;
     if (it != v.end()) best = &*it;
-    if (it != v.begin() && (!best || t - std::prev(it)->first < best->first - t)) best = &*std::prev(it);
+    if (it != v.begin() && (!best || t - std::prev(it)->first < best->first - t))
+      best = &*std::prev(it);
     return best && std::abs(best->first - t) <= period ? &best->second : nullptr;
   };
   for (auto& [t, fr] : by_time) {
     bool synced = cams_at[t].size() >= cams.size();
     for (const auto& [b, v] : odom_msgs) synced = synced && odom_at(v, t);
     if (!synced) {
-      if (getenv("TS_DEBUG")) {
-        int64_t dmin = INT64_MAX;
-        for (const auto& [b, v] : odom_msgs)
-          for (const auto& m : v) dmin = std::min(dmin, std::abs(m.first - t));
-        spdlog::info("unsynced frame {}: {} cams, nearest odom {} ms", t, cams_at[t].size(), dmin * 1e-6);
-      }
       rejected["unsynchronised"] += static_cast<int>(fr.obs.size());
       continue;
     }
@@ -627,7 +640,8 @@ TagSlam::Impl::Var* TagSlam::Impl::CamVar(int c, int frame, std::vector<RelFac>*
   if (it != cam_frame_var[c].end()) return it->second;
   Var* v = NewVar("camera " + cams[c].name + " at " + std::to_string(frames[frame].t_ns));
   cam_frame_var[c][frame] = v;
-  new_rels->push_back({cam_var[c], v, Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)});
+  new_rels->push_back(
+      {cam_var[c], v, Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)});
   return v;
 }
 
@@ -697,7 +711,8 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
   std::vector<OdomLink> odom_prev;
   for (size_t b = 0; b < bodies.size() && !revisit; ++b) {
     const Body& body = bodies[b];
-    if (body.cfg->is_static || (!body.fake_odom && !body.has_odom()) || dyn_var[b].empty()) continue;
+    if (body.cfg->is_static || (!body.fake_odom && !body.has_odom()) || dyn_var[b].empty())
+      continue;
     const auto last = dyn_var[b].rbegin();
     if (last->first >= f) continue;
     if (body.has_odom()) {
@@ -755,16 +770,24 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
         const Pose Tr = Get(v[0]), Tc = Get(v[1]), Tb = Get(v[2]), Tt = Get(v[3]);
         Pose T;
         switch (which) {
-          case 0: T = Tb * Tt * Tct.Inverse() * Tc.Inverse(); break;
-          case 1: T = Tr.Inverse() * Tb * Tt * Tct.Inverse(); break;
-          case 2: T = Tr * Tc * Tct * Tt.Inverse(); break;
-          default: T = Tb.Inverse() * Tr * Tc * Tct; break;
+          case 0:
+            T = Tb * Tt * Tct.Inverse() * Tc.Inverse();
+            break;
+          case 1:
+            T = Tr.Inverse() * Tb * Tt * Tct.Inverse();
+            break;
+          case 2:
+            T = Tr * Tc * Tct * Tt.Inverse();
+            break;
+          default:
+            T = Tb.Inverse() * Tr * Tc * Tct;
+            break;
         }
         mark(v[which], T);
       }
       cd.done = true;
       progress = true;
-      new_corners.push_back({f, cd.o->cam, cd.o->tag, cd.o->uv, v[0], v[1], v[2], v[3]});
+      new_corners.push_back({f, cd.o->cam, cd.o->tag, cd.o->uv, v[0], v[1], v[2], v[3], cd.o});
     }
     if (progress) continue;
     // Odometry fallback for dynamic bodies not established by a detection.
@@ -786,12 +809,13 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
       Var* anchor = v[0]->known ? v[2] : v[0];
       if (!anchor->known) {
         mark(anchor, Pose());
-        priors.push_back({anchor, Pose(), DiagSqrtInfo(c.subgraph_abs_prior_rotation_noise > 0
-                                                           ? c.subgraph_abs_prior_rotation_noise
-                                                           : 0.1,
-                                                       c.subgraph_abs_prior_position_noise > 0
-                                                           ? c.subgraph_abs_prior_position_noise
-                                                           : 0.1)});
+        priors.push_back({anchor, Pose(),
+                          DiagSqrtInfo(c.subgraph_abs_prior_rotation_noise > 0
+                                           ? c.subgraph_abs_prior_rotation_noise
+                                           : 0.1,
+                                       c.subgraph_abs_prior_position_noise > 0
+                                           ? c.subgraph_abs_prior_position_noise
+                                           : 0.1)});
         anchored_any = true;
         continue;
       }
@@ -813,7 +837,19 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
     }
     if (used) rels_kept.push_back(r);
   }
-  // Refine this frame's new values with the known ones fixed; TagSLAM's subgraph gate.
+  // A detection whose corners do not project at these values (a fisheye view of a tag whose
+  // estimate is still far off) cannot enter a solve.
+  new_corners.erase(std::remove_if(new_corners.begin(), new_corners.end(),
+                                   [&](const CornerFac& cf) {
+                                     if (CornerProjects(cf)) return false;
+                                     ++rejected["no_projection"];
+                                     cf.obs->state = 2;
+                                     return true;
+                                   }),
+                    new_corners.end());
+  // Refine this frame's new values, the known ones held by TagSLAM's subgraph priors; the
+  // subgraph gate.
+  bool solve_failed = false;
   if (!new_corners.empty() || !rels_kept.empty()) {
     ceres::Problem::Options po;
     po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -840,21 +876,35 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
         p.AddResidualBlock(PosePriorFactor::Create(Get(v), S_old), nullptr, v->x.data());
       }
     }
-    double cost = 0;
-    {
+    // TagSLAM's gate: the largest single-factor error (0.5 r^2) after the subgraph solve.
+    const double limit = c.max_subgraph_error > 0 ? c.max_subgraph_error : 1e300;
+    auto max_factor_error = [&p]() {
+      std::vector<ceres::ResidualBlockId> ids;
+      p.GetResidualBlocks(&ids);
+      double worst = 0;
+      for (ceres::ResidualBlockId id : ids) {
+        double e = 0;
+        if (!p.EvaluateResidualBlock(id, true, &e, nullptr, nullptr)) return 1e300;
+        worst = std::max(worst, e);
+      }
+      return worst;
+    };
+    double cost = max_factor_error();
+    // Nothing new to place and already within the gate: no solve needed.
+    if (!new_known.empty() || cost > limit) {
       ceres::Solver::Options so;
-      so.max_num_iterations = 20;
-      so.linear_solver_type = ceres::DENSE_QR;
+      so.max_num_iterations = 10;
+      so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
       so.num_threads = 1;
       so.logging_type = ceres::SILENT;
       ceres::Solver::Summary sum;
       ceres::Solve(so, &p, &sum);
-      cost = sum.final_cost;
+      solve_failed = !sum.IsSolutionUsable();
+      cost = max_factor_error();
     }
     for (auto& [v, x] : saved) v->x = x;  // the known values stay as the graph has them
-    const double limit = c.max_subgraph_error > 0 ? c.max_subgraph_error : 1e300;
-    if (cfg.gate_subgraph && cost > limit) {
-      rejected["subgraph"] += static_cast<int>(new_corners.size());
+    if (solve_failed || (cfg.gate_subgraph && cost > limit)) {
+      rejected[solve_failed ? "solve_failed" : "subgraph"] += static_cast<int>(new_corners.size());
       for (const Cand& cd : cand) {
         if (cd.done) cd.o->state = 2;
       }
@@ -881,29 +931,36 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
   return static_cast<int>(new_corners.size());
 }
 
-Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
-  ceres::Problem::Options po;
-  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem p(po);
+// Every accepted factor over the established values; returns the number of variables.
+int TagSlam::Impl::BuildProblem(ceres::Problem* p, int* n_prior_out, int* n_meas_out) {
   std::set<Var*> used;
-  for (const CornerFac& cf : corners) AddCorner(&p, cf, &used);
+  const size_t before = corners.size();
+  corners.erase(std::remove_if(corners.begin(), corners.end(),
+                               [&](const CornerFac& cf) { return !CornerProjects(cf); }),
+                corners.end());
+  if (corners.size() < before) {
+    rejected["no_projection"] += static_cast<int>(before - corners.size());
+    spdlog::warn("tags: {} detections do not project at the initial values; left out",
+                 before - corners.size());
+  }
+  for (const CornerFac& cf : corners) AddCorner(p, cf, &used);
   for (const RelFac& r : rels) {
-    p.AddResidualBlock(RelativePoseFactor::Create(r.D, r.S), nullptr, r.a->x.data(),
-                       r.b->x.data());
+    p->AddResidualBlock(RelativePoseFactor::Create(r.D, r.S), nullptr, r.a->x.data(),
+                        r.b->x.data());
     used.insert(r.a);
     used.insert(r.b);
   }
   int n_prior = 0, n_meas = 0;
   for (const PriorFac& pr : priors) {
     if (!pr.v->known) continue;
-    p.AddResidualBlock(PosePriorFactor::Create(pr.T0, pr.S), nullptr, pr.v->x.data());
+    p->AddResidualBlock(PosePriorFactor::Create(pr.T0, pr.S), nullptr, pr.v->x.data());
     used.insert(pr.v);
     ++n_prior;
   }
   for (const CoordFac& m : coords) {
     if (!m.body->known || !m.tag->known) continue;
-    p.AddResidualBlock(TagCoordinateFactor::Create(m.c, m.n, m.length, m.sigma), nullptr,
-                       m.body->x.data(), m.tag->x.data());
+    p->AddResidualBlock(TagCoordinateFactor::Create(m.c, m.n, m.length, m.sigma), nullptr,
+                        m.body->x.data(), m.tag->x.data());
     used.insert(m.body);
     used.insert(m.tag);
     ++n_meas;
@@ -923,23 +980,55 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
       blocks.push_back(x->x.data());
       used.insert(x);
     }
-    p.AddResidualBlock(TagDistanceFactor::Create(d.c1, d.c2, d.distance, d.sigma, idx,
-                                                 static_cast<int>(distinct.size())),
-                       nullptr, blocks);
+    p->AddResidualBlock(TagDistanceFactor::Create(d.c1, d.c2, d.distance, d.sigma, idx,
+                                                  static_cast<int>(distinct.size())),
+                        nullptr, blocks);
     ++n_meas;
   }
-  for (Var* v : used) p.SetManifold(v->x.data(), &manifold);
+  for (Var* v : used) p->SetManifold(v->x.data(), &manifold);
+  if (n_prior_out) *n_prior_out = n_prior;
+  if (n_meas_out) *n_meas_out = n_meas;
+  return static_cast<int>(used.size());
+}
+
+// A few iterations over everything established so far (TagSLAM keeps its graph optimised
+// by iSAM2 after every frame; without it, values placed from single views are never
+// refined and later frames fail the subgraph gate against them).
+void TagSlam::Impl::Refine(int iterations) {
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  if (BuildProblem(&p, nullptr, nullptr) == 0) return;
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_SCHUR;
+  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  so.max_num_iterations = iterations;
+  so.num_threads = cfg.threads;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary sum;
+  ceres::Solve(so, &p, &sum);
+}
+
+Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  int n_prior = 0, n_meas = 0;
+  const int n_vars = BuildProblem(&p, &n_prior, &n_meas);
   rep->corner_factors = static_cast<int>(corners.size());
   rep->relative_factors = static_cast<int>(rels.size());
   rep->prior_factors = n_prior;
   rep->measurement_factors = n_meas;
-  rep->variables = static_cast<int>(used.size());
-  if (used.empty()) return Status::Error(in.dir + ": no detection could be used");
+  rep->variables = n_vars;
+  if (n_vars == 0) return Status::Error(in.dir + ": no detection could be used");
 
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;
   so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  // Sparse Schur (Ceres picks the eliminated independent set, mostly per-frame poses): on
+  // test_14 0.44 s per iteration against 0.57 s for sparse normal Cholesky; iterative
+  // Schur took 2.6 s.
+  so.linear_solver_type = ceres::SPARSE_SCHUR;
   so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   so.max_num_iterations = cfg.max_iterations;
   so.function_tolerance = cfg.function_tolerance;
@@ -958,6 +1047,17 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
   spdlog::info("tags: final batch {} iterations, cost {:.6g} -> {:.6g} ({}), {:.3f} s",
                rep->iterations, sum.initial_cost, sum.final_cost,
                ceres::TerminationTypeToString(sum.termination_type), rep->solve_s);
+  spdlog::info(
+      "tags: final batch time: linear solver {:.2f} s, residuals {:.2f} s, jacobians {:.2f} "
+      "s, preprocessing {:.2f} s",
+      sum.linear_solver_time_in_seconds, sum.residual_evaluation_time_in_seconds,
+      sum.jacobian_evaluation_time_in_seconds, sum.preprocessor_time_in_seconds);
+  {
+    for (const auto& it : sum.iterations) {
+      spdlog::debug("  it {} cost {:.8g} step {} tr {:.3g} t {:.2f}", it.iteration, it.cost,
+                    it.step_is_successful, it.trust_region_radius, it.cumulative_time_in_seconds);
+    }
+  }
   FindUnconstrained(&p, rep);
   FillSolution();
   if (cfg.covariances) {
@@ -1160,9 +1260,9 @@ CornerStats TagSlam::Impl::Evaluate(const TagSlamSolution& s, bool complete_wigg
         // The wiggle prior ties the per-frame camera to the static extrinsic (held).
         std::array<double, 7> xs;
         SetPose(cam, xs.data());
-        p.AddResidualBlock(
-            RelativePoseFactor::Create(Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)),
-            nullptr, xs.data(), xc.data());
+        p.AddResidualBlock(RelativePoseFactor::Create(
+                               Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)),
+                           nullptr, xs.data(), xc.data());
         p.SetParameterBlockConstant(xs.data());
         p.SetManifold(xc.data(), const_cast<PoseManifold*>(&manifold));
         p.SetManifold(xs.data(), const_cast<PoseManifold*>(&manifold));
@@ -1219,8 +1319,13 @@ Status TagSlam::Run(TagSlamReport* rep) {
   *rep = TagSlamReport();
   const auto t0 = std::chrono::steady_clock::now();
   ProgressBar bar("tags: initialising", m.frames.size());
+  size_t next_refine = 64;
   for (size_t f = 0; f < m.frames.size(); ++f) {
     m.ProcessFrame(static_cast<int>(f), false);
+    if (m.cfg.refine_iterations > 0 && m.corners.size() >= next_refine) {
+      m.Refine(m.cfg.refine_iterations);
+      next_refine = 2 * m.corners.size();
+    }
     bar.Update(f + 1);
   }
   bar.Finish();
@@ -1247,8 +1352,9 @@ Status TagSlam::Run(TagSlamReport* rep) {
   rep->frames = static_cast<int>(m.frames.size());
   rep->detections = m.detections;
   rep->accepted = static_cast<int>(m.corners.size());
-  rep->rejected = m.rejected;
   TS_RETURN_IF_ERROR(m.FinalBatch(rep));
+  rep->rejected = m.rejected;
+  rep->accepted = static_cast<int>(m.corners.size());
   rep->corners = m.Evaluate(m.solution, false);
   return Status::Ok();
 }
@@ -1328,7 +1434,8 @@ Status SolutionFromReferenceBag(const BagContents& ref, const TagSlamInputs& in,
                                 TagSlamSolution* out) {
   *out = TagSlamSolution();
   std::set<std::string> static_names, dynamic_names, camera_names;
-  for (const TagslamBody& b : in.config.bodies) (b.is_static ? static_names : dynamic_names).insert(b.name);
+  for (const TagslamBody& b : in.config.bodies)
+    (b.is_static ? static_names : dynamic_names).insert(b.name);
   for (const TagslamCamera& c : in.cameras) camera_names.insert(c.calibration.name);
   const std::string prefix = "/tagslam/odom/body_";
   for (const BagOdometry& o : ref.odometry) {

@@ -40,12 +40,15 @@ struct TagSlamConfig {
   double ambiguity_angle_deg = 60;  // TagSLAM's fixed values
   double max_ambiguity_ratio = 0.3;
   // Factor families (ablations).
-  bool wiggle = true;         // per-frame camera poses where cameras.yaml asks for them
-  bool odometry = true;       // relative priors from odometry messages
-  bool fake_odometry = true;  // identity relative priors where the body asks for them
-  bool measurements = true;   // distance, coordinate and plane measurements
+  bool wiggle = true;                // per-frame camera poses where cameras.yaml asks for them
+  bool odometry = true;              // relative priors from odometry messages
+  bool fake_odometry = true;         // identity relative priors where the body asks for them
+  bool measurements = true;          // distance, coordinate and plane measurements
   std::string corner_loss = "none";  // none | huber | cauchy (TagSLAM: none)
   double corner_loss_scale = 3;      // in units of pixel_noise
+  // Re-optimisation of everything established so far whenever the number of accepted
+  // detections has doubled (0: off), iterations each.
+  int refine_iterations = 5;
   // Final batch.
   int max_iterations = 100;
   double function_tolerance = 1e-10;
@@ -55,7 +58,8 @@ struct TagSlamConfig {
   bool IsValid(std::string* why) const;
   template <class V>
   void Visit(V& v) {
-    v("gate_viewing_angle", gate_viewing_angle, "drop tags seen at less than minimum_viewing_angle");
+    v("gate_viewing_angle", gate_viewing_angle,
+      "drop tags seen at less than minimum_viewing_angle");
     v("gate_area", gate_area, "drop tags smaller than minimum_tag_area [px^2]");
     v("gate_ambiguity", gate_ambiguity, "drop tags whose pose could flip (ratio, below angle)");
     v("gate_subgraph", gate_subgraph, "drop frames whose corner error exceeds max_subgraph_error");
@@ -67,6 +71,8 @@ struct TagSlamConfig {
     v("measurements", measurements, "distance, coordinate and plane measurements");
     v("corner_loss", corner_loss, "robust loss on corner factors: none | huber | cauchy");
     v("corner_loss_scale", corner_loss_scale, "robust loss scale [pixel_noise]");
+    v("refine_iterations", refine_iterations,
+      "iterations of the intermediate re-optimisations (each time the detections double; 0: off)");
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
     v("function_tolerance", function_tolerance, "relative cost change that ends the batch");
     v("threads", threads, "Ceres threads");

@@ -1,9 +1,8 @@
 #include "frontends/tags/tag_view_pose.h"
 
+#include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
-
-#include <cmath>
 #include <vector>
 
 #include "factors/tag_corner_factor.h"

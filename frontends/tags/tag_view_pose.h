@@ -18,7 +18,7 @@
 namespace tunnelsam {
 
 struct TagViewPose {
-  Pose T_cam_tag;                // best solution
+  Pose T_cam_tag;                 // best solution
   double viewing_angle_deg = 90;  // angle between the ray to the tag centre and its plane
   double ambiguity_ratio = 0;     // (err_best / err_second)^2: near 1 = could be flipped
   double rms_px = 0;              // corner reprojection RMS of the best solution
