@@ -17,6 +17,8 @@ tunnelsam_test(camera_test core/camera_test.cc LIBS tunnelsam::core opencv_core 
 tunnelsam_test(io_test core/io_test.cc LIBS tunnelsam::core)
 tunnelsam_test(tagslam_io_test core/tagslam_io_test.cc LIBS tunnelsam::core)
 tunnelsam_test(ros_bag_test core/ros_bag_test.cc LIBS tunnelsam::core)
+tunnelsam_test(pose_factors_test factors/pose_factors_test.cc LIBS tunnelsam::factors)
+tunnelsam_test(tag_slam_test solvers/tag_slam_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(config_test apps/config_test.cc LIBS tunnelsam_app_lib)
 tunnelsam_test(evaluation_test apps/evaluation_test.cc LIBS tunnelsam_app_lib)
 tunnelsam_test(cli_test apps/cli_test.cc LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)

@@ -1,5 +1,6 @@
 #include "frontends/tags/tag_view_pose.h"
 
+#include <algorithm>
 #include <cmath>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -34,16 +35,43 @@ Status EstimateTagViewPose(const CameraModel& camera, double tag_size,
     return Status::Error(std::string("IPPE failed: ") + e.what());
   }
   if (n < 1) return Status::Error("IPPE found no pose");
-  // solvePnPGeneric sorts the solutions by reprojection error.
-  cv::Matx33d R;
-  cv::Rodrigues(rvecs[0], R);
-  Eigen::Matrix3d Re;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) Re(i, j) = R(i, j);
-  const cv::Vec3d t(tvecs[0]);
-  out->T_cam_tag = Pose(Re, Eigen::Vector3d(t[0], t[1], t[2]));
-  const double e0 = errors.at<double>(0);
-  const double e1 = n > 1 ? errors.at<double>(1) : 0.0;
+  // IPPE's closed form loses accuracy close to a fronto-parallel view (8 deg off on an exact
+  // head-on view): both solutions are refined by Levenberg-Marquardt, then ranked by their
+  // reprojection RMS (normalised image coordinates).
+  struct Sol {
+    Pose T;
+    double err;
+  };
+  std::vector<Sol> sols;
+  for (int i = 0; i < n; ++i) {
+    try {
+      cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvecs[i], tvecs[i]);
+    } catch (const cv::Exception&) {
+    }
+    cv::Matx33d R;
+    cv::Rodrigues(rvecs[i], R);
+    Eigen::Matrix3d Re;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) Re(r, c) = R(r, c);
+    const cv::Vec3d t(tvecs[i]);
+    const Pose T(Re, Eigen::Vector3d(t[0], t[1], t[2]));
+    double ss = 0;
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector3d X = T * TagCornerFactor::Corner(k, tag_size);
+      if (!(X.z() > 0)) {
+        ss = 1e300;
+        break;
+      }
+      ss += (Eigen::Vector2d(X.x() / X.z(), X.y() / X.z()) - Eigen::Vector2d(img[k].x, img[k].y))
+                .squaredNorm();
+    }
+    sols.push_back({T, std::sqrt(ss / 4)});
+  }
+  std::sort(sols.begin(), sols.end(), [](const Sol& a, const Sol& b) { return a.err < b.err; });
+  out->T_cam_tag = sols[0].T;
+  const Eigen::Matrix3d Re = sols[0].T.R();
+  const double e0 = sols[0].err;
+  const double e1 = sols.size() > 1 ? sols[1].err : 0.0;
   out->ambiguity_ratio = e1 > 1e-15 ? (e0 / e1) * (e0 / e1) : 0.0;
   const Eigen::Vector3d d = out->T_cam_tag.p.normalized();
   const Eigen::Vector3d normal = Re.col(2);

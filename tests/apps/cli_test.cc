@@ -206,4 +206,34 @@ TEST(Cli, DetectTags) {
   EXPECT_NE(r.out.find("\"detections\""), std::string::npos);
 }
 
+// `tags` on TagSLAM's first regression case writes TagSLAM's output files, and `tags compare`
+// against its reference.bag reports agreement below a millimetre and equal corner RMS.
+TEST(Cli, TagsAndCompare) {
+  const std::string dir = tunnelsam::test::SharedDataDir() + "/tagslam_test/test_1";
+  if (tunnelsam::test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
+    GTEST_SKIP() << "tagslam_test data not found";
+  }
+  const std::string out = tunnelsam::test::TempDir("cli_tags") + "/out";
+  auto r = test::RunCli("tags " + dir + " --out " + out);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("772 detections, 772 used"), std::string::npos) << r.out;
+  for (const char* f : {"poses.yaml", "camera_poses.yaml", "trajectory_rig.tum", "solution.csv",
+                        "tag_corners.txt", "summary.json", "config.yaml"}) {
+    EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
+  }
+  r = test::RunCli("tags compare " + out + " " + dir + "/reference.bag.bz2");
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream f(out + "/compare.json");
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_EQ(j["bodies"]["rig"]["frames_both"].get<int>(), 228);
+  EXPECT_LT(j["bodies"]["rig"]["mean_position_diff_m"].get<double>(), 1e-3);
+  EXPECT_LT(j["bodies"]["rig"]["mean_rotation_diff_deg"].get<double>(), 0.01);
+  EXPECT_LE(j["corners"]["ours"]["rms_px"].get<double>(),
+            j["corners"]["reference"]["rms_px"].get<double>() + 1e-4);
+  // A case folder without the inputs: an error naming it.
+  r = test::RunCli("tags /nonexistent/case --out " + out + "_x");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("/nonexistent/case"), std::string::npos) << r.out;
+}
+
 }  // namespace tunnelsam

@@ -1,0 +1,166 @@
+// TagSLAM-compatible tag SLAM (issue 7): single-view tag poses and TagSLAM's gates on
+// synthetic views; the full pipeline on TagSLAM's own regression cases test_1 (one camera,
+// a tag with a prior, three discovered) and test_21 (four cameras with approximate sync,
+// odometry, extrinsics calibrated) against the reference.bag TagSLAM wrote: rig trajectory,
+// tags and extrinsics within the issue's 1 cm / 0.2 deg, corner RMS at our solution no
+// higher than at TagSLAM's; bad inputs give errors naming the file.
+#include "solvers/tag_slam.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "core/geometry/so3.h"
+#include "factors/tag_corner_factor.h"
+#include "frontends/tags/tag_view_pose.h"
+#include "tests/test_util.h"
+
+namespace tunnelsam {
+namespace {
+
+CameraModel Fisheye() {
+  CameraModel cam;
+  EXPECT_TRUE(CameraModel::Create(DistortionModel::kEquidistant,
+                                  Eigen::Vector4d(465.6, 465.6, 622.6, 513.9),
+                                  {-0.023, 0.016, -0.0096, 0.0018}, 1280, 1024, &cam)
+                  .ok());
+  return cam;
+}
+
+TEST(TagViewPose, RecoversThePoseAndMeasuresTheViewingAngle) {
+  const CameraModel cam = Fisheye();
+  const double l = 0.2;
+  for (double tilt_deg : {0.0, 30.0, 60.0, 80.0}) {
+    // Tag 1.5 m ahead, facing the camera (its z towards the camera), tilted about its x axis.
+    const Pose T(
+        Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())) *
+            Eigen::Quaterniond(Eigen::AngleAxisd(tilt_deg * M_PI / 180, Eigen::Vector3d::UnitX())),
+        Eigen::Vector3d(0.1, -0.05, 1.5));
+    std::array<Eigen::Vector2d, 4> uv;
+    for (int k = 0; k < 4; ++k) ASSERT_TRUE(cam.Project(T * TagCornerFactor::Corner(k, l), &uv[k]));
+    TagViewPose v;
+    ASSERT_TRUE(EstimateTagViewPose(cam, l, uv, &v).ok());
+    EXPECT_LT((v.T_cam_tag.p - T.p).norm(), 1e-6) << tilt_deg;
+    EXPECT_LT(so3::LogQuat(Eigen::Quaterniond(v.T_cam_tag.q.conjugate() * T.q)).norm(), 1e-6);
+    EXPECT_LT(v.rms_px, 1e-6);
+    // Angle between the line of sight and the tag plane; the tag centre is 4.3 deg off the
+    // optical axis, so it is about 90 - tilt.
+    const double expected = std::asin(std::abs(T.R().col(2).dot(T.p.normalized()))) * 180 / M_PI;
+    EXPECT_NEAR(v.viewing_angle_deg, expected, 1e-6) << tilt_deg;
+    EXPECT_NEAR(v.viewing_angle_deg, 90 - tilt_deg, 5.0) << tilt_deg;
+    TagViewGates g;
+    g.min_viewing_angle_deg = 12;
+    EXPECT_EQ(FailedGate(v, g), tilt_deg > 78 ? "viewing_angle" : "") << tilt_deg;
+    g.min_area_px = 1e9;
+    EXPECT_NE(FailedGate(v, g), "");
+  }
+  // A tag behind the camera cannot be estimated.
+  std::array<Eigen::Vector2d, 4> bad{};
+  for (auto& p : bad) p = Eigen::Vector2d(-1e7, 0);
+  TagViewPose v;
+  EXPECT_FALSE(EstimateTagViewPose(cam, l, bad, &v).ok());
+}
+
+struct Agreement {
+  int frames_ours = 0, frames_ref = 0, frames_both = 0;
+  double rig_pos = 0, rig_rot_deg = 0, tag_pos = 0, tag_rot_deg = 0;
+};
+
+Agreement Compare(const TagSlamSolution& ours, const TagSlamSolution& ref) {
+  Agreement a;
+  const auto& o = ours.dynamic_bodies.at("rig");
+  const auto& r = ref.dynamic_bodies.at("rig");
+  a.frames_ours = static_cast<int>(o.size());
+  a.frames_ref = static_cast<int>(r.size());
+  for (const auto& [t, T] : r) {
+    auto it = o.find(t);
+    if (it == o.end()) continue;
+    ++a.frames_both;
+    a.rig_pos += (it->second.p - T.p).norm();
+    a.rig_rot_deg += so3::LogQuat(Eigen::Quaterniond(it->second.q.conjugate() * T.q)).norm();
+  }
+  a.rig_pos /= std::max(1, a.frames_both);
+  a.rig_rot_deg *= 180 / M_PI / std::max(1, a.frames_both);
+  int n = 0;
+  for (const auto& [id, T] : ref.tags) {
+    auto it = ours.tags.find(id);
+    if (it == ours.tags.end()) continue;
+    ++n;
+    a.tag_pos += (it->second.p - T.p).norm();
+    a.tag_rot_deg += so3::LogQuat(Eigen::Quaterniond(it->second.q.conjugate() * T.q)).norm();
+  }
+  a.tag_pos /= std::max(1, n);
+  a.tag_rot_deg *= 180 / M_PI / std::max(1, n);
+  return a;
+}
+
+void RunCase(const std::string& name, int min_frames_both, double max_pos, double max_rot_deg) {
+  const std::string dir = test::SharedDataDir() + "/tagslam_test/" + name;
+  if (test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
+    GTEST_SKIP() << "tagslam_test data not found";
+  }
+  TagSlamInputs in;
+  ASSERT_TRUE(LoadTagslamCase(dir, &in).ok());
+  std::unique_ptr<TagSlam> slam;
+  ASSERT_TRUE(TagSlam::Create(in, TagSlamConfig(), &slam).ok());
+  TagSlamReport rep;
+  ASSERT_TRUE(slam->Run(&rep).ok());
+  EXPECT_TRUE(rep.converged);
+  EXPECT_TRUE(rep.unconstrained.empty());
+  BagContents bag;
+  ASSERT_TRUE(ReadRosBag(dir + "/reference.bag.bz2", &bag).ok());
+  TagSlamSolution ref;
+  ASSERT_TRUE(SolutionFromReferenceBag(bag, in, &ref).ok());
+  const Agreement a = Compare(slam->solution(), ref);
+  EXPECT_GE(a.frames_both, min_frames_both) << name;
+  EXPECT_LT(a.rig_pos, max_pos) << name;
+  EXPECT_LT(a.rig_rot_deg, max_rot_deg) << name;
+  EXPECT_LT(a.tag_pos, max_pos) << name;
+  EXPECT_LT(a.tag_rot_deg, max_rot_deg) << name;
+  const CornerStats at_ours = slam->EvaluateCorners(slam->solution(), false);
+  const CornerStats at_ref = slam->EvaluateCorners(ref, true);
+  EXPECT_EQ(at_ours.corners, 4 * rep.accepted);
+  EXPECT_LE(at_ours.rms_px, at_ref.rms_px + 1e-4) << name;
+  EXPECT_LT(at_ours.rms_px, 0.6) << name;  // TAGSLAM.md: 0.51 px on test_1
+  // The extrinsics TagSLAM calibrated (test_21: cameras 1-3).
+  for (const auto& [cam, T] : ref.cameras) {
+    ASSERT_TRUE(slam->solution().cameras.count(cam)) << cam;
+    EXPECT_LT((slam->solution().cameras.at(cam).p - T.p).norm(), max_pos) << cam;
+  }
+  // The solution file reads back exactly.
+  const std::string csv = testing::TempDir() + "/" + name + "_solution.csv";
+  ASSERT_TRUE(WriteTagSlamSolution(csv, slam->solution()).ok());
+  TagSlamSolution back;
+  ASSERT_TRUE(ReadTagSlamSolution(csv, &back).ok());
+  const Agreement self = Compare(back, slam->solution());
+  EXPECT_EQ(self.frames_both, a.frames_ours);
+  EXPECT_LT(self.rig_pos, 1e-12);
+}
+
+// TagSLAM's own result reproduced to well below a millimetre on its first regression case.
+TEST(TagSlam, ReproducesTagslamTest1) { RunCase("test_1", 228, 0.001, 0.01); }
+TEST(TagSlam, ReproducesTagslamTest21) { RunCase("test_21", 430, 0.01, 0.2); }
+
+TEST(TagSlam, BadInputsAreErrorsNamingTheFile) {
+  TagSlamInputs in;
+  Status st = LoadTagslamCase("/nonexistent/case", &in);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("/nonexistent/case"), std::string::npos);
+  const std::string dir = testing::TempDir() + "/tagslam_bad";
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/tagslam.yaml") << "bodies: [ {rig: {is_static: false}}\n";  // truncated
+  std::ofstream(dir + "/cameras.yaml") << "cam0: {}\n";
+  st = LoadTagslamCase(dir, &in);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("tagslam.yaml"), std::string::npos) << st.message();
+  TagSlamSolution s;
+  std::ofstream(dir + "/solution.csv") << "tag,7,0,1,2,3,0,0,0,2\n";  // not a unit quaternion
+  st = ReadTagSlamSolution(dir + "/solution.csv", &s);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("solution.csv:1"), std::string::npos) << st.message();
+}
+
+}  // namespace
+}  // namespace tunnelsam
