@@ -269,11 +269,9 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
   if (st.ok()) st = SolutionFromReferenceBag(ref_bag, in, &ref);
   if (st.ok()) st = TagSlam::Create(in, cfg.tagslam, &slam);
   TagSlamReport rep;
-  // The accepted detections (for the residuals) come from the same initialisation.
-  if (st.ok()) {
-    TagSlamConfig c = cfg.tagslam;
-    st = slam->Run(&rep);
-  }
+  // The accepted detections (for the residuals) come from the same initialisation and
+  // solve as `tags` (deterministic), so both solutions are scored on the same factors.
+  if (st.ok()) st = slam->Run(&rep);
   if (!st.ok()) {
     spdlog::error("tags compare: {}", st.message());
     return 2;
@@ -283,34 +281,8 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
   md +=
       "| body | frames (ours / TagSLAM / both) | mean position diff [cm] | max [cm] | mean "
       "rotation diff [deg] | max [deg] |\n|---|---|---|---|---|---|\n";
-  for (const auto& [name, m] : ref.dynamic_bodies) {
-    const auto it = ours.dynamic_bodies.find(name);
-    int both = 0;
-    double sp = 0, mp = 0, sr = 0, mr = 0;
-    if (it != ours.dynamic_bodies.end()) {
-      for (const auto& [t, T] : m) {
-        auto jt = it->second.find(t);
-        if (jt == it->second.end()) continue;
-        ++both;
-        const double dp = (jt->second.p - T.p).norm(), dr = AngleDeg(jt->second.q, T.q);
-        sp += dp;
-        sr += dr;
-        mp = std::max(mp, dp);
-        mr = std::max(mr, dr);
-      }
-    }
-    const int n_ours = it != ours.dynamic_bodies.end() ? static_cast<int>(it->second.size()) : 0;
-    const double mean_p = both ? sp / both : NAN, mean_r = both ? sr / both : NAN;
-    j["bodies"][name] = {{"frames_ours", n_ours},      {"frames_reference", m.size()},
-                         {"frames_both", both},        {"mean_position_diff_m", mean_p},
-                         {"max_position_diff_m", mp},  {"mean_rotation_diff_deg", mean_r},
-                         {"max_rotation_diff_deg", mr}};
-    char line[256];
-    std::snprintf(line, sizeof line, "| %s | %d / %zu / %d | %.3f | %.3f | %.4f | %.4f |\n",
-                  name.c_str(), n_ours, m.size(), both, 100 * mean_p, 100 * mp, mean_r, mr);
-    md += line;
-  }
-  auto diffs = [&](const auto& a, const auto& b, const char* key, const std::string& label) {
+  // Pose differences over the keys both maps have (frames, tag ids, camera names).
+  auto diffs = [&](const auto& a, const auto& b, nlohmann::json* out, const std::string& label) {
     int n = 0;
     double sp = 0, mp = 0, sr = 0, mr = 0;
     for (const auto& [k, T] : b) {
@@ -323,22 +295,27 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
       mp = std::max(mp, dp);
       mr = std::max(mr, dr);
     }
-    j[key] = {{"ours", a.size()},
-              {"reference", b.size()},
-              {"both", n},
-              {"mean_position_diff_m", n ? sp / n : NAN},
-              {"max_position_diff_m", mp},
-              {"mean_rotation_diff_deg", n ? sr / n : NAN},
-              {"max_rotation_diff_deg", mr}};
+    *out = {{"ours", a.size()},
+            {"reference", b.size()},
+            {"both", n},
+            {"mean_position_diff_m", n ? sp / n : NAN},
+            {"max_position_diff_m", mp},
+            {"mean_rotation_diff_deg", n ? sr / n : NAN},
+            {"max_rotation_diff_deg", mr}};
     char line[256];
     std::snprintf(line, sizeof line, "| %s | %zu / %zu / %d | %.3f | %.3f | %.4f | %.4f |\n",
                   label.c_str(), a.size(), b.size(), n, n ? 100 * sp / n : NAN, 100 * mp,
                   n ? sr / n : NAN, mr);
     md += line;
   };
-  diffs(ours.tags, ref.tags, "tags", "tags (T_body_tag)");
-  diffs(ours.cameras, ref.cameras, "cameras", "cameras (T_rig_cam)");
-  diffs(ours.static_bodies, ref.static_bodies, "static_bodies", "static bodies");
+  for (const auto& [name, m] : ref.dynamic_bodies) {
+    static const std::map<int64_t, Pose> kNone;
+    const auto it = ours.dynamic_bodies.find(name);
+    diffs(it != ours.dynamic_bodies.end() ? it->second : kNone, m, &j["bodies"][name], name);
+  }
+  diffs(ours.tags, ref.tags, &j["tags"], "tags (T_body_tag)");
+  diffs(ours.cameras, ref.cameras, &j["cameras"], "cameras (T_rig_cam)");
+  diffs(ours.static_bodies, ref.static_bodies, &j["static_bodies"], "static bodies");
   const CornerStats at_ours = slam->EvaluateCorners(ours, false);
   const CornerStats at_ref = slam->EvaluateCorners(ref, true);
   TagSlamSolution ours_static = ours;

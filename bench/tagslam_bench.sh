@@ -53,7 +53,7 @@ for n in cases:
         rig = b.get("rig") or next(iter(b.values()))
         t, k = cmp["tags"], cmp["cameras"]
         co = cmp["corners"]
-        row += [f"{rig['frames_both']} ({rig['frames_ours']}/{rig['frames_reference']})",
+        row += [f"{rig['both']} ({rig['ours']}/{rig['reference']})",
                 f"{100*rig['mean_position_diff_m']:.2f} / {rig['mean_rotation_diff_deg']:.3f}",
                 f"{100*t['mean_position_diff_m']:.2f} / {t['mean_rotation_diff_deg']:.3f}",
                 f"{100*k['mean_position_diff_m']:.2f} / {k['mean_rotation_diff_deg']:.3f}",

@@ -225,7 +225,7 @@ TEST(Cli, TagsAndCompare) {
   ASSERT_EQ(r.code, 0) << r.out;
   std::ifstream f(out + "/compare.json");
   const nlohmann::json j = nlohmann::json::parse(f);
-  EXPECT_EQ(j["bodies"]["rig"]["frames_both"].get<int>(), 228);
+  EXPECT_EQ(j["bodies"]["rig"]["both"].get<int>(), 228);
   EXPECT_LT(j["bodies"]["rig"]["mean_position_diff_m"].get<double>(), 1e-3);
   EXPECT_LT(j["bodies"]["rig"]["mean_rotation_diff_deg"].get<double>(), 0.01);
   EXPECT_LE(j["corners"]["ours"]["rms_px"].get<double>(),
