@@ -894,7 +894,10 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
     if (!new_known.empty() || cost > limit) {
       ceres::Solver::Options so;
       so.max_num_iterations = 10;
-      so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+      // Frames that see many tags (boards) hold dozens of blocks: sparse beats dense there.
+      so.linear_solver_type =
+          p.NumParameterBlocks() > 30 ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
+      so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
       so.num_threads = 1;
       so.logging_type = ceres::SILENT;
       ceres::Solver::Summary sum;
