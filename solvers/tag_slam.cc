@@ -10,6 +10,7 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <set>
 
 #include "core/common/progress.h"
@@ -127,6 +128,7 @@ struct TagSlam::Impl {
     int hamming = 0;
     std::array<Eigen::Vector2d, 4> uv;
     int state = 0;  // 0: pending, 1: accepted, 2: gated
+    std::optional<TagViewPose> view;  // computed once (frames are revisited)
   };
   struct Frame {
     int64_t t_ns = 0;
@@ -676,12 +678,16 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
   std::vector<Cand> cand;
   for (Obs& o : fr.obs) {
     if (o.state != 0) continue;
-    TagViewPose view;
-    if (!EstimateTagViewPose(cams[o.cam].model, tags[o.tag].size, o.uv, &view).ok()) {
-      ++rejected["no_pose"];
-      o.state = 2;
-      continue;
+    if (!o.view) {
+      TagViewPose v;
+      if (!EstimateTagViewPose(cams[o.cam].model, tags[o.tag].size, o.uv, &v).ok()) {
+        ++rejected["no_pose"];
+        o.state = 2;
+        continue;
+      }
+      o.view = v;
     }
+    const TagViewPose& view = *o.view;
     const std::string gate = FailedGate(view, gates);
     if (!gate.empty()) {
       ++rejected[gate];
@@ -863,19 +869,6 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
       used.insert(r.a);
       used.insert(r.b);
     }
-    // Known values enter as copies held by TagSLAM's subgraph priors, so that a frame is not
-    // rejected only because an earlier estimate (say a tag seen once) is still off.
-    const Matrix6d S_old = DiagSqrtInfo(
-        c.subgraph_abs_prior_rotation_noise > 0 ? c.subgraph_abs_prior_rotation_noise : 0.1,
-        c.subgraph_abs_prior_position_noise > 0 ? c.subgraph_abs_prior_position_noise : 0.1);
-    std::map<Var*, std::array<double, 7>> saved;
-    for (Var* v : used) {
-      p.SetManifold(v->x.data(), &manifold);
-      if (!new_known.count(v)) {
-        saved[v] = v->x;
-        p.AddResidualBlock(PosePriorFactor::Create(Get(v), S_old), nullptr, v->x.data());
-      }
-    }
     // TagSLAM's gate: the largest single-factor error (0.5 r^2) after the subgraph solve.
     const double limit = c.max_subgraph_error > 0 ? c.max_subgraph_error : 1e300;
     auto max_factor_error = [&p]() {
@@ -889,20 +882,44 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
       }
       return worst;
     };
-    double cost = max_factor_error();
-    // Nothing new to place and already within the gate: no solve needed.
-    if (!new_known.empty() || cost > limit) {
-      ceres::Solver::Options so;
-      so.max_num_iterations = 10;
-      // Frames that see many tags (boards) hold dozens of blocks: sparse beats dense there.
-      so.linear_solver_type =
-          p.NumParameterBlocks() > 30 ? ceres::SPARSE_NORMAL_CHOLESKY : ceres::DENSE_QR;
-      so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-      so.num_threads = 1;
-      so.logging_type = ceres::SILENT;
+    ceres::Solver::Options so;
+    so.max_num_iterations = 10;
+    // Dense: a sparse factorisation's symbolic analysis per frame cost more (test_13 init
+    // 12.6 s against 5.5 s).
+    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    so.num_threads = 1;
+    so.logging_type = ceres::SILENT;
+    auto solve = [&] {
       ceres::Solver::Summary sum;
       ceres::Solve(so, &p, &sum);
-      solve_failed = !sum.IsSolutionUsable();
+      return sum.IsSolutionUsable();
+    };
+    // First with the known values fixed (a handful of new blocks: cheap, and enough for most
+    // frames). If the gate fails, again with the known values entering as copies held by
+    // TagSLAM's subgraph priors, so that a frame is not rejected only because an earlier
+    // estimate (say a tag seen once) is still off.
+    std::map<Var*, std::array<double, 7>> saved;
+    for (Var* v : used) {
+      p.SetManifold(v->x.data(), &manifold);
+      if (!new_known.count(v)) {
+        saved[v] = v->x;
+        p.SetParameterBlockConstant(v->x.data());
+      }
+    }
+    double cost = max_factor_error();
+    if (!new_known.empty()) {
+      solve_failed = !solve();
+      cost = max_factor_error();
+    }
+    if (solve_failed || cost > limit) {
+      const Matrix6d S_old = DiagSqrtInfo(
+          c.subgraph_abs_prior_rotation_noise > 0 ? c.subgraph_abs_prior_rotation_noise : 0.1,
+          c.subgraph_abs_prior_position_noise > 0 ? c.subgraph_abs_prior_position_noise : 0.1);
+      for (auto& [v, x] : saved) {
+        p.SetParameterBlockVariable(v->x.data());
+        p.AddResidualBlock(PosePriorFactor::Create(Get(v), S_old), nullptr, v->x.data());
+      }
+      solve_failed = !solve();
       cost = max_factor_error();
     }
     for (auto& [v, x] : saved) v->x = x;  // the known values stay as the graph has them
