@@ -127,7 +127,7 @@ struct TagSlam::Impl {
     int cam = -1, tag = -1;
     int hamming = 0;
     std::array<Eigen::Vector2d, 4> uv;
-    int state = 0;  // 0: pending, 1: accepted, 2: gated
+    int state = 0;                    // 0: pending, 1: accepted, 2: gated
     std::optional<TagViewPose> view;  // computed once (frames are revisited)
   };
   struct Frame {
@@ -1040,7 +1040,13 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
   rep->prior_factors = n_prior;
   rep->measurement_factors = n_meas;
   rep->variables = n_vars;
-  if (n_vars == 0) return Status::Error(in.dir + ": no detection could be used");
+  if (corners.empty()) {
+    std::string why;
+    for (const auto& [k, n] : rejected) why += " " + k + " " + std::to_string(n);
+    return Status::Error(in.dir + ": none of the " + std::to_string(detections) +
+                         " detections could be used (rejected:" + (why.empty() ? " none" : why) +
+                         ")");
+  }
 
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;

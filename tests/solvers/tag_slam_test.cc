@@ -155,6 +155,30 @@ TEST(TagSlam, BadInputsAreErrorsNamingTheFile) {
   st = LoadTagslamCase(dir, &in);
   EXPECT_FALSE(st.ok());
   EXPECT_NE(st.message().find("tagslam.yaml"), std::string::npos) << st.message();
+  // test_1 with no body owning its tags and no default body: an error saying why, no crash.
+  const std::string t1 = test::SharedDataDir() + "/tagslam_test/test_1";
+  if (!test::SharedDataDir().empty() && std::filesystem::exists(t1)) {
+    const std::string d2 = testing::TempDir() + "/tagslam_unknown_tags";
+    std::filesystem::create_directories(d2);
+    for (const char* f : {"cameras.yaml", "camera_poses.yaml", "tag_detections.bag.bz2"}) {
+      std::filesystem::copy_file(t1 + "/" + f, d2 + "/" + f,
+                                 std::filesystem::copy_options::overwrite_existing);
+    }
+    std::ifstream yin(t1 + "/tagslam.yaml");
+    std::string yaml((std::istreambuf_iterator<char>(yin)), std::istreambuf_iterator<char>());
+    yaml.replace(yaml.find("default_body: perch"), 19, "");
+    yaml.replace(yaml.find("- id: 0"), 7, "- id: 77");
+    std::ofstream(d2 + "/tagslam.yaml") << yaml;
+    TagSlamInputs in2;
+    ASSERT_TRUE(LoadTagslamCase(d2, &in2).ok());
+    std::unique_ptr<TagSlam> slam;
+    ASSERT_TRUE(TagSlam::Create(in2, TagSlamConfig(), &slam).ok());
+    TagSlamReport rep;
+    st = slam->Run(&rep);
+    EXPECT_FALSE(st.ok());
+    EXPECT_NE(st.message().find("none of the 772 detections"), std::string::npos) << st.message();
+    EXPECT_NE(st.message().find("unknown_tag 772"), std::string::npos) << st.message();
+  }
   TagSlamSolution s;
   std::ofstream(dir + "/solution.csv") << "tag,7,0,1,2,3,0,0,0,2\n";  // not a unit quaternion
   st = ReadTagSlamSolution(dir + "/solution.csv", &s);
