@@ -37,6 +37,9 @@ bool TagSlamConfig::IsValid(std::string* why) const {
   if (!(corner_loss_scale > 0)) return fail("corner_loss_scale must be > 0");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
   if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
+  if (trust_region != "levenberg_marquardt" && trust_region != "dogleg") {
+    return fail("trust_region must be levenberg_marquardt or dogleg (got " + trust_region + ")");
+  }
   if (threads < 1) return fail("threads must be >= 1");
   if (!(max_ambiguity_ratio > 0)) return fail("max_ambiguity_ratio must be > 0");
   return true;
@@ -1050,7 +1053,8 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
 
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;
-  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  so.trust_region_strategy_type =
+      cfg.trust_region == "dogleg" ? ceres::DOGLEG : ceres::LEVENBERG_MARQUARDT;
   // Sparse Schur (Ceres picks the eliminated independent set, mostly per-frame poses): on
   // test_14 0.44 s per iteration against 0.57 s for sparse normal Cholesky; iterative
   // Schur took 2.6 s.
@@ -1350,7 +1354,7 @@ Status TagSlam::Run(TagSlamReport* rep) {
     m.ProcessFrame(static_cast<int>(f), false);
     if (m.cfg.refine_iterations > 0 && m.corners.size() >= next_refine) {
       m.Refine(m.cfg.refine_iterations);
-      next_refine = 2 * m.corners.size();
+      next_refine = 4 * m.corners.size();
     }
     bar.Update(f + 1);
   }

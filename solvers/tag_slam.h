@@ -47,10 +47,11 @@ struct TagSlamConfig {
   std::string corner_loss = "none";  // none | huber | cauchy (TagSLAM: none)
   double corner_loss_scale = 3;      // in units of pixel_noise
   // Re-optimisation of everything established so far whenever the number of accepted
-  // detections has doubled (0: off), iterations each.
+  // detections has grown fourfold (0: off), iterations each.
   int refine_iterations = 5;
   // Final batch.
   int max_iterations = 100;
+  std::string trust_region = "levenberg_marquardt";  // | dogleg
   double function_tolerance = 1e-10;
   int threads = 1;
   bool covariances = true;
@@ -72,8 +73,9 @@ struct TagSlamConfig {
     v("corner_loss", corner_loss, "robust loss on corner factors: none | huber | cauchy");
     v("corner_loss_scale", corner_loss_scale, "robust loss scale [pixel_noise]");
     v("refine_iterations", refine_iterations,
-      "iterations of the intermediate re-optimisations (each time the detections double; 0: off)");
+      "iterations of the intermediate re-optimisations (each time the detections grow 4x; 0: off)");
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
+    v("trust_region", trust_region, "final batch strategy: levenberg_marquardt | dogleg");
     v("function_tolerance", function_tolerance, "relative cost change that ends the batch");
     v("threads", threads, "Ceres threads");
     v("covariances", covariances, "marginal covariances of tags, static bodies, extrinsics");

@@ -36,17 +36,21 @@ Status EstimateTagViewPose(const CameraModel& camera, double tag_size,
   }
   if (n < 1) return Status::Error("IPPE found no pose");
   // IPPE's closed form loses accuracy close to a fronto-parallel view (8 deg off on an exact
-  // head-on view): both solutions are refined by Levenberg-Marquardt, then ranked by their
-  // reprojection RMS (normalised image coordinates).
+  // head-on view): its best solution is refined by Levenberg-Marquardt, then both are ranked
+  // by their reprojection RMS (normalised image coordinates).
   struct Sol {
     Pose T;
     double err;
   };
   std::vector<Sol> sols;
   for (int i = 0; i < n; ++i) {
-    try {
-      cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvecs[i], tvecs[i]);
-    } catch (const cv::Exception&) {
+    // Only IPPE's best solution is refined (the flipped one only enters the ambiguity ratio;
+    // refining both cost 17 % of test_20's run).
+    if (i == 0) {
+      try {
+        cv::solvePnPRefineLM(obj, img, K, cv::noArray(), rvecs[i], tvecs[i]);
+      } catch (const cv::Exception&) {
+      }
     }
     cv::Matx33d R;
     cv::Rodrigues(rvecs[i], R);
