@@ -8,15 +8,12 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
-#include <filesystem>
-#include <fstream>
 #include <optional>
 #include <set>
 
 #include "core/common/progress.h"
 #include "core/geometry/manifolds.h"
 #include "core/geometry/so3.h"
-#include "core/io/csv.h"
 #include "factors/pose_prior_factor.h"
 #include "factors/relative_pose_factor.h"
 #include "factors/tag_coordinate_factor.h"
@@ -43,28 +40,6 @@ bool TagSlamConfig::IsValid(std::string* why) const {
   if (threads < 1) return fail("threads must be >= 1");
   if (!(max_ambiguity_ratio > 0)) return fail("max_ambiguity_ratio must be > 0");
   return true;
-}
-
-Status LoadTagslamCase(const std::string& dir, TagSlamInputs* out) {
-  namespace fs = std::filesystem;
-  out->dir = dir;
-  if (!fs::is_directory(dir)) return Status::Error(dir + ": not a directory");
-  TS_RETURN_IF_ERROR(ReadTagslamConfig(dir + "/tagslam.yaml", &out->config));
-  TS_RETURN_IF_ERROR(ReadTagslamCameras(dir + "/cameras.yaml", &out->cameras));
-  const std::string poses = dir + "/camera_poses.yaml";
-  if (fs::exists(poses)) TS_RETURN_IF_ERROR(ReadTagslamCameraPoses(poses, &out->camera_poses));
-  std::string bag = dir + "/tag_detections.bag";
-  // tagslam_test shares bags between cases through "symlink -> ../test_N/file" text files.
-  if (std::ifstream link(bag + ".SYMLINK.txt");
-      link && !fs::exists(bag) && !fs::exists(bag + ".bz2")) {
-    std::string word, target;
-    link >> word >> word >> target;
-    if (target.empty()) return Status::Error(bag + ".SYMLINK.txt: expected 'symlink -> <path>'");
-    bag = (fs::path(dir) / target).lexically_normal().string();
-  }
-  if (!fs::exists(bag)) bag += ".bz2";
-  if (!fs::exists(bag)) return Status::Error(dir + ": no tag_detections.bag(.bz2)");
-  return ReadRosBag(bag, &out->bag);
 }
 
 namespace {
@@ -455,7 +430,12 @@ Status TagSlam::Impl::Setup() {
         ++rejected["non_finite"];
         continue;
       }
-      fr.obs.push_back({ci->second, id, bt.hamming, bt.corners});
+      Obs ob;
+      ob.cam = ci->second;
+      ob.tag = id;
+      ob.hamming = bt.hamming;
+      ob.uv = bt.corners;
+      fr.obs.push_back(ob);
     }
   }
   for (const std::string& t : unknown_topics) {
@@ -1402,96 +1382,6 @@ std::vector<TagSlam::CornerRecord> TagSlam::AcceptedDetections() const {
     out.push_back({impl_->frames[cf.frame].t_ns, cf.tag, cf.cam, cf.uv});
   }
   return out;
-}
-
-Status WriteTagSlamSolution(const std::string& path, const TagSlamSolution& s) {
-  std::ofstream f(path);
-  if (!f) return Status::Error(path + ": cannot open for writing");
-  f.precision(15);
-  f << "# kind,name,t_ns,px,py,pz,qx,qy,qz,qw\n";
-  auto row = [&](const char* kind, const std::string& name, int64_t t, const Pose& T) {
-    const Eigen::Quaterniond q = T.q.normalized();
-    f << kind << ',' << name << ',' << t << ',' << T.p.x() << ',' << T.p.y() << ',' << T.p.z()
-      << ',' << q.x() << ',' << q.y() << ',' << q.z() << ',' << q.w() << '\n';
-  };
-  for (const auto& [n, T] : s.static_bodies) row("static", n, 0, T);
-  for (const auto& [n, m] : s.dynamic_bodies)
-    for (const auto& [t, T] : m) row("dynamic", n, t, T);
-  for (const auto& [id, T] : s.tags) row("tag", std::to_string(id), 0, T);
-  for (const auto& [n, T] : s.cameras) row("camera", n, 0, T);
-  for (const auto& [n, m] : s.camera_frames)
-    for (const auto& [t, T] : m) row("camera_frame", n, t, T);
-  return f ? Status::Ok() : Status::Error(path + ": write failed");
-}
-
-Status ReadTagSlamSolution(const std::string& path, TagSlamSolution* s) {
-  *s = TagSlamSolution();
-  std::vector<CsvRow> rows;
-  TS_RETURN_IF_ERROR(ReadCsv(path, 10, &rows));
-  for (const CsvRow& r : rows) {
-    int64_t t = 0;
-    double v[7];
-    TS_RETURN_IF_ERROR(ParseInt64(path, r, 2, &t));
-    for (int i = 0; i < 7; ++i) TS_RETURN_IF_ERROR(ParseDouble(path, r, 3 + i, &v[i]));
-    const Eigen::Quaterniond q(v[6], v[3], v[4], v[5]);
-    if (!(std::abs(q.norm() - 1) < 1e-6)) {
-      return Status::Error(Where(path, r.line, "quaternion is not unit"));
-    }
-    const Pose T(q, Eigen::Vector3d(v[0], v[1], v[2]));
-    const std::string& kind = r.fields[0];
-    const std::string& name = r.fields[1];
-    if (kind == "static") {
-      s->static_bodies[name] = T;
-    } else if (kind == "dynamic") {
-      s->dynamic_bodies[name][t] = T;
-    } else if (kind == "tag") {
-      int64_t id = 0;
-      CsvRow idrow{r.line, {name}};
-      TS_RETURN_IF_ERROR(ParseInt64(path, idrow, 0, &id));
-      s->tags[static_cast<int>(id)] = T;
-    } else if (kind == "camera") {
-      s->cameras[name] = T;
-    } else if (kind == "camera_frame") {
-      s->camera_frames[name][t] = T;
-    } else {
-      return Status::Error(Where(path, r.line, "unknown kind '" + kind + "'"));
-    }
-  }
-  return Status::Ok();
-}
-
-Status SolutionFromReferenceBag(const BagContents& ref, const TagSlamInputs& in,
-                                TagSlamSolution* out) {
-  *out = TagSlamSolution();
-  std::set<std::string> static_names, dynamic_names, camera_names;
-  for (const TagslamBody& b : in.config.bodies)
-    (b.is_static ? static_names : dynamic_names).insert(b.name);
-  for (const TagslamCamera& c : in.cameras) camera_names.insert(c.calibration.name);
-  const std::string prefix = "/tagslam/odom/body_";
-  for (const BagOdometry& o : ref.odometry) {
-    if (o.topic.rfind(prefix, 0) != 0) continue;
-    out->dynamic_bodies[o.topic.substr(prefix.size())][o.stamp_ns] = o.pose;
-  }
-  // The final /tf: the last transform of each (parent, child) pair.
-  for (const BagTransform& t : ref.transforms) {
-    const std::string parent = t.frame_id.rfind('/', 0) == 0 ? t.frame_id.substr(1) : t.frame_id;
-    const std::string child =
-        t.child_frame_id.rfind('/', 0) == 0 ? t.child_frame_id.substr(1) : t.child_frame_id;
-    if (child.rfind("tag_", 0) == 0) {
-      try {
-        out->tags[std::stoi(child.substr(4))] = t.T;
-      } catch (const std::exception&) {
-      }
-    } else if (camera_names.count(child)) {
-      out->cameras[child] = t.T;
-    } else if (static_names.count(child)) {
-      out->static_bodies[child] = t.T;
-    }
-  }
-  if (out->dynamic_bodies.empty() && out->tags.empty()) {
-    return Status::Error("reference bag has no /tagslam/odom/body_* and no tag transforms");
-  }
-  return Status::Ok();
 }
 
 }  // namespace tunnelsam

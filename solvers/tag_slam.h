@@ -26,7 +26,6 @@
 #include "core/camera/camera_model.h"
 #include "core/common/status.h"
 #include "core/geometry/se3.h"
-#include "core/io/ros_bag.h"
 #include "core/io/tagslam_io.h"
 
 namespace tunnelsam {
@@ -81,34 +80,6 @@ struct TagSlamConfig {
     v("covariances", covariances, "marginal covariances of tags, static bodies, extrinsics");
   }
 };
-
-struct TagSlamInputs {
-  std::string dir;
-  TagslamConfig config;
-  std::vector<TagslamCamera> cameras;
-  std::vector<TagslamCameraPose> camera_poses;
-  BagContents bag;
-};
-// dir/tagslam.yaml, cameras.yaml, camera_poses.yaml, tag_detections.bag(.bz2).
-Status LoadTagslamCase(const std::string& dir, TagSlamInputs* out);
-
-// Poses by name: what a solve produces and what TagSLAM's reference.bag holds.
-struct TagSlamSolution {
-  std::map<std::string, Pose> static_bodies;                      // T_map_body
-  std::map<std::string, std::map<int64_t, Pose>> dynamic_bodies;  // t_ns -> T_map_body
-  std::map<int, Pose> tags;                                       // T_body_tag
-  std::map<std::string, Pose> cameras;                            // T_rig_cam
-  std::map<std::string, std::map<int64_t, Pose>> camera_frames;   // per-frame T_rig_cam
-};
-// TagSLAM's out.bag / reference.bag: /tagslam/odom/body_<name> per frame and the final /tf
-// (map->body, body->tag_<id>, rig->cam).
-Status SolutionFromReferenceBag(const BagContents& ref, const TagSlamInputs& in,
-                                TagSlamSolution* out);
-
-// solution.csv: kind,name,t_ns,px,py,pz,qx,qy,qz,qw (kind: static | dynamic | tag | camera |
-// camera_frame; t_ns 0 where not per frame), exact to the nanosecond and 1e-12.
-Status WriteTagSlamSolution(const std::string& path, const TagSlamSolution& s);
-Status ReadTagSlamSolution(const std::string& path, TagSlamSolution* s);
 
 struct CornerStats {
   int detections = 0, corners = 0;

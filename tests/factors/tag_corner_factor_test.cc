@@ -75,7 +75,8 @@ TEST(TagCornerFactor, ResidualsAndJacobians) {
   PoseArray(Pose(), b);
   PoseArray(Pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, -1.5)), c);
   PoseArray(Pose(), d);
-  std::array<Eigen::Vector2d, 4> uv{};
+  std::array<Eigen::Vector2d, 4> uv;
+  uv.fill(Eigen::Vector2d::Zero());
   TagCornerFactor f(&cam, l, uv, 1.0);
   const double* blocks[4] = {a, b, c, d};
   double r[8];
