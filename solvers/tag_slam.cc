@@ -602,8 +602,13 @@ void TagSlam::Impl::FillOdometryChains() {
       Set(cur, Get(prev) * bodies[b].odom_D[f]);
       rels.push_back({prev, cur, bodies[b].odom_D[f], bodies[b].odom_S[f]});
       if (nx != dyn_var[b].end() && nx->first == f + 1) {
-        // Re-link to the next pose (its factor from before the gap spans it).
-        rels.push_back({cur, nx->second, bodies[b].odom_D[f + 1], bodies[b].odom_S[f + 1]});
+        // The next pose was linked across the gap (prev -> next, composed): replace that
+        // factor by cur -> next so the odometry between them counts once.
+        Var* next = nx->second;
+        rels.erase(std::remove_if(rels.begin(), rels.end(),
+                                  [&](const RelFac& r) { return r.a == prev && r.b == next; }),
+                   rels.end());
+        rels.push_back({cur, next, bodies[b].odom_D[f + 1], bodies[b].odom_S[f + 1]});
       }
     }
   }
