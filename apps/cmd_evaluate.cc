@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -16,12 +15,9 @@
 
 #include "apps/commands.h"
 #include "apps/evaluation.h"
+#include "apps/plot_script.h"
 #include "core/io/dataset.h"
 #include "core/io/map_io.h"
-
-#ifndef TUNNELSAM_SCRIPTS_DIR
-#define TUNNELSAM_SCRIPTS_DIR "scripts"
-#endif
 
 namespace tunnelsam::app {
 namespace {
@@ -275,16 +271,7 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
                     j["latency_ms"]["median"].get<double>(), j["latency_ms"]["p99"].get<double>());
   }
   if (o.plots) {
-    const std::string script = std::string(TUNNELSAM_SCRIPTS_DIR) + "/plot_evaluation.py";
-    // Debian's interpreter first: python3-matplotlib installs there, while a PATH python3
-    // may be a pyenv/venv one without it.
-    const std::string python =
-        std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-    const std::string cmd = python + " '" + script + "' '" + dir + "' 2>&1";
-    const int rc = std::system(cmd.c_str());
-    if (rc != 0) {
-      spdlog::warn("plots skipped: '{}' failed (python3-matplotlib installed?)", cmd);
-    } else {
+    if (RunPlotScript("plot_evaluation.py", dir)) {
       report += "\n![tunnel-frame errors](errors.png)\n\n![attitude errors](attitude.png)\n";
     }
   }

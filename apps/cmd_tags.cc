@@ -7,7 +7,8 @@
 // (solvers/tag_slam, config section `tagslam`): poses.yaml, camera_poses.yaml,
 // trajectory_<body>.tum, solution.csv, tag_corners.txt, summary.json, config.yaml.
 // `tunnelsam tags compare <dir> <reference.bag>`: our solution against TagSLAM's (rig
-// trajectory, tags, extrinsics) and the corner residuals at both; compare.md/json.
+// trajectory, tags, extrinsics) and the corner residuals at both; compare.md/json, per
+// dynamic body compare_<body>.csv and .png (trajectories and differences over time).
 #include <spdlog/spdlog.h>
 
 #include <Eigen/Cholesky>
@@ -19,6 +20,7 @@
 
 #include "apps/commands.h"
 #include "apps/config_yaml.h"
+#include "apps/plot_script.h"
 #include "core/geometry/so3.h"
 #include "core/io/csv.h"
 #include "core/io/image.h"
@@ -308,10 +310,34 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
                   n ? sr / n : NAN, mr);
     md += line;
   };
+  std::vector<std::string> plotted;
+  // Frames seen in at least two detections: poses the data determine (a frame with one or
+  // no detection hangs on the odometry, with 1 m fake odometry almost free).
+  std::map<int64_t, int> seen;
+  for (const TagSlam::CornerRecord& r : slam->AcceptedDetections()) ++seen[r.t_ns];
   for (const auto& [name, m] : ref.dynamic_bodies) {
     static const std::map<int64_t, Pose> kNone;
     const auto it = ours.dynamic_bodies.find(name);
-    diffs(it != ours.dynamic_bodies.end() ? it->second : kNone, m, &j["bodies"][name], name);
+    const auto& mine = it != ours.dynamic_bodies.end() ? it->second : kNone;
+    diffs(mine, m, &j["bodies"][name], name);
+    std::map<int64_t, Pose> ref_seen;
+    for (const auto& [t, T] : m) {
+      if (seen.count(t) && seen.at(t) >= 2) ref_seen[t] = T;
+    }
+    diffs(mine, ref_seen, &j["bodies_seen_twice"][name], name + " (frames with >= 2 detections)");
+    // Per frame, for the plots: both positions and the differences.
+    std::ofstream f(o.dir + "/compare_" + name + ".csv");
+    f.precision(10);
+    f << "t,x,y,z,x_ref,y_ref,z_ref,position_diff_m,rotation_diff_deg\n";
+    for (const auto& [t, T] : m) {
+      auto jt = mine.find(t);
+      if (jt == mine.end()) continue;
+      const Pose& A = jt->second;
+      f << t * 1e-9 << ',' << A.p.x() << ',' << A.p.y() << ',' << A.p.z() << ',' << T.p.x() << ','
+        << T.p.y() << ',' << T.p.z() << ',' << (A.p - T.p).norm() << ',' << AngleDeg(A.q, T.q)
+        << '\n';
+    }
+    plotted.push_back(name);
   }
   diffs(ours.tags, ref.tags, &j["tags"], "tags (T_body_tag)");
   diffs(ours.cameras, ref.cameras, &j["cameras"], "cameras (T_rig_cam)");
@@ -339,6 +365,10 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
   crow("TagSLAM (per-frame cameras re-fitted if wiggle)", at_ref);
   crow("ours, static extrinsics", at_ours_static);
   crow("TagSLAM, static extrinsics", at_ref_static);
+  if (!plotted.empty() && RunPlotScript("plot_tags_compare.py", o.dir)) {
+    md += "\n";
+    for (const std::string& b : plotted) md += "![" + b + "](compare_" + b + ".png)\n";
+  }
   std::ofstream(o.dir + "/compare.json") << j.dump(2) << '\n';
   std::ofstream(o.dir + "/compare.md") << md;
   std::printf("%s", md.c_str());

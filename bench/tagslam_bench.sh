@@ -36,14 +36,14 @@ print(f"machine: {cpu}, {os.cpu_count()} cores; one thread\n")
 print("| case | frames | detections used | rig frames (ours/TagSLAM) | rig mean diff [cm] / [deg] | "
       "tags mean diff [cm] / [deg] | extrinsics [cm] / [deg] | corner RMS ours / TagSLAM [px] | "
       "wall [s] (final batch) | TagSLAM wall [s] | speed-up | peak RSS [MB] (TagSLAM) |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for n in cases:
     c = f"test_{n}"
     try:
         s = json.load(open(f"{w}/{c}/summary.json"))
         wall, rss = open(f"{w}/{c}.time").read().split()
     except (OSError, ValueError):
-        print(f"| {c} | failed | | | | | | | | | | |")
+        print(f"| {c} | failed | | | | | | | | | | | |")
         continue
     wall, rss = float(wall), float(rss) / 1024
     row = [c, str(s["frames"]), f"{s['accepted_detections']} / {s['detections']}"]
@@ -51,15 +51,19 @@ for n in cases:
         cmp = json.load(open(f"{w}/{c}/compare.json"))
         b = cmp["bodies"]
         rig = b.get("rig") or next(iter(b.values()))
+        b2 = cmp.get("bodies_seen_twice", {})
+        rig2 = b2.get("rig") or (next(iter(b2.values())) if b2 else None)
         t, k = cmp["tags"], cmp["cameras"]
         co = cmp["corners"]
         row += [f"{rig['both']} ({rig['ours']}/{rig['reference']})",
                 f"{100*rig['mean_position_diff_m']:.2f} / {rig['mean_rotation_diff_deg']:.3f}",
+                (f"{100*rig2['mean_position_diff_m']:.2f} / {rig2['mean_rotation_diff_deg']:.3f} "
+                 f"({rig2['both']})") if rig2 and rig2['both'] else "",
                 f"{100*t['mean_position_diff_m']:.2f} / {t['mean_rotation_diff_deg']:.3f}",
                 f"{100*k['mean_position_diff_m']:.2f} / {k['mean_rotation_diff_deg']:.3f}",
                 f"{co['ours']['rms_px']:.4f} / {co['reference']['rms_px']:.4f}"]
     except (OSError, KeyError, StopIteration):
-        row += ["no reference"] + [""] * 4
+        row += ["no reference"] + [""] * 5
     ref = tagslam.get(int(n))
     row += [f"{wall:.2f} ({s['time_s']['final_batch']:.2f})",
             f"{ref[0]:.1f}" if ref else "aborts",

@@ -729,6 +729,25 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
   };
   bool anchored_any = false;
   for (const Var& v : vars) anchored_any = anchored_any || v.known;
+  // TagSLAM's order: relative priors before projections. A dynamic body with (fake)
+  // odometry starts from its previous pose moved by the odometry, and the frame's solve
+  // pulls it to the detections: a single, possibly ambiguous view then cannot flip it into
+  // the other basin (on test_14 that made isolated frames 40-50 cm / 5 deg off TagSLAM's).
+  auto odometry_first = [&]() {
+    bool progress = false;
+    for (const OdomLink& l : odom_prev) {
+      Var* cur = BodyVar(l.b, f, true);
+      if (std::find(created.begin(), created.end(), cur) == created.end() && !cur->known) {
+        created.push_back(cur);
+      }
+      if (!cur->known) {
+        mark(cur, Get(l.prev) * l.D);
+        progress = true;
+      }
+    }
+    return progress;
+  };
+  if (cfg.odometry_first) odometry_first();
   for (int sweep = 0; sweep < 100; ++sweep) {
     bool progress = false;
     // Wiggle priors establish a per-frame camera from its static extrinsic and back.
@@ -785,17 +804,7 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
     }
     if (progress) continue;
     // Odometry fallback for dynamic bodies not established by a detection.
-    for (const OdomLink& l : odom_prev) {
-      Var* cur = BodyVar(l.b, f, true);
-      if (std::find(created.begin(), created.end(), cur) == created.end() && !cur->known) {
-        created.push_back(cur);
-      }
-      if (!cur->known) {
-        mark(cur, Get(l.prev) * l.D);
-        progress = true;
-      }
-    }
-    if (progress) continue;
+    if (odometry_first()) continue;
     // Nothing anchors the graph yet: TagSLAM's subgraph prior on the first rig pose.
     if (!anchored_any && !cand.empty()) {
       std::array<Var*, 4> v;

@@ -42,6 +42,7 @@ struct TagSlamConfig {
   bool wiggle = true;                // per-frame camera poses where cameras.yaml asks for them
   bool odometry = true;              // relative priors from odometry messages
   bool fake_odometry = true;         // identity relative priors where the body asks for them
+  bool odometry_first = true;        // TagSLAM's order: (fake) odometry places a body before views
   bool measurements = true;          // distance, coordinate and plane measurements
   std::string corner_loss = "none";  // none | huber | cauchy (TagSLAM: none)
   double corner_loss_scale = 3;      // in units of pixel_noise
@@ -68,6 +69,8 @@ struct TagSlamConfig {
     v("wiggle", wiggle, "per-frame camera poses (flexible extrinsics) where configured");
     v("odometry", odometry, "relative pose priors from odometry messages");
     v("fake_odometry", fake_odometry, "identity relative priors between frames where configured");
+    v("odometry_first", odometry_first,
+      "initialise dynamic bodies from (fake) odometry before single views (TagSLAM's order)");
     v("measurements", measurements, "distance, coordinate and plane measurements");
     v("corner_loss", corner_loss, "robust loss on corner factors: none | huber | cauchy");
     v("corner_loss_scale", corner_loss_scale, "robust loss scale [pixel_noise]");
