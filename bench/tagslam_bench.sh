@@ -33,7 +33,7 @@ tagslam = {1: (0.7, 98), 2: (4.5, 206), 3: (73.8, 235), 4: (1.2, 98), 11: (23.7,
            12: (22.3, 251), 13: (11.0, 484), 14: (68.4, 590), 21: (2.5, 166), 22: (0.2, 78)}
 cpu = open('/proc/cpuinfo').read().split('model name')[1].split(':')[1].splitlines()[0].strip()
 print(f"machine: {cpu}, {os.cpu_count()} cores; one thread\n")
-print("| case | frames | detections used | rig frames (ours/TagSLAM) | rig mean diff [cm] / [deg] | "
+print("| case | frames | detections used | rig frames (ours/TagSLAM) | rig mean diff [cm] / [deg] | same, frames in >= 2 detections (n) | "
       "tags mean diff [cm] / [deg] | extrinsics [cm] / [deg] | corner RMS ours / TagSLAM [px] | "
       "wall [s] (final batch) | TagSLAM wall [s] | speed-up | peak RSS [MB] (TagSLAM) |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
