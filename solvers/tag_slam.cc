@@ -4,6 +4,8 @@
 #include <ceres/covariance.h>
 #include <spdlog/spdlog.h>
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -204,6 +206,7 @@ struct TagSlam::Impl {
   void Refine(int iterations);
   void Covariances(ceres::Problem* p, TagSlamReport* rep);
   void FindUnconstrained(ceres::Problem* p, TagSlamReport* rep);
+  void NameSingularVariables(ceres::Problem* p, TagSlamReport* rep);
   void FillSolution();
   CornerStats Evaluate(const TagSlamSolution& s, bool complete_wiggle) const;
 };
@@ -487,8 +490,10 @@ Status TagSlam::Impl::Setup() {
     auto static_tag = [&](int id, Var** body, Var** tag, const std::string& what) -> bool {
       auto it = tags.find(id);
       if (it == tags.end() || !bodies[it->second.body].cfg->is_static) {
-        spdlog::warn("{}: {} refers to tag {}, which is not on a static body; skipped", in.dir,
-                     what, id);
+        spdlog::warn(
+            "{}: {} refers to tag {}, which is not on a static body (or never detected); "
+            "skipped",
+            in.dir, what, id);
         return false;
       }
       *body = static_body_var[it->second.body];
@@ -1139,6 +1144,58 @@ void TagSlam::Impl::FindUnconstrained(ceres::Problem* p, TagSlamReport* rep) {
   }
 }
 
+// Which variables a joint singularity involves: LDL^T of J^T J (Eigen's simplicial
+// factorisation, AMD ordering). The residuals are whitened, so a pivot is information in
+// 1/sigma^2: below 1e-6 (sigma above 1000 m or rad) its column is not determined by the
+// ones eliminated before it, and its variable is named (each variable once).
+void TagSlam::Impl::NameSingularVariables(ceres::Problem* p, TagSlamReport* rep) {
+  std::vector<double*> blocks;
+  p->GetParameterBlocks(&blocks);
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = blocks;
+  ceres::CRSMatrix J;
+  if (!p->Evaluate(eo, nullptr, nullptr, nullptr, &J)) return;
+  std::vector<Eigen::Triplet<double>> trip;
+  trip.reserve(J.values.size());
+  for (int r = 0; r < J.num_rows; ++r) {
+    for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) trip.emplace_back(r, J.cols[i], J.values[i]);
+  }
+  Eigen::SparseMatrix<double> Js(J.num_rows, J.num_cols);
+  Js.setFromTriplets(trip.begin(), trip.end());
+  const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
+  if (ldlt.info() != Eigen::Success) return;
+  const Eigen::VectorXd D = ldlt.vectorD();
+  std::map<const double*, const Var*> of;
+  for (const Var& v : vars) of[v.x.data()] = &v;
+  std::set<std::string> named(rep->unconstrained.begin(), rep->unconstrained.end());
+  double weakest = 1e300;
+  std::string weakest_name;
+  int col = 0;
+  for (double* b : blocks) {
+    const int n = p->IsParameterBlockConstant(b) ? 0 : p->ParameterBlockTangentSize(b);
+    for (int i = 0; i < n; ++i) {
+      const int k = ldlt.permutationP().indices()[col + i];
+      const auto it = of.find(b);
+      if (it == of.end()) continue;
+      if (D[k] < weakest) weakest = D[k], weakest_name = it->second->name;
+      if (D[k] < 1e-6 && named.insert(it->second->name).second) {
+        rep->unconstrained.push_back(it->second->name + " (jointly)");
+      }
+    }
+    col += n;
+  }
+  if (!weakest_name.empty()) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "; weakest LDL^T pivot %.3g (conditional sigma ~%.3g) at %s",
+                  weakest, weakest > 0 ? 1 / std::sqrt(weakest) : INFINITY, weakest_name.c_str());
+    rep->covariance_status += buf;
+    if (rep->unconstrained.empty()) {
+      rep->covariance_status += " - ill-conditioned, not singular: no direction has sigma > 1000";
+    }
+  }
+}
+
 void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
   std::vector<std::pair<const double*, const double*>> pairs;
   std::vector<std::pair<std::string, const Var*>> want;
@@ -1166,8 +1223,9 @@ void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
   co.apply_loss_function = true;
   ceres::Covariance cov(co);
   if (!cov.Compute(pairs, p)) {
-    rep->covariance_status = "failed: the problem is rank deficient (see unconstrained)";
-    spdlog::warn("tags: covariances failed, the system is singular");
+    rep->covariance_status = "failed: SuiteSparse QR finds the system rank deficient";
+    spdlog::warn("tags: covariances failed, the system is singular; looking for the variables");
+    NameSingularVariables(p, rep);
     return;
   }
   rep->covariance_status = "ok";
