@@ -1,5 +1,5 @@
 add_library(tunnelsam_app_lib STATIC config_yaml.cc cmd_info.cc cmd_simulate.cc cmd_imu.cc
-  cmd_fit.cc cmd_evaluate.cc cmd_odometry.cc cmd_tags.cc evaluation.cc plot_script.cc)
+  cmd_fit.cc cmd_evaluate.cc cmd_odometry.cc cmd_tags.cc evaluation.cc app_util.cc)
 target_link_libraries(tunnelsam_app_lib PUBLIC tunnelsam::core tunnelsam::datasets
   tunnelsam::solvers tunnelsam::frontends yaml-cpp CLI11::CLI11 spdlog::spdlog
   nlohmann_json::nlohmann_json)

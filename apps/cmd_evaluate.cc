@@ -13,9 +13,9 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "apps/app_util.h"
 #include "apps/commands.h"
 #include "apps/evaluation.h"
-#include "apps/plot_script.h"
 #include "core/io/dataset.h"
 #include "core/io/map_io.h"
 

@@ -8,7 +8,6 @@
 // computed so far.
 #include <signal.h>
 #include <spdlog/spdlog.h>
-#include <sys/resource.h>
 
 #include <atomic>
 #include <chrono>
@@ -18,6 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include "apps/app_util.h"
 #include "apps/commands.h"
 #include "apps/config_yaml.h"
 #include "core/io/dataset.h"
@@ -50,12 +50,6 @@ EstimatorConfig ToEstimatorConfig(const Config& c) {
   e.batch = c.batch;
   e.chain = c.chain;
   return e;
-}
-
-double PeakRssMb() {
-  rusage ru{};
-  getrusage(RUSAGE_SELF, &ru);
-  return ru.ru_maxrss / 1024.0;  // kB on Linux
 }
 
 struct RunStats {

@@ -18,9 +18,9 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "apps/app_util.h"
 #include "apps/commands.h"
 #include "apps/config_yaml.h"
-#include "apps/plot_script.h"
 #include "core/geometry/so3.h"
 #include "core/io/csv.h"
 #include "core/io/image.h"
@@ -84,15 +84,6 @@ nlohmann::json CornerJson(const CornerStats& c) {
   return {{"detections", c.detections}, {"corners", c.corners},     {"missing", c.missing},
           {"rms_px", c.rms_px},         {"median_px", c.median_px}, {"p95_px", c.p95_px},
           {"max_px", c.max_px}};
-}
-
-long PeakRssKb() {
-  std::ifstream f("/proc/self/status");
-  std::string line;
-  while (std::getline(f, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
-  }
-  return 0;
 }
 
 Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
@@ -186,7 +177,7 @@ Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const T
                  {"final_batch", rep.solve_s},
                  {"covariances", rep.covariance_s},
                  {"wall", wall_s}};
-  j["peak_rss_mb"] = PeakRssKb() / 1024.0;
+  j["peak_rss_mb"] = PeakRssMb();
   j["unconstrained"] = rep.unconstrained;
   j["covariances"] = rep.covariance_status;
   j["corners"] = CornerJson(rep.corners);
@@ -233,7 +224,7 @@ int RunTags(const TagsOptions& o, const Config& cfg) {
       "wall %.2f s (final batch %.2f s, %d iterations%s); peak RSS %.0f MB\n",
       rep.frames, rep.detections, rep.accepted, rej.empty() ? " none" : rej.c_str(), rep.variables,
       rep.corners.rms_px, wall, rep.solve_s, rep.iterations, rep.converged ? "" : ", not converged",
-      PeakRssKb() / 1024.0);
+      PeakRssMb());
   if (!rep.unconstrained.empty()) {
     std::printf("tags: %zu variables not constrained by their factors, e.g. %s\n",
                 rep.unconstrained.size(), rep.unconstrained.front().c_str());

@@ -21,6 +21,8 @@
 #include <array>
 
 #include "core/camera/camera_model.h"
+#include "core/geometry/manifolds.h"
+#include "core/geometry/so3.h"
 
 namespace tunnelsam {
 
@@ -66,36 +68,23 @@ class TagCornerFactor final : public ceres::SizedCostFunction<8, 7, 7, 7, 7> {
       // quaternion part Q of PlusJacobian).
       const Eigen::Matrix<double, 2, 3> Js = inv_sigma_ * J_uv;
       Eigen::Matrix<double, 3, 6> JX[4];
-      JX[3] << Skew(X), -Eigen::Matrix3d::Identity();
-      JX[0] << RcT * Skew(g), -RcT;
-      JX[1] << -M_body * Skew(a), M_body;
-      JX[2] << -M_body * Rt * Skew(c), M_body * Rt;
+      JX[3] << so3::Hat<double>(X), -Eigen::Matrix3d::Identity();
+      JX[0] << RcT * so3::Hat<double>(g), -RcT;
+      JX[1] << -M_body * so3::Hat<double>(a), M_body;
+      JX[2] << -M_body * Rt * so3::Hat<double>(c), M_body * Rt;
       const Eigen::Matrix3d* R[4] = {&Rr, &Rb, &Rt, &Rc};
       for (int b = 0; b < 4; ++b) {
         if (!jacobians[b]) continue;
         const Eigen::Matrix<double, 2, 6> Jt = Js * JX[b];
         Eigen::Map<Eigen::Matrix<double, 8, 7, Eigen::RowMajor>> Jb(jacobians[b]);
         Jb.block<2, 3>(2 * k, 0) = Jt.rightCols<3>() * R[b]->transpose();
-        Jb.block<2, 4>(2 * k, 3) = 4.0 * Jt.leftCols<3>() * QuatPlus(q[b]).transpose();
+        Jb.block<2, 4>(2 * k, 3) = 4.0 * Jt.leftCols<3>() * QuatPlusJacobian(q[b]).transpose();
       }
     }
     return true;
   }
 
  private:
-  static Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-    Eigen::Matrix3d S;
-    S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-    return S;
-  }
-  // d (q * Exp(phi)) / d phi at phi = 0, rows in Eigen's coefficient order [x y z w].
-  static Eigen::Matrix<double, 4, 3> QuatPlus(const Eigen::Quaterniond& q) {
-    Eigen::Matrix<double, 4, 3> Q;
-    Q.topRows<3>() = 0.5 * (q.w() * Eigen::Matrix3d::Identity() + Skew(q.vec()));
-    Q.bottomRows<1>() = -0.5 * q.vec().transpose();
-    return Q;
-  }
-
   const CameraModel* camera_;
   double half_;
   std::array<Eigen::Vector2d, 4> uv_;

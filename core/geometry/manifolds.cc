@@ -12,14 +12,6 @@ namespace {
 using RowMajor43 = Eigen::Matrix<double, 4, 3, Eigen::RowMajor>;
 using RowMajor34 = Eigen::Matrix<double, 3, 4, Eigen::RowMajor>;
 
-// d(q * [d/2, 1]) / dd at d = 0, rows [x y z w].
-RowMajor43 QuatPlusJacobian(const Eigen::Quaterniond& q) {
-  RowMajor43 J;
-  J.topRows<3>() = 0.5 * (q.w() * Eigen::Matrix3d::Identity() + so3::Hat<double>(q.vec()));
-  J.row(3) = -0.5 * q.vec().transpose();
-  return J;
-}
-
 // d Log(x^-1 * y) / dy at y = x, columns [x y z w].
 RowMajor34 QuatMinusJacobian(const Eigen::Quaterniond& x) {
   RowMajor34 J;
@@ -29,6 +21,13 @@ RowMajor34 QuatMinusJacobian(const Eigen::Quaterniond& x) {
 }
 
 }  // namespace
+
+Eigen::Matrix<double, 4, 3, Eigen::RowMajor> QuatPlusJacobian(const Eigen::Quaterniond& q) {
+  RowMajor43 J;
+  J.topRows<3>() = 0.5 * (q.w() * Eigen::Matrix3d::Identity() + so3::Hat<double>(q.vec()));
+  J.row(3) = -0.5 * q.vec().transpose();
+  return J;
+}
 
 bool RotationManifold::Plus(const double* x, const double* delta, double* out) const {
   Eigen::Map<const Eigen::Quaterniond> q(x);

@@ -5,7 +5,14 @@
 
 #include <ceres/manifold.h>
 
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+
 namespace tunnelsam {
+
+// d(q * Exp(phi)) / d phi at phi = 0 for a unit quaternion, rows in Eigen's coefficient order
+// [x y z w] (the quaternion part of RotationManifold's and PoseManifold's PlusJacobian).
+Eigen::Matrix<double, 4, 3, Eigen::RowMajor> QuatPlusJacobian(const Eigen::Quaterniond& q);
 
 // Unit quaternion stored as Eigen coefficients [qx qy qz qw]; x (+) d = x * Exp(d).
 // Minus keeps the quaternion sign (angles up to 2 pi) so that Plus(x, Minus(y, x)) == y

@@ -1,6 +1,7 @@
-#include "apps/plot_script.h"
+#include "apps/app_util.h"
 
 #include <spdlog/spdlog.h>
+#include <sys/resource.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -23,6 +24,12 @@ bool RunPlotScript(const std::string& name, const std::string& dir) {
     return false;
   }
   return true;
+}
+
+double PeakRssMb() {
+  rusage ru{};
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss / 1024.0;  // kB on Linux
 }
 
 }  // namespace tunnelsam::app
