@@ -12,6 +12,7 @@
 #include "core/geometry/so3.h"
 #include "factors/knot_slide_prior.h"
 #include "factors/vector_prior_factor.h"
+#include "frontends/tags/tag_view_pose.h"
 #include "solvers/marginalizer.h"
 
 namespace tunnelsam {
@@ -62,6 +63,29 @@ bool BatchConfig::IsValid(std::string* why) const {
   return true;
 }
 
+bool EstimatorTagsConfig::IsValid(std::string* why) const {
+  if (!(size > 0) || !(pixel_noise > 0) || !(min_area_px >= 0) ||
+      !(init_min_viewing_angle_deg >= 0) || !(init_ambiguity_angle_deg >= 0) ||
+      !(init_max_ambiguity_ratio >= 0) || (revisit != "constant" && revisit != "fresh")) {
+    if (why) {
+      *why =
+          "tags: size and pixel_noise > 0, min_area_px and the init gates >= 0, revisit "
+          "constant | fresh";
+    }
+    return false;
+  }
+  return true;
+}
+
+// A tag detection waiting in, or attached to, a keyframe: corners in the camera model's
+// convention, and the IMU's motion from the keyframe to the image (null: same time).
+struct Estimator::TagObservation {
+  int tag = 0, cam = 0;
+  int64_t t_ns = 0;  // IMU clock
+  std::array<Eigen::Vector2d, 4> uv;
+  std::shared_ptr<ImuPreintegration> pim;
+};
+
 struct Estimator::Keyframe {
   KeyframeState state;
   std::vector<ScanPoint> points;
@@ -72,6 +96,7 @@ struct Estimator::Keyframe {
   bool still = false;  // the IMU was still around it: zero velocity
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;
   std::optional<Eigen::Matrix<double, 6, 1>> local;  // in the map when it left the window
+  std::vector<TagObservation> tags;
 };
 
 Estimator::Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
@@ -136,6 +161,179 @@ Status Estimator::AddLidarScan(const LidarScan& scan) {
   pending_.push_back(scan);
   ProcessPending();
   return Status::Ok();
+}
+
+Status Estimator::SetCameras(const std::vector<CameraCalibration>& cameras) {
+  if (!cameras_.empty()) return Status::Error("SetCameras: the cameras are already set");
+  std::vector<Pose> T_B_C;
+  for (size_t i = 0; i < cameras.size(); ++i) {
+    if (!cameras[i].T_cam_imu) {
+      return Status::Error("SetCameras: camera " + std::to_string(i) + " (" + cameras[i].name +
+                           ") has no T_cam_imu");
+    }
+    T_B_C.push_back(cameras[i].T_cam_imu->Inverse());
+  }
+  std::string why;
+  if (!config_.tags.IsValid(&why)) return Status::Error(why);
+  if (!config_.tag_detector.IsValid(&why)) return Status::Error(why);
+  TS_RETURN_IF_ERROR(TagDetector::Create(config_.tag_detector, &detector_));
+  cameras_ = cameras;
+  T_B_C_ = T_B_C;
+  last_image_t_.assign(cameras.size(), INT64_MIN);
+  return Status::Ok();
+}
+
+Status Estimator::AddTagDetections(int cam, int64_t t_ns,
+                                   const std::vector<TagDetection>& detections) {
+  if (cam < 0 || cam >= static_cast<int>(cameras_.size())) {
+    return Status::Error("tag detections of unknown camera " + std::to_string(cam) +
+                         " (SetCameras gave " + std::to_string(cameras_.size()) + ")");
+  }
+  if (t_ns <= last_image_t_[cam]) {
+    return Status::Error("image of camera " + std::to_string(cam) + " at " + std::to_string(t_ns) +
+                         " ns is not after the previous one; not used");
+  }
+  last_image_t_[cam] = t_ns;
+  TagFrame f;
+  f.cam = cam;
+  f.t_ns = t_ns + static_cast<int64_t>(std::llround(cameras_[cam].timeshift_cam_imu * 1e9));
+  for (const TagDetection& d : detections) {
+    bool finite = true;
+    for (const Eigen::Vector2d& c : d.corners) finite = finite && c.allFinite();
+    if (!finite || d.id < 0) {
+      return Status::Error("tag detection " + std::to_string(d.id) + " of camera " +
+                           std::to_string(cam) + " at " + std::to_string(t_ns) +
+                           " ns: invalid id or non-finite corners; image not used");
+    }
+    if (d.area < config_.tags.min_area_px) continue;
+    TagDetection m = d;
+    for (Eigen::Vector2d& c : m.corners) c -= Eigen::Vector2d(0.5, 0.5);  // libapriltag -> model
+    f.detections.push_back(m);
+  }
+  if (f.detections.empty()) return Status::Ok();
+  // Frames are attached in IMU-time order; cameras may interleave slightly out of order.
+  auto it = std::upper_bound(tag_frames_.begin(), tag_frames_.end(), f.t_ns,
+                             [](int64_t t, const TagFrame& a) { return t < a.t_ns; });
+  tag_frames_.insert(it, std::move(f));
+  // Before the first keyframe nothing can use them: keep two seconds.
+  if (!initialised_) {
+    while (tag_frames_.size() > 1 &&
+           tag_frames_.back().t_ns - tag_frames_.front().t_ns > 2'000'000'000) {
+      tag_frames_.pop_front();
+    }
+  }
+  return Status::Ok();
+}
+
+Status Estimator::AddImage(int cam, int64_t t_ns, const GrayImage& image, int* detections) {
+  if (detections) *detections = 0;
+  if (!detector_) return Status::Error("AddImage before SetCameras");
+  if (cam < 0 || cam >= static_cast<int>(cameras_.size())) {
+    return Status::Error("image of unknown camera " + std::to_string(cam));
+  }
+  if (t_ns <= last_image_t_[cam]) {
+    return Status::Error("image of camera " + std::to_string(cam) + " at " + std::to_string(t_ns) +
+                         " ns is not after the previous one; not used");
+  }
+  GreyImageView view;
+  view.width = image.width;
+  view.height = image.height;
+  view.stride = image.width;
+  view.data = image.data.data();
+  std::vector<TagDetection> dets;
+  TS_RETURN_IF_ERROR(detector_->Detect(view, &dets));
+  if (detections) *detections = static_cast<int>(dets.size());
+  return AddTagDetections(cam, t_ns, dets);
+}
+
+Pose Estimator::CameraInBody(const Keyframe& kf, const TagObservation& obs) const {
+  if (!obs.pim) return T_B_C_[obs.cam];
+  const Pose T_W_Bk = kf.state.T_W_B();
+  const NavState x = obs.pim->Predict({T_W_Bk, kf.state.v_W()}, kf.state.Bias());
+  return T_W_Bk.Inverse() * x.T_W_B * T_B_C_[obs.cam];
+}
+
+void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
+  TagViewGates gates;
+  gates.min_viewing_angle_deg = config_.tags.init_min_viewing_angle_deg;
+  gates.ambiguity = config_.tags.init_max_ambiguity_ratio > 0;
+  gates.ambiguity_angle_deg = config_.tags.init_ambiguity_angle_deg;
+  gates.max_ambiguity_ratio = config_.tags.init_max_ambiguity_ratio;
+  while (!tag_frames_.empty() && tag_frames_.front().t_ns < t_end) {
+    const TagFrame f = std::move(tag_frames_.front());
+    tag_frames_.pop_front();
+    Keyframe* kf = nullptr;
+    for (auto it = window_.rbegin(); it != window_.rend(); ++it) {
+      if ((*it)->state.t_ns <= f.t_ns) {
+        kf = it->get();
+        break;
+      }
+    }
+    if (!kf) continue;  // before the window (or the first keyframe)
+    std::shared_ptr<ImuPreintegration> pim;
+    if (f.t_ns > kf->state.t_ns) {
+      pim = std::make_shared<ImuPreintegration>(noise_, kf->state.Bias(), config_.imu);
+      if (Status st = pim->IntegrateInterval(imu_, kf->state.t_ns, f.t_ns); !st.ok()) {
+        spdlog::warn("tag frame of camera {} at {} ns dropped: {}", f.cam, f.t_ns, st.message());
+        continue;
+      }
+    }
+    const CameraModel& model = cameras_[f.cam].model;
+    for (const TagDetection& d : f.detections) {
+      TagObservation o;
+      o.tag = d.id;
+      o.cam = f.cam;
+      o.t_ns = f.t_ns;
+      o.uv = d.corners;
+      o.pim = pim;
+      if (!store_.tag(d.id)) {
+        TagViewPose view;
+        if (!EstimateTagViewPose(model, config_.tags.size, d.corners, &view).ok() ||
+            !FailedGate(view, gates).empty()) {
+          continue;  // not a good first view: wait for a better one
+        }
+        const Pose T_W_tag = kf->state.T_W_B() * CameraInBody(*kf, o) * view.T_cam_tag;
+        if (!store_.AddTag(d.id, config_.tags.size, T_W_tag, nullptr).ok()) continue;
+        ++rep->tags_added;
+        spdlog::debug("tag {} initialised at ({:.2f}, {:.2f}, {:.2f})", d.id, T_W_tag.p.x(),
+                      T_W_tag.p.y(), T_W_tag.p.z());
+      }
+      kf->tags.push_back(std::move(o));
+      ++rep->tag_observations;
+    }
+  }
+}
+
+int Estimator::AddTagFactors(FactorSink* sink, Keyframe* kf) {
+  int n = 0;
+  for (const TagObservation& o : kf->tags) {
+    TagState* tag = store_.tag(o.tag);
+    if (!tag) continue;
+    n += builder_->AddTagCorners(sink, &kf->state, tag, &cameras_[o.cam].model,
+                                 CameraInBody(*kf, o), o.uv, config_.tags.pixel_noise);
+  }
+  return n;
+}
+
+std::set<int> Estimator::PriorTagIds() const {
+  std::set<double*> blocks(prior_blocks_.begin(), prior_blocks_.end());
+  std::set<int> ids;
+  for (const auto& [id, ts] : store_.tags()) {
+    if (blocks.count(ts->pose)) ids.insert(id);
+  }
+  return ids;
+}
+
+std::vector<TagPose> Estimator::Tags() const {
+  std::vector<TagPose> out;
+  for (const auto& [id, ts] : store_.tags()) {
+    TagPose t;
+    t.id = id;
+    t.size = ts->size;
+    t.T_body_tag = ts->T_W_tag();
+    out.push_back(t);
+  }
+  return out;
 }
 
 void Estimator::Flush() {
@@ -283,6 +481,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);
+  if (!cameras_.empty()) AttachTagFrames(t_end, rep);
   rep->frontend_ms = Ms(t_start, Clock::now());
   rep->keyframe = true;
   const auto t_solve = Clock::now();
@@ -374,8 +573,18 @@ void Estimator::SolveWindow(ScanReport* rep) {
     for (int id : knots) {
       if (frozen_.count(id)) Reactivate(id);
     }
+    std::set<int> tags = PriorTagIds();
+    for (const auto& kf : window_) {
+      for (const TagObservation& o : kf->tags) tags.insert(o.tag);
+    }
+    if (config_.tags.revisit == "fresh") {
+      for (int id : tags) frozen_tags_.erase(id);
+    }
     for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (int id : knots) builder_->AddKnotBlock(&problem, store_.knot(id));
+    if (config_.factors.tags.enabled) {
+      for (int id : tags) builder_->AddTagBlock(&problem, store_.tag(id), frozen_tags_.count(id));
+    }
     for (size_t i = 0; i < window_.size(); ++i) {
       Keyframe& kf = *window_[i];
       if (i > 0 && kf.pim) {
@@ -389,6 +598,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
       }
       if (kf.still) builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
+      AddTagFactors(&sink, &kf);
     }
     for (int id : knots) {
       if (knots.count(id + 1) && !absorbed_pairs_.count(id)) {
@@ -514,6 +724,23 @@ void Estimator::Marginalise() {
         m.AddBlock(store_.knot(id)->block, 7, builder_->knot_manifold(), drop.count(id) > 0);
       }
     }
+    // Tags like knots: variable if the old keyframe or the prior holds them (and they are not
+    // frozen constants); dropped (then frozen) when no later window keyframe sees them.
+    std::set<int> tag_later, tag_variable = PriorTagIds(), tag_drop;
+    if (!config_.factors.tags.enabled) tag_variable.clear();
+    for (size_t i = 1; i < window_.size(); ++i) {
+      for (const TagObservation& o : window_[i]->tags) tag_later.insert(o.tag);
+    }
+    for (const TagObservation& o : old.tags) {
+      if (config_.factors.tags.enabled) tag_variable.insert(o.tag);
+    }
+    for (int id : tag_variable) {
+      if (frozen_tags_.count(id) || !store_.tag(id)) continue;
+      const bool dropped = !tag_later.count(id);
+      if (dropped) tag_drop.insert(id);
+      m.AddBlock(store_.tag(id)->pose, 7, builder_->pose_manifold(), dropped);
+    }
+    AddTagFactors(&m, &old);
     if (window_.size() > 1 && window_[1]->pim) {
       builder_->AddImu(&m, &old.state, &window_[1]->state, *window_[1]->pim);
     }
@@ -561,6 +788,7 @@ void Estimator::Marginalise() {
     prior_ = std::move(prior);
     prior_blocks_ = blocks;
     frozen_.insert(drop.begin(), drop.end());
+    frozen_tags_.insert(tag_drop.begin(), tag_drop.end());
     if (map_.size() >= 2) {
       const Pose T = old.state.T_W_B();
       const LocalPosition lp = map_.ToLocal(T.p);
@@ -583,6 +811,7 @@ KeyframeEstimate Estimator::EstimateOf(const Keyframe& kf) {
   e.T_W_B_realtime = kf.T_realtime;
   e.covariance = kf.covariance;
   e.local = kf.local;
+  e.tag_observations = static_cast<int>(kf.tags.size());
   return e;
 }
 
@@ -635,6 +864,9 @@ Status Estimator::SolveBatch(BatchReport* report) {
     ProblemSink sink(&problem);
     for (Keyframe* kf : kfs) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (KnotState* k : knots) builder_->AddKnotBlock(&problem, k);
+    if (config_.factors.tags.enabled) {
+      for (const auto& [id, ts] : store_.tags()) builder_->AddTagBlock(&problem, ts.get(), false);
+    }
     rep.residuals = 0;
     for (size_t i = 0; i < kfs.size(); ++i) {
       Keyframe& kf = *kfs[i];
@@ -657,6 +889,7 @@ Status Estimator::SolveBatch(BatchReport* report) {
       }
       rep.residuals += (round == 0 ? *first_round : *builder_)
                            .AddCylinder(&sink, &kf.state, kf.points, assoc[i], &store_);
+      rep.residuals += AddTagFactors(&sink, &kf);
     }
     rep.residuals += builder_->AddKnotChain(&sink, &store_, config_.chain);
     if (config_.factors.prior.enabled) {
@@ -705,6 +938,7 @@ Status Estimator::SolveBatch(BatchReport* report) {
     }
   }
   frozen_.clear();
+  frozen_tags_.clear();
   SyncMapFromStore();
   for (Keyframe* kf : kfs) kf->local.reset();  // one joint solution: the final map holds
   rep.keyframes = static_cast<int>(kfs.size());

@@ -11,6 +11,7 @@
 // Marginalised knots are frozen: they stay in the map; a revisit makes them variables again
 // (from their frozen values, without their old information: the window is odometry, the
 // batch closes the loop).
+// Tags (with SetCameras and AddImage/AddTagDetections): see EstimatorTagsConfig.
 // Initialisation: a still interval of the IMU (FindStaticInit) gives roll, pitch and the
 // gyro bias; the world frame starts at the first keyframe with yaw 0.
 #pragma once
@@ -27,12 +28,15 @@
 #include "core/common/status.h"
 #include "core/imu/preintegration.h"
 #include "core/io/calibration.h"
+#include "core/io/image.h"
+#include "core/io/tag_poses.h"
 #include "core/map/knot_chain.h"
 #include "factors/knot_chain_factor.h"
 #include "factors/marginalization_prior_factor.h"
 #include "frontends/imu/static_initializer.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
+#include "frontends/tags/tag_detector.h"
 #include "solvers/factor_builder.h"
 #include "solvers/factor_config.h"
 #include "solvers/map_builder.h"
@@ -114,6 +118,41 @@ struct BatchConfig {
   }
 };
 
+// AprilTags in the tunnel estimator (issue 7): detections of static tags (unknown poses,
+// landmarks in the world frame) as KeyframeTagFactors on the keyframe at or before the image
+// (the IMU bridges the gap; no state per image). A tag is initialised from its first view
+// that passes the gates (single-view pose, tag_view_pose.h); the window keeps a tag as a
+// variable while a window keyframe sees it, then marginalises it like a knot and freezes it.
+struct EstimatorTagsConfig {
+  double size = 0.165;       // black-square edge of every tag [m]
+  double pixel_noise = 1.0;  // corner sigma [px]
+  double min_area_px = 50;   // smaller detections are not used [px^2]
+  // Initialisation gates (TagSLAM's; 0 = off): the first view must be at least this
+  // oblique-free and unambiguous.
+  double init_min_viewing_angle_deg = 20;
+  double init_ambiguity_angle_deg = 60;
+  double init_max_ambiguity_ratio = 0.3;
+  // A frozen (marginalised) tag seen again: "constant" = a fixed landmark (the window
+  // closes the loop on it: the tag map was made before the drift of the leg since), or
+  // "fresh" = a variable again from its frozen value, without its old information.
+  std::string revisit = "constant";
+
+  bool IsValid(std::string* why) const;
+  template <class V>
+  void Visit(V& v) {
+    v("size", size, "black-square edge of every tag [m]");
+    v("pixel_noise", pixel_noise, "corner sigma [px]");
+    v("min_area_px", min_area_px, "detections smaller than this are not used [px^2]");
+    v("init_min_viewing_angle_deg", init_min_viewing_angle_deg,
+      "a tag's first view: at least this viewing angle (90 = head-on; 0 = off) [deg]");
+    v("init_ambiguity_angle_deg", init_ambiguity_angle_deg,
+      "a tag's first view: ambiguity gate below this viewing angle [deg]");
+    v("init_max_ambiguity_ratio", init_max_ambiguity_ratio,
+      "a tag's first view: largest error ratio best/flipped pose");
+    v("revisit", revisit, "frozen tag seen again: constant | fresh");
+  }
+};
+
 struct EstimatorConfig {
   MapConfig map;
   ImuPreintegrationConfig imu;
@@ -125,6 +164,8 @@ struct EstimatorConfig {
   WindowConfig window;
   BatchConfig batch;
   KnotChainSigmas chain;
+  EstimatorTagsConfig tags;
+  TagDetectorConfig tag_detector;
 };
 
 // Information of the newest pose (marginal over the window), in the tunnel frame A(s) of the
@@ -146,6 +187,7 @@ struct ScanReport {
   int iterations = 0;
   double frontend_ms = 0, solve_ms = 0, marginalize_ms = 0, total_ms = 0;
   double associate_ms = 0, ceres_ms = 0, observability_ms = 0;  // parts of solve_ms
+  int tag_observations = 0, tags_added = 0;  // detections attached to this keyframe, new tags
   std::optional<Observability> observability;
 };
 
@@ -155,7 +197,8 @@ struct KeyframeEstimate {
   Pose T_W_B;
   Eigen::Vector3d v_W = Eigen::Vector3d::Zero();
   ImuBias bias;
-  Pose T_W_B_realtime;  // the estimate right after its own scan's solve
+  Pose T_W_B_realtime;       // the estimate right after its own scan's solve
+  int tag_observations = 0;  // tag detections attached to this keyframe
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;  // pose tangent [dphi, drho] (batch)
   // Window: (s, y, z, roll, pitch, yaw) in the map as it was when the keyframe left the window
   // (A(s), G(s)); what the robot knew. Revisits re-estimate knots, so a marginalised pose
@@ -180,6 +223,16 @@ class Estimator {
   // A scan (stamp = sweep start); processed once the IMU covers its sweep. Out-of-order
   // scans are an error; empty or tunnel-less scans are logged skips (see TakeReports).
   Status AddLidarScan(const LidarScan& scan);
+  // The cameras (with T_cam_imu) whose images or detections follow; before the first image.
+  Status SetCameras(const std::vector<CameraCalibration>& cameras);
+  // Tag detections of camera `cam`'s image at t_ns (camera clock; libapriltag's corner
+  // convention, pixel centres at +0.5), in time order per camera. Used with the keyframe at
+  // or before the image once that keyframe's scan is processed (images before the first
+  // keyframe are dropped). Unknown camera, non-finite corners or out-of-order stamps: errors.
+  Status AddTagDetections(int cam, int64_t t_ns, const std::vector<TagDetection>& detections);
+  // Detects tags in an image (config tag_detector) and adds them; `detections` (optional)
+  // receives how many were found.
+  Status AddImage(int cam, int64_t t_ns, const GrayImage& image, int* detections = nullptr);
   // Processes scans still waiting for IMU (call at the end of a stream).
   void Flush();
   // Reports of the scans processed since the last call.
@@ -193,6 +246,8 @@ class Estimator {
   // Every keyframe so far, in time order (marginalised ones with their final window values).
   std::vector<KeyframeEstimate> Keyframes() const;
   const std::vector<Observability>& observability() const { return observability_; }
+  // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values.
+  std::vector<TagPose> Tags() const;
 
   // Full batch over every keyframe and knot, initialised from the current estimates;
   // afterwards Keyframes() and map() hold the batch solution.
@@ -215,6 +270,11 @@ class Estimator {
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
   void AddKnotsFromMap();
   void Reactivate(int id);
+  struct TagObservation;
+  void AttachTagFrames(int64_t t_end, ScanReport* rep);
+  Pose CameraInBody(const Keyframe& kf, const TagObservation& obs) const;
+  int AddTagFactors(FactorSink* sink, Keyframe* kf);
+  std::set<int> PriorTagIds() const;
   static KeyframeEstimate EstimateOf(const Keyframe& kf);
 
   EstimatorConfig config_;
@@ -245,6 +305,18 @@ class Estimator {
   std::vector<double*> prior_blocks_;
   std::vector<Observability> observability_;
   int64_t solves_ = 0;
+  // Tags: cameras, detector, detections waiting for their keyframe (by IMU time), frozen tags.
+  std::vector<CameraCalibration> cameras_;
+  std::vector<Pose> T_B_C_;
+  std::vector<int64_t> last_image_t_;
+  std::unique_ptr<TagDetector> detector_;
+  struct TagFrame {
+    int cam = 0;
+    int64_t t_ns = 0;  // IMU clock
+    std::vector<TagDetection> detections;
+  };
+  std::deque<TagFrame> tag_frames_;
+  std::set<int> frozen_tags_;
 };
 
 }  // namespace tunnelsam

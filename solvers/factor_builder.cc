@@ -9,6 +9,7 @@
 #include "factors/cylinder_point_factor.h"
 #include "factors/gauge_prior_factor.h"
 #include "factors/imu_factor.h"
+#include "factors/keyframe_tag_factor.h"
 #include "factors/knot_manifold.h"
 #include "factors/vector_prior_factor.h"
 
@@ -64,6 +65,11 @@ void FactorBuilder::AddKeyframeBlocks(ceres::Problem* problem, KeyframeState* kf
 
 void FactorBuilder::AddKnotBlock(ceres::Problem* problem, KnotState* knot) const {
   problem->AddParameterBlock(knot->block, 7, knot_manifold_.get());
+}
+
+void FactorBuilder::AddTagBlock(ceres::Problem* problem, TagState* tag, bool constant) const {
+  problem->AddParameterBlock(tag->pose, 7, pose_manifold_.get());
+  if (constant) problem->SetParameterBlockConstant(tag->pose);
 }
 
 int FactorBuilder::AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,
@@ -209,6 +215,16 @@ int FactorBuilder::AddZeroVelocity(FactorSink* sink, KeyframeState* kf, double s
   if (!factors_.zero_velocity.enabled) return 0;
   sink->Add(new VectorPriorFactor<3>(Eigen::Vector3d::Zero(), Eigen::Vector3d::Constant(sigma)),
             factors_.zero_velocity.MakeLoss(), {kf->velocity});
+  return 1;
+}
+
+int FactorBuilder::AddTagCorners(FactorSink* sink, KeyframeState* kf, TagState* tag,
+                                 const CameraModel* camera, const Pose& T_B_C,
+                                 const std::array<Eigen::Vector2d, 4>& corners,
+                                 double pixel_noise) const {
+  if (!factors_.tags.enabled) return 0;
+  sink->Add(new KeyframeTagFactor(camera, tag->size, corners, pixel_noise, T_B_C),
+            factors_.tags.MakeLoss(), {kf->pose, tag->pose});
   return 1;
 }
 

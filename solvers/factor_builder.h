@@ -1,16 +1,18 @@
 // One factor builder for the window and the batch: adds a keyframe's blocks with their
 // manifolds, the IMU (ImuFactor + BiasRandomWalkFactor) between keyframes, a keyframe
-// scan's cylinder residuals against the knots of a StateStore, the knot-chain smoothness
-// and the gauge, each family only when enabled in FactorsConfig and with its configured
-// loss. Factors go to a FactorSink: a ceres::Problem (ProblemSink) or the marginaliser, so
-// both see exactly the same residuals. Ceres headers stay in the .cc; the builder owns the
-// manifolds, so it must outlive the problems it fills (create them with
-// Problem::Options::manifold_ownership = DO_NOT_TAKE_OWNERSHIP).
+// scan's cylinder residuals against the knots of a StateStore, the knot-chain smoothness,
+// tag corners against tag landmarks and the gauge, each family only when enabled in
+// FactorsConfig and with its configured loss. Factors go to a FactorSink: a ceres::Problem
+// (ProblemSink) or the marginaliser, so both see exactly the same residuals. Ceres headers stay in
+// the .cc; the builder owns the manifolds, so it must outlive the problems it fills (create them
+// with Problem::Options::manifold_ownership = DO_NOT_TAKE_OWNERSHIP).
 #pragma once
 
+#include <array>
 #include <memory>
 #include <vector>
 
+#include "core/camera/camera_model.h"
 #include "core/geometry/se3.h"
 #include "core/imu/preintegration.h"
 #include "factors/knot_chain_factor.h"
@@ -81,6 +83,8 @@ class FactorBuilder {
   void AddKeyframeBlocks(ceres::Problem* problem, KeyframeState* kf) const;
   // A knot block (KnotManifold).
   void AddKnotBlock(ceres::Problem* problem, KnotState* knot) const;
+  // A tag landmark block (PoseManifold), held constant when `constant`.
+  void AddTagBlock(ceres::Problem* problem, TagState* tag, bool constant) const;
 
   // factors.imu: ImuFactor a -> b; factors.bias: the bias random walk over pim.dt().
   int AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,
@@ -123,6 +127,11 @@ class FactorBuilder {
   // factors.knot_chain: KnotChainFactor between knots a and a + 1.
   int AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
                   const KnotChainSigmas& sigmas) const;
+  // factors.tags: a KeyframeTagFactor on (keyframe pose, tag pose): the detection's corners
+  // (camera model convention) in `camera`, fixed at T_B_C in the keyframe body.
+  int AddTagCorners(FactorSink* sink, KeyframeState* kf, TagState* tag, const CameraModel* camera,
+                    const Pose& T_B_C, const std::array<Eigen::Vector2d, 4>& corners,
+                    double pixel_noise) const;
   // AddKnotPair over all consecutive knots of the store.
   int AddKnotChain(FactorSink* sink, StateStore* store, const KnotChainSigmas& sigmas) const;
 

@@ -43,7 +43,7 @@ bool FactorsConfig::IsValid(std::string* why) const {
   // Families named for configs and ablation scripts whose factors do not exist yet: enabling
   // one must not silently change nothing.
   for (const auto& [name, family] :
-       {std::pair<const char*, const FactorFamilyConfig*>{"flow", &flow}, {"tags", &tags}}) {
+       {std::pair<const char*, const FactorFamilyConfig*>{"flow", &flow}}) {
     if (family->enabled) {
       if (why) *why = std::string("factors.") + name + ".enabled: not implemented yet";
       return false;

@@ -36,8 +36,8 @@ struct FactorFamilyConfig {
   }
 };
 
-// The families of DESIGN's graph. Flow and tags arrive with their issues; they are listed so
-// configs and ablation scripts can name them already (enabling them is an error until then).
+// The families of DESIGN's graph. Flow arrives with its issue; it is listed so configs and
+// ablation scripts can name it already (enabling it is an error until then).
 struct FactorsConfig {
   FactorFamilyConfig imu;                                   // ImuFactor
   FactorFamilyConfig bias;                                  // BiasRandomWalkFactor
@@ -48,7 +48,7 @@ struct FactorsConfig {
   FactorFamilyConfig prior;                                 // marginalisation / initial priors
   FactorFamilyConfig zero_velocity{true, "huber", 3.0};     // v = 0 where the IMU is still
   FactorFamilyConfig flow{false, "huber", 1.0};             // flow speed (issue 6+)
-  FactorFamilyConfig tags{false, "huber", 1.5};             // AprilTag corners (issue 7)
+  FactorFamilyConfig tags{true, "huber", 1.5};              // AprilTag corners (KeyframeTagFactor)
 
   bool IsValid(std::string* why) const;
   template <class V>

@@ -2,16 +2,8 @@
 
 namespace tunnelsam {
 
-Pose KeyframeState::T_W_B() const {
-  return Pose(Eigen::Quaterniond(pose[6], pose[3], pose[4], pose[5]).normalized(),
-              Eigen::Vector3d(pose[0], pose[1], pose[2]));
-}
-
-void KeyframeState::SetPose(const Pose& T) {
-  const Eigen::Quaterniond q = T.q.normalized();
-  pose[0] = T.p.x(), pose[1] = T.p.y(), pose[2] = T.p.z();
-  pose[3] = q.x(), pose[4] = q.y(), pose[5] = q.z(), pose[6] = q.w();
-}
+Pose KeyframeState::T_W_B() const { return PoseFromBlock(pose); }
+void KeyframeState::SetPose(const Pose& T) { PoseToBlock(T, pose); }
 
 void KeyframeState::SetVelocity(const Eigen::Vector3d& v) {
   velocity[0] = v.x(), velocity[1] = v.y(), velocity[2] = v.z();
@@ -41,6 +33,9 @@ void KnotState::Set(const Knot& k) {
   for (int i = 0; i < 3; ++i) block[i] = k.r[i], block[3 + i] = t[i];
   block[6] = k.rho;
 }
+
+Pose TagState::T_W_tag() const { return PoseFromBlock(pose); }
+void TagState::Set(const Pose& T) { PoseToBlock(T, pose); }
 
 namespace {
 
@@ -91,5 +86,21 @@ Status StateStore::AddKnot(int id, const Knot& k, KnotState** out) {
 KnotState* StateStore::knot(int id) { return Find(knots_, id); }
 
 bool StateStore::RemoveKnot(int id) { return knots_.erase(id) > 0; }
+
+Status StateStore::AddTag(int id, double size, const Pose& T_W_tag, TagState** out) {
+  if (!(size > 0) || !T_W_tag.p.allFinite() || !T_W_tag.q.coeffs().allFinite()) {
+    return Status::Error("state store: tag " + std::to_string(id) + " has no finite pose or size");
+  }
+  TagState* t = Emplace(&tags_, id);
+  if (!t) return Status::Error("state store: tag " + std::to_string(id) + " exists already");
+  t->id = id;
+  t->size = size;
+  t->Set(T_W_tag);
+  if (out) *out = t;
+  return Status::Ok();
+}
+
+TagState* StateStore::tag(int id) { return Find(tags_, id); }
+const TagState* StateStore::tag(int id) const { return Find(tags_, id); }
 
 }  // namespace tunnelsam

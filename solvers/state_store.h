@@ -1,7 +1,8 @@
 // The estimator's parameter blocks, with addresses that never move while a ceres::Problem
 // holds them (each block is its own heap object; std::map only links them): keyframe states
 // [pose (7: p, q xyzw, PoseManifold), velocity (3), bias (6: ba, bg)] keyed by time, and
-// knots [r, t, rho] (7, KnotManifold) keyed by their chain id. Removing a block is the
+// knots [r, t, rho] (7, KnotManifold) keyed by their chain id, and tag landmarks [p, q] (7,
+// PoseManifold) keyed by tag id. Removing a block is the
 // caller's business to do after removing it from every problem.
 #pragma once
 
@@ -38,6 +39,17 @@ struct KnotState {
   void Set(const Knot& k);
 };
 
+// A static tag landmark: T_W_tag [p, q xyzw] (PoseManifold), TagSLAM's tag frame (z out of
+// the face), black-square edge `size`.
+struct TagState {
+  int id = 0;
+  double size = 0;
+  double pose[7] = {0, 0, 0, 0, 0, 0, 1};
+
+  Pose T_W_tag() const;
+  void Set(const Pose& T);
+};
+
 class StateStore {
  public:
   // Keyframe times must be unique; any order (windows insert at the end, batch anywhere).
@@ -51,9 +63,15 @@ class StateStore {
   bool RemoveKnot(int id);
   const std::map<int, std::unique_ptr<KnotState>>& knots() const { return knots_; }
 
+  Status AddTag(int id, double size, const Pose& T_W_tag, TagState** out);
+  TagState* tag(int id);
+  const TagState* tag(int id) const;
+  const std::map<int, std::unique_ptr<TagState>>& tags() const { return tags_; }
+
  private:
   std::map<int64_t, std::unique_ptr<KeyframeState>> kf_;
   std::map<int, std::unique_ptr<KnotState>> knots_;
+  std::map<int, std::unique_ptr<TagState>> tags_;
 };
 
 }  // namespace tunnelsam

@@ -46,21 +46,6 @@ bool TagSlamConfig::IsValid(std::string* why) const {
 
 namespace {
 
-Pose PoseOf(const double* x) {
-  return Pose(Eigen::Quaterniond(x[6], x[3], x[4], x[5]).normalized(),
-              Eigen::Vector3d(x[0], x[1], x[2]));
-}
-void SetPose(const Pose& T, double* x) {
-  x[0] = T.p.x();
-  x[1] = T.p.y();
-  x[2] = T.p.z();
-  const Eigen::Quaterniond q = T.q.normalized();
-  x[3] = q.x();
-  x[4] = q.y();
-  x[5] = q.z();
-  x[6] = q.w();
-}
-
 Matrix6d DiagSqrtInfo(double rot_sigma, double pos_sigma) {
   return PosePriorFactor::SqrtInformation(Eigen::Vector3d::Constant(rot_sigma),
                                           Eigen::Vector3d::Constant(pos_sigma));
@@ -176,10 +161,10 @@ struct TagSlam::Impl {
     return &vars.back();
   }
   static void Set(Var* v, const Pose& T) {
-    SetPose(T, v->x.data());
+    PoseToBlock(T, v->x.data());
     v->known = true;
   }
-  static Pose Get(const Var* v) { return PoseOf(v->x.data()); }
+  static Pose Get(const Var* v) { return PoseFromBlock(v->x.data()); }
 
   Status Setup();
   Var* BodyVar(int b, int frame, bool create);
@@ -1325,14 +1310,14 @@ CornerStats TagSlam::Impl::Evaluate(const TagSlamSolution& s, bool complete_wigg
         // The per-frame camera pose that fits this frame best with the rest held at s.
         std::vector<std::array<double, 7>> held(3 * items.size());
         std::array<double, 7> xc;
-        SetPose(cam, xc.data());
+        PoseToBlock(cam, xc.data());
         ceres::Problem::Options po;
         po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
         ceres::Problem p(po);
         for (size_t i = 0; i < items.size(); ++i) {
-          SetPose(items[i].rig, held[3 * i].data());
-          SetPose(items[i].body, held[3 * i + 1].data());
-          SetPose(items[i].tag, held[3 * i + 2].data());
+          PoseToBlock(items[i].rig, held[3 * i].data());
+          PoseToBlock(items[i].body, held[3 * i + 1].data());
+          PoseToBlock(items[i].tag, held[3 * i + 2].data());
           p.AddResidualBlock(new TagCornerFactor(&cams[c].model, tags.at(items[i].cf->tag).size,
                                                  items[i].cf->uv, pixel_noise),
                              nullptr, held[3 * i].data(), held[3 * i + 1].data(),
@@ -1341,7 +1326,7 @@ CornerStats TagSlam::Impl::Evaluate(const TagSlamSolution& s, bool complete_wigg
         }
         // The wiggle prior ties the per-frame camera to the static extrinsic (held).
         std::array<double, 7> xs;
-        SetPose(cam, xs.data());
+        PoseToBlock(cam, xs.data());
         p.AddResidualBlock(RelativePoseFactor::Create(
                                Pose(), DiagSqrtInfo(cams[c].wiggle_rot, cams[c].wiggle_trans)),
                            nullptr, xs.data(), xc.data());
@@ -1354,7 +1339,7 @@ CornerStats TagSlam::Impl::Evaluate(const TagSlamSolution& s, bool complete_wigg
         so.logging_type = ceres::SILENT;
         ceres::Solver::Summary sum;
         ceres::Solve(so, &p, &sum);
-        cam = PoseOf(xc.data());
+        cam = PoseFromBlock(xc.data());
       }
     }
     for (const Item& it : items) {

@@ -40,6 +40,17 @@ struct Pose {
   Eigen::Vector3d operator*(const Eigen::Vector3d& x) const { return q * x + p; }
 };
 
+// The 7-double parameter block layout of PoseManifold: [p, q (x, y, z, w)].
+inline Pose PoseFromBlock(const double* x) {
+  return Pose(Eigen::Quaterniond(x[6], x[3], x[4], x[5]).normalized(),
+              Eigen::Vector3d(x[0], x[1], x[2]));
+}
+inline void PoseToBlock(const Pose& T, double* x) {
+  const Eigen::Quaterniond q = T.q.normalized();
+  x[0] = T.p.x(), x[1] = T.p.y(), x[2] = T.p.z();
+  x[3] = q.x(), x[4] = q.y(), x[5] = q.z(), x[6] = q.w();
+}
+
 namespace se3 {
 
 // Tangent xi = [phi; rho]; Exp(xi) = (Exp(phi), Jl(phi) rho).

@@ -6,6 +6,8 @@
 #include <ceres/ceres.h>
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "solvers/factor_config.h"
 #include "tests/test_util.h"
 
@@ -72,6 +74,24 @@ TEST(StateStore, AddressesStayPutAndValuesRoundTrip) {
   EXPECT_FALSE(store.RemoveKnot(-3));
 }
 
+TEST(StateStore, TagLandmarks) {
+  StateStore store;
+  TagState* t = nullptr;
+  const Pose T(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY())),
+               Eigen::Vector3d(1, 2, 3));
+  ASSERT_TRUE(store.AddTag(7, 0.165, T, &t).ok());
+  ASSERT_EQ(store.tag(7), t);
+  EXPECT_NEAR((t->T_W_tag().p - T.p).norm(), 0, 1e-12);
+  EXPECT_NEAR(t->T_W_tag().q.angularDistance(T.q), 0, 1e-12);
+  EXPECT_FALSE(store.AddTag(7, 0.165, T, nullptr).ok());  // exists
+  Pose bad = T;
+  bad.p.x() = std::nan("");
+  EXPECT_FALSE(store.AddTag(8, 0.165, bad, nullptr).ok());
+  EXPECT_FALSE(store.AddTag(9, 0.0, T, nullptr).ok());
+  EXPECT_EQ(store.tag(8), nullptr);
+  EXPECT_EQ(store.tags().size(), 1u);
+}
+
 // rho(s) of each configured loss against Ceres' own, and the weight as a ScaledLoss.
 TEST(FactorConfig, LossesAndWeights) {
   FactorFamilyConfig c;
@@ -113,9 +133,10 @@ TEST(FactorConfig, LossesAndWeights) {
   EXPECT_TRUE(all.IsValid(&why)) << why;
   EXPECT_FALSE(all.flow.enabled);
   EXPECT_TRUE(all.cylinder.enabled);
-  all.tags.enabled = true;  // not implemented yet: an error, not a silent no-op
+  EXPECT_TRUE(all.tags.enabled);
+  all.flow.enabled = true;  // not implemented yet: an error, not a silent no-op
   EXPECT_FALSE(all.IsValid(&why));
-  EXPECT_NE(why.find("factors.tags.enabled"), std::string::npos) << why;
+  EXPECT_NE(why.find("factors.flow.enabled"), std::string::npos) << why;
 }
 
 }  // namespace
