@@ -19,27 +19,28 @@
 namespace tunnelsam::app {
 
 struct Config {
-  MapConfig map;                   // generalized-cylinder map geometry
-  InfoConfig info;                 // dataset inspection
-  SimulationConfig sim;            // synthetic flights
-  ImuPreintegrationConfig imu;     // IMU preintegration
-  StaticInitConfig static_init;    // static initialisation
-  LidarPreprocessConfig lidar;     // scan preprocessing
-  KnotFitConfig knots;             // per-scan knot fitting (chord from map.chord)
-  FactorsConfig factors;           // factor families of the graph (switches for ablations)
-  MapBuilderConfig map_builder;    // growing the world map from per-scan knots
-  WindowConfig window;             // the sliding-window smoother
-  BatchConfig batch;               // the full batch
-  KnotChainSigmas chain;           // knot chain smoothness (window and batch)
-  TagDetectorConfig tag_detector;  // AprilTag detection (libapriltag)
-  TagSlamConfig tagslam;           // TagSLAM-compatible tag SLAM (gates, families, batch)
+  MapConfig map;                    // generalized-cylinder map geometry
+  InfoConfig info;                  // dataset inspection
+  SimulationConfig sim;             // synthetic flights
+  ImuPreintegrationConfig imu;      // IMU preintegration
+  StaticInitConfig static_init;     // static initialisation
+  LidarPreprocessConfig lidar;      // scan preprocessing
+  KnotFitConfig knots;              // per-scan knot fitting (chord from map.chord)
+  FactorsConfig factors;            // factor families of the graph (switches for ablations)
+  MapBuilderConfig map_builder;     // growing the world map from per-scan knots
+  WindowConfig window;              // the sliding-window smoother
+  BatchConfig batch;                // the full batch
+  KnotChainSigmas chain;            // knot chain smoothness (window and batch)
+  EstimatorTagsConfig tunnel_tags;  // AprilTags in the tunnel estimator (odometry, batch)
+  TagDetectorConfig tag_detector;   // AprilTag detection (libapriltag)
+  TagSlamConfig tagslam;            // TagSLAM-compatible tag SLAM (gates, families, batch)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
            factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
-           batch.IsValid(why) && chain.IsValid(why) && tag_detector.IsValid(why) &&
-           tagslam.IsValid(why);
+           batch.IsValid(why) && chain.IsValid(why) && tunnel_tags.IsValid(why) &&
+           tag_detector.IsValid(why) && tagslam.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -55,6 +56,7 @@ struct Config {
     v.Section("window", window);
     v.Section("batch", batch);
     v.Section("chain", chain);
+    v.Section("tunnel_tags", tunnel_tags);
     v.Section("tag_detector", tag_detector);
     v.Section("tagslam", tagslam);
   }

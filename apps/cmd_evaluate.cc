@@ -11,6 +11,7 @@
 #include <iostream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <sstream>
 
 #include "apps/app_util.h"
@@ -18,6 +19,7 @@
 #include "apps/evaluation.h"
 #include "core/io/dataset.h"
 #include "core/io/map_io.h"
+#include "core/io/tagslam_io.h"
 
 namespace tunnelsam::app {
 namespace {
@@ -78,6 +80,92 @@ Status ReadCsvColumns(const std::string& path, const std::vector<std::string>& n
       }
       (*out)[i].push_back(v);
     }
+  }
+  return Status::Ok();
+}
+
+// Tags (when the output has them): the axial error over the keyframes that saw tags
+// (tag_views.csv), after the tunnel alignment and against the own map, and the tag map
+// (tags.yaml) against groundtruth/tags.yaml after the same alignment.
+Status EvaluateTags(const EvaluateOptions& o, const Dataset& d, const TrajectoryEvaluation& ev,
+                    const IntrinsicEvaluation& intrinsic, nlohmann::json* j) {
+  const std::string views = o.out + "/tag_views.csv";
+  if (std::filesystem::exists(views)) {
+    std::vector<std::vector<double>> cols;
+    TS_RETURN_IF_ERROR(ReadCsvColumns(views, {"t_ns", "tag_observations"}, {}, &cols));
+    std::set<int64_t> seen;  // microseconds
+    for (size_t i = 0; i < cols[0].size(); ++i) {
+      if (cols[1][i] > 0) seen.insert(std::llround(cols[0][i] * 1e-3));
+    }
+    auto in_view = [&](double t_s) { return seen.count(std::llround(t_s * 1e6)) > 0; };
+    std::vector<double> aligned, own;
+    for (const PoseError& e : ev.errors) {
+      if (in_view(e.t)) aligned.push_back(e.axial);
+    }
+    for (size_t i = 0; i < intrinsic.t.size(); ++i) {
+      if (in_view(intrinsic.t[i])) own.push_back(intrinsic.axial_errors[i]);
+    }
+    (*j)["tags"]["keyframes_in_view"] = seen.size();
+    (*j)["tags"]["axial_in_view_m"] = QJson(Summarise(aligned));
+    if (intrinsic.valid) (*j)["tags"]["own_map_axial_in_view_m"] = QJson(Summarise(own));
+  }
+  const std::string tags_yaml = o.out + "/tags.yaml", gt_yaml = d.root + "/groundtruth/tags.yaml";
+  if (std::filesystem::exists(tags_yaml) && std::filesystem::exists(gt_yaml)) {
+    auto read = [](const std::string& path, std::map<int, Pose>* out) -> Status {
+      TagslamConfig c;
+      TS_RETURN_IF_ERROR(ReadTagslamConfig(path, &c));
+      for (const TagslamBody& b : c.bodies) {
+        const Pose T_W_body = b.pose ? b.pose->T : Pose();
+        for (const TagslamTag& t : b.tags) {
+          if (t.pose) (*out)[t.id] = T_W_body * t.pose->T;
+        }
+      }
+      return Status::Ok();
+    };
+    std::map<int, Pose> est, truth;
+    TS_RETURN_IF_ERROR(read(tags_yaml, &est));
+    TS_RETURN_IF_ERROR(read(gt_yaml, &truth));
+    // Keyframes per tag (tag_keyframes.csv, when written): tags seen from several keyframes
+    // are summarised apart too (a single view maps a tag with that view's error alone).
+    std::map<int, int> views;
+    const std::string counts = o.out + "/tag_keyframes.csv";
+    if (std::filesystem::exists(counts)) {
+      std::vector<std::vector<double>> cols;
+      TS_RETURN_IF_ERROR(ReadCsvColumns(counts, {"tag_id", "keyframes"}, {}, &cols));
+      for (size_t i = 0; i < cols[0].size(); ++i) {
+        views[static_cast<int>(cols[0][i])] = static_cast<int>(cols[1][i]);
+      }
+    }
+    std::vector<double> pos, rot, pos_multi, rot_multi;
+    int unknown = 0;
+    nlohmann::json per_tag = nlohmann::json::array();
+    for (const auto& [id, T] : est) {
+      auto it = truth.find(id);
+      if (it == truth.end()) {
+        ++unknown;
+        continue;
+      }
+      const Pose Ta = ev.alignment * T;
+      pos.push_back((Ta.p - it->second.p).norm());
+      rot.push_back(Ta.q.angularDistance(it->second.q) * 180 / M_PI);
+      per_tag.push_back({{"id", id},
+                         {"keyframes", views.count(id) ? views[id] : -1},
+                         {"position_error_m", pos.back()},
+                         {"rotation_error_deg", rot.back()}});
+      if (views.count(id) && views[id] >= 2) {
+        pos_multi.push_back(pos.back());
+        rot_multi.push_back(rot.back());
+      }
+    }
+    if (!views.empty()) {
+      (*j)["tags"]["multi_view_position_error_m"] = QJson(Summarise(pos_multi));
+      (*j)["tags"]["multi_view_rotation_error_deg"] = QJson(Summarise(rot_multi));
+    }
+    (*j)["tags"]["per_tag"] = per_tag;
+    (*j)["tags"]["mapped"] = est.size();
+    (*j)["tags"]["not_in_truth"] = unknown;
+    (*j)["tags"]["position_error_m"] = QJson(Summarise(pos));
+    (*j)["tags"]["rotation_error_deg"] = QJson(Summarise(rot));
   }
   return Status::Ok();
 }
@@ -179,6 +267,9 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
                 {"spine_distance_m", QJson(me.spine_distance)},
                 {"inclination_deg", QJson(me.inclination_deg)}};
   }
+  if (Status st = EvaluateTags(o, d, ev, intrinsic, &j); !st.ok()) {
+    return spdlog::error("{}", st.message()), 2;
+  }
   const std::string timing = o.out + "/timing.csv";
   if (std::filesystem::exists(timing)) {
     std::vector<std::vector<double>> cols;
@@ -264,6 +355,40 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
           intrinsic.with_sigma, intrinsic.axial_nees, 100 * intrinsic.within_3sigma);
     }
     report += ".\n";
+  }
+  if (j.contains("tags")) {
+    const nlohmann::json& t = j["tags"];
+    if (t.contains("axial_in_view_m")) {
+      report += fmt::format(
+          "\nTags in view on {} keyframes: axial error RMS {:.1f} cm, max {:.1f} cm (tunnel "
+          "alignment)",
+          t["keyframes_in_view"].get<size_t>(), 100 * t["axial_in_view_m"]["rmse"].get<double>(),
+          100 * t["axial_in_view_m"]["max"].get<double>());
+      if (t.contains("own_map_axial_in_view_m")) {
+        report += fmt::format("; travelled along the own map RMS {:.1f} cm, max {:.1f} cm",
+                              100 * t["own_map_axial_in_view_m"]["rmse"].get<double>(),
+                              100 * t["own_map_axial_in_view_m"]["max"].get<double>());
+      }
+      report += ".\n";
+    }
+    if (t.contains("position_error_m")) {
+      report += fmt::format(
+          "\nTag map: {} tags ({} not in the truth), position error RMS {:.1f} cm, max {:.1f} "
+          "cm, rotation RMS {:.2f} deg.\n",
+          t["mapped"].get<size_t>(), t["not_in_truth"].get<int>(),
+          100 * t["position_error_m"]["rmse"].get<double>(),
+          100 * t["position_error_m"]["max"].get<double>(),
+          t["rotation_error_deg"]["rmse"].get<double>());
+      if (t.contains("multi_view_position_error_m")) {
+        report += fmt::format(
+            "Tags seen from >= 2 keyframes ({}): position error RMS {:.1f} cm, max {:.1f} cm, "
+            "rotation RMS {:.2f} deg.\n",
+            t["multi_view_position_error_m"]["n"].get<size_t>(),
+            100 * t["multi_view_position_error_m"]["rmse"].get<double>(),
+            100 * t["multi_view_position_error_m"]["max"].get<double>(),
+            t["multi_view_rotation_error_deg"]["rmse"].get<double>());
+      }
+    }
   }
   if (j.contains("latency_ms")) {
     report +=

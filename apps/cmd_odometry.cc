@@ -4,7 +4,11 @@
 // estimate, or the batch's), trajectory_realtime.tum (each keyframe right after its own
 // scan's solve, what a robot had), trajectory_local.csv (s, y, z, roll, pitch, yaw in the
 // estimated map's frames A(s)/G(s) with sigmas), map.yaml, timing.csv, observability.csv,
-// config.yaml (effective) and summary.json. Ctrl-C stops the run and writes everything
+// config.yaml (effective) and summary.json. With camera images in the dataset and
+// factors.tags enabled, the images are run through the AprilTag detector (config
+// tag_detector) in time order and the tags become landmarks (config tunnel_tags): tags.yaml
+// (the tag map, TagSLAM's poses.yaml form), tag_views.csv (detections per keyframe) and
+// tag_keyframes.csv (keyframes per tag) are written too. Ctrl-C stops the run and writes everything
 // computed so far.
 #include <signal.h>
 #include <spdlog/spdlog.h>
@@ -22,6 +26,7 @@
 #include "apps/config_yaml.h"
 #include "core/io/dataset.h"
 #include "core/io/map_io.h"
+#include "core/io/tag_poses.h"
 #include "solvers/estimator.h"
 
 namespace tunnelsam::app {
@@ -49,18 +54,64 @@ EstimatorConfig ToEstimatorConfig(const Config& c) {
   e.window = c.window;
   e.batch = c.batch;
   e.chain = c.chain;
+  e.tags = c.tunnel_tags;
+  e.tag_detector = c.tag_detector;
   return e;
 }
 
 struct RunStats {
   size_t scans = 0, keyframes = 0, skipped = 0, imu_errors = 0;
+  size_t images = 0, image_errors = 0, detections = 0;
+  std::vector<double> detect_ms;  // per image
   bool interrupted = false;
   double wall_s = 0;
 };
 
+// The camera images of a dataset merged in time order, fed to the estimator's tag detector.
+class ImageFeeder {
+ public:
+  ImageFeeder(const Dataset& ds, Estimator* est) : ds_(ds), est_(est) {
+    next_.assign(ds.cameras.size(), 0);
+  }
+  // Every image stamped at or before t.
+  void FeedUntil(int64_t t, RunStats* stats) {
+    while (true) {
+      int cam = -1;
+      for (size_t c = 0; c < next_.size(); ++c) {
+        if (next_[c] >= ds_.camera_frames[c].size()) continue;
+        const int64_t tc = ds_.camera_frames[c][next_[c]].t_ns;
+        if (tc <= t && (cam < 0 || tc < ds_.camera_frames[cam][next_[cam]].t_ns)) {
+          cam = static_cast<int>(c);
+        }
+      }
+      if (cam < 0) return;
+      const size_t i = next_[cam]++;
+      GrayImage img;
+      Status st = ds_.LoadCameraImage(cam, i, &img);
+      const auto t0 = std::chrono::steady_clock::now();
+      int n = 0;
+      if (st.ok()) st = est_->AddImage(cam, ds_.camera_frames[cam][i].t_ns, img, &n);
+      if (!st.ok()) {
+        ++stats->image_errors;
+        spdlog::warn("{}: {} (image skipped)", ds_.CameraImagePath(cam, i), st.message());
+        continue;
+      }
+      ++stats->images;
+      stats->detections += n;
+      stats->detect_ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+  }
+
+ private:
+  const Dataset& ds_;
+  Estimator* est_;
+  std::vector<size_t> next_;
+};
+
 // Feeds the dataset in sensor-time order (a scan when its sweep is complete).
 Status RunWindow(const Dataset& ds, const OdometryOptions& o, Estimator* est,
-                 std::vector<ScanReport>* reports, RunStats* stats) {
+                 std::vector<ScanReport>* reports, RunStats* stats, ImageFeeder* images) {
   const auto t0 = std::chrono::steady_clock::now();
   const int64_t sweep = static_cast<int64_t>(1e9 / std::max(1.0, ds.lidar_calibration->rate));
   const int64_t t_first = std::min(ds.imu.front().t_ns, ds.lidar_scans.front().t_ns);
@@ -86,6 +137,7 @@ Status RunWindow(const Dataset& ds, const OdometryOptions& o, Estimator* est,
       std::this_thread::sleep_until(due);
     }
     feed_imu_until(t_scan + sweep);
+    if (images) images->FeedUntil(t_scan + sweep, stats);
     LidarScan scan;
     ++stats->scans;
     if (Status st = ds.LoadLidarScan(i, &scan); !st.ok()) {
@@ -212,6 +264,17 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
         << ',' << o.sigma_vertical << ',' << o.sigma_roll << '\n';
     }
   }
+  if (const std::vector<TagPose> tags = est.Tags(); !tags.empty()) {
+    TS_RETURN_IF_ERROR(WriteTagPosesYaml(out + "/tags.yaml", "tunnel", tags));
+    std::ofstream f(out + "/tag_views.csv");
+    f << "t_ns,tag_observations\n";
+    for (const KeyframeEstimate& k : kfs) f << k.t_ns << ',' << k.tag_observations << '\n';
+    if (!f) return Status::Error(out + "/tag_views.csv: write failed");
+    std::ofstream g(out + "/tag_keyframes.csv");
+    g << "tag_id,keyframes\n";
+    for (const auto& [id, n] : est.TagKeyframeCounts()) g << id << ',' << n << '\n';
+    if (!g) return Status::Error(out + "/tag_keyframes.csv: write failed");
+  }
   {
     std::ofstream f(out + "/config.yaml");
     f << ConfigToYaml(cfg);
@@ -223,11 +286,7 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
   return Status::Ok();
 }
 
-nlohmann::json Latency(const std::vector<ScanReport>& reports) {
-  std::vector<double> ms;
-  for (const ScanReport& r : reports) {
-    if (r.keyframe) ms.push_back(r.total_ms);
-  }
+nlohmann::json Percentiles(std::vector<double> ms) {
   if (ms.empty()) return nullptr;
   std::sort(ms.begin(), ms.end());
   auto q = [&](double p) { return ms[std::min(ms.size() - 1, size_t(p * (ms.size() - 1) + 0.5))]; };
@@ -236,6 +295,14 @@ nlohmann::json Latency(const std::vector<ScanReport>& reports) {
           {"p99_ms", q(0.99)},
           {"max_ms", ms.back()},
           {"n", ms.size()}};
+}
+
+nlohmann::json Latency(const std::vector<ScanReport>& reports) {
+  std::vector<double> ms;
+  for (const ScanReport& r : reports) {
+    if (r.keyframe) ms.push_back(r.total_ms);
+  }
+  return Percentiles(ms);
 }
 
 int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
@@ -260,16 +327,39 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
   Estimator est(ToEstimatorConfig(g.config), *ds.imu_calibration, *ds.lidar_calibration);
+  std::unique_ptr<ImageFeeder> images;
+  size_t n_images = 0;
+  for (const auto& f : ds.camera_frames) n_images += f.size();
+  if (n_images > 0 && g.config.factors.tags.enabled) {
+    if (Status st = est.SetCameras(ds.cameras); !st.ok()) {
+      spdlog::warn("{}: {}; running without tags", o.dataset, st.message());
+    } else {
+      images = std::make_unique<ImageFeeder>(ds, &est);
+    }
+  }
   std::vector<ScanReport> reports;
   RunStats stats;
-  spdlog::info("odometry on {} ({} scans, {} IMU samples) -> {}", o.dataset, ds.lidar_scans.size(),
-               ds.imu.size(), o.out);
-  RunWindow(ds, o, &est, &reports, &stats);
+  spdlog::info("odometry on {} ({} scans, {} IMU samples{}) -> {}", o.dataset,
+               ds.lidar_scans.size(), ds.imu.size(),
+               images ? fmt::format(", {} images for tags", n_images) : std::string(), o.out);
+  RunWindow(ds, o, &est, &reports, &stats, images.get());
   nlohmann::json summary = {{"dataset", o.dataset},           {"mode", batch ? "batch" : "window"},
                             {"scans", stats.scans},           {"keyframes", stats.keyframes},
                             {"skipped_scans", stats.skipped}, {"imu_errors", stats.imu_errors},
                             {"map_knots", est.map().size()},  {"interrupted", stats.interrupted},
                             {"window_wall_s", stats.wall_s},  {"latency", Latency(reports)}};
+  if (images) {
+    int observations = 0;
+    for (const ScanReport& r : reports) observations += r.tag_observations;
+    summary["tags"] = {
+        {"images", stats.images},           {"image_errors", stats.image_errors},
+        {"detections", stats.detections},   {"observations_used", observations},
+        {"tags_mapped", est.Tags().size()}, {"detect_ms", Percentiles(stats.detect_ms)}};
+    spdlog::info(
+        "tags: {} detections in {} images ({} used), {} tags mapped; detection p50 {:.1f} ms",
+        stats.detections, stats.images, observations, est.Tags().size(),
+        stats.detect_ms.empty() ? 0.0 : summary["tags"]["detect_ms"]["p50_ms"].get<double>());
+  }
   if (stats.interrupted) spdlog::warn("interrupted: writing what was computed so far");
   bool batch_solved = false;
   if (batch && !stats.interrupted) {

@@ -292,7 +292,8 @@ void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
             !FailedGate(view, gates).empty()) {
           continue;  // not a good first view: wait for a better one
         }
-        const Pose T_W_tag = kf->state.T_W_B() * CameraInBody(*kf, o) * view.T_cam_tag;
+        const Pose T_W_C = kf->state.T_W_B() * CameraInBody(*kf, o);
+        const Pose T_W_tag = T_W_C * view.T_cam_tag;
         if (!store_.AddTag(d.id, config_.tags.size, T_W_tag, nullptr).ok()) continue;
         ++rep->tags_added;
         spdlog::debug("tag {} initialised at ({:.2f}, {:.2f}, {:.2f})", d.id, T_W_tag.p.x(),
@@ -334,6 +335,18 @@ std::vector<TagPose> Estimator::Tags() const {
     out.push_back(t);
   }
   return out;
+}
+
+std::map<int, int> Estimator::TagKeyframeCounts() const {
+  std::map<int, int> n;
+  auto count = [&](const Keyframe& kf) {
+    std::set<int> ids;
+    for (const TagObservation& o : kf.tags) ids.insert(o.tag);
+    for (int id : ids) ++n[id];
+  };
+  for (const auto& kf : history_) count(*kf);
+  for (const auto& kf : window_) count(*kf);
+  return n;
 }
 
 void Estimator::Flush() {
@@ -481,7 +494,9 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);
-  if (!cameras_.empty()) AttachTagFrames(t_end, rep);
+  if (!cameras_.empty()) {
+    AttachTagFrames(t_end, rep);
+  }
   rep->frontend_ms = Ms(t_start, Clock::now());
   rep->keyframe = true;
   const auto t_solve = Clock::now();

@@ -248,6 +248,9 @@ class Estimator {
   const std::vector<Observability>& observability() const { return observability_; }
   // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values.
   std::vector<TagPose> Tags() const;
+  // Per tag id: how many keyframes saw it (a tag seen by one keyframe is mapped from that
+  // view alone and constrains nothing else).
+  std::map<int, int> TagKeyframeCounts() const;
 
   // Full batch over every keyframe and knot, initialised from the current estimates;
   // afterwards Keyframes() and map() hold the batch solution.
@@ -275,6 +278,7 @@ class Estimator {
   Pose CameraInBody(const Keyframe& kf, const TagObservation& obs) const;
   int AddTagFactors(FactorSink* sink, Keyframe* kf);
   std::set<int> PriorTagIds() const;
+
   static KeyframeEstimate EstimateOf(const Keyframe& kf);
 
   EstimatorConfig config_;

@@ -136,4 +136,66 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
   EXPECT_NE(r.out.find("4000000000.pcd"), std::string::npos) << r.out;
 }
 
+// Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off
+// under the start of the ceiling tag line; `batch` detects the tags in the images
+// (libapriltag), maps them and writes tags.yaml, tag_views.csv and tag_keyframes.csv;
+// `evaluate` scores the axial error while tags are in view (issue 7: <= 5 cm) and the tag map
+// against groundtruth/tags.yaml (median position <= 2 cm; median rotation <= 2 deg batch,
+// <= 5 deg window; the max is printed: a tag seen from afar only is off by ~7 cm, and the
+// first tag, seen from below at rest, by ~35 deg in rotation). A corrupt image is a logged skip
+// naming the file.
+TEST(Odometry, TagsFromRenderedImages) {
+  namespace fs = std::filesystem;
+  const std::string top = tunnelsam::test::TempDir("odometry_tags");
+  const std::string ds = top + "/flight";
+  {
+    std::ofstream(top + "/sim.yaml") << "sim:\n  flight:\n    reach_gate: false\n    start_s: 7\n"
+                                        "    hover_time: 1\n    climb_time: 2\n";
+  }
+  RunResult r = Exec("--config " + top +
+                     "/sim.yaml simulate --preset center-hill --duration 12 "
+                     "--camera-scale 0.5 --camera-rate 2 --out " +
+                     ds);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string bad = ds + "/mav0/cam0/data/6000000000.png";
+  ASSERT_TRUE(fs::exists(bad));
+  { std::ofstream(bad, std::ios::trunc) << "not a png"; }
+  r = Exec("batch " + ds + " --out " + top + "/batch");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("6000000000.png"), std::string::npos) << r.out;
+  for (const std::string& d : {top + "/batch", top + "/batch/window"}) {
+    for (const char* f : {"tags.yaml", "tag_views.csv", "tag_keyframes.csv"}) {
+      EXPECT_TRUE(fs::exists(d + "/" + f)) << d << "/" << f;
+    }
+    r = Exec("evaluate " + d + " --gt " + ds + " --no-plots");
+    ASSERT_EQ(r.code, 0) << r.out;
+    const auto tags = ReadJson(d + "/evaluation/summary.json")["tags"];
+    std::printf(
+        "%s: %d keyframes with tags; axial error in view RMS %.2f / max %.2f cm (own map "
+        "%.2f / %.2f cm); %d tags, position error median %.2f / max %.2f cm, rotation "
+        "median %.2f deg\n",
+        d.c_str(), tags["keyframes_in_view"].get<int>(),
+        100 * tags["axial_in_view_m"]["rmse"].get<double>(),
+        100 * tags["axial_in_view_m"]["max"].get<double>(),
+        100 * tags["own_map_axial_in_view_m"]["rmse"].get<double>(),
+        100 * tags["own_map_axial_in_view_m"]["max"].get<double>(), tags["mapped"].get<int>(),
+        100 * tags["position_error_m"]["median"].get<double>(),
+        100 * tags["position_error_m"]["max"].get<double>(),
+        tags["rotation_error_deg"]["median"].get<double>());
+    EXPECT_GE(tags["keyframes_in_view"].get<int>(), 15);
+    EXPECT_LE(tags["axial_in_view_m"]["max"].get<double>(), 0.05);
+    EXPECT_LE(tags["own_map_axial_in_view_m"]["max"].get<double>(), 0.05);
+    EXPECT_GE(tags["mapped"].get<int>(), 5);
+    EXPECT_EQ(tags["not_in_truth"].get<int>(), 0);
+    EXPECT_LE(tags["position_error_m"]["median"].get<double>(), 0.02);
+    // The window freezes a tag once no window keyframe sees it (its orientation from the few
+    // views it had then); the batch uses them all.
+    const bool window = d.find("window") != std::string::npos;
+    EXPECT_LE(tags["rotation_error_deg"]["median"].get<double>(), window ? 5.0 : 2.0);
+  }
+  const auto sum = ReadJson(top + "/batch/summary.json");
+  EXPECT_EQ(sum["tags"]["image_errors"].get<int>(), 1);
+  EXPECT_GT(sum["tags"]["observations_used"].get<int>(), 50);
+}
+
 }  // namespace

@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# Tags in the tunnel estimator (issue 7): simulated center-hill flights rendered with the four
+# cameras at 640 x 512 (camera scale 0.5, 10 Hz; at the default 160 x 128 the tags are ~6 px
+# and libapriltag finds almost none), `tunnelsam batch` with tags (detection in the images,
+# tag landmarks in the window and the batch) and, for comparison, with factors.tags off;
+# `evaluate` on all four outputs. Flights (seed 1):
+#   short: 26 s, turning early (sim.flight.reach_gate false) after ~13 m along the tag line;
+#   long:  the 60 s acceptance flight of issue 6 (to the gate and back; passes the tag line
+#          at speed on both legs). Rendering it takes ~8 min on 2 cores.
+# Prints, per output, the axial error while tags are in view and the tag-map error.
+# Usage: bash bench/tunnel_tags_bench.sh [work dir] [short|long|both]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W=${1:-out/tunnel_tags_bench}
+WHICH=${2:-both}
+T=./build/apps/tunnelsam
+[ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
+mkdir -p "$W"
+printf "sim:\n  flight:\n    reach_gate: false\n" > "$W/short.yaml"
+printf "factors:\n  tags:\n    enabled: false\n" > "$W/no_tags.yaml"
+echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
+run() {  # name duration sim-config
+  local name=$1 dur=$2 cfg=$3
+  local F="$W/$name/flight"
+  mkdir -p "$W/$name"
+  if [ ! -d "$F" ]; then
+    "$T" ${cfg:+--config "$cfg"} simulate --preset center-hill --duration "$dur" --seed 1 \
+      --camera-scale 0.5 --camera-rate 10 --out "$F" > "$W/$name/simulate.log" 2>&1
+  fi
+  for mode in tags no_tags; do
+    local O="$W/$name/$mode"
+    rm -rf "$O"
+    if [ "$mode" = tags ]; then
+      "$T" batch "$F" --out "$O" > "$O.log" 2>&1
+    else
+      "$T" --config "$W/no_tags.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
+      # Score the same keyframes as the run with tags.
+      cp "$W/$name/tags/tag_views.csv" "$O/"
+      cp "$W/$name/tags/window/tag_views.csv" "$O/window/"
+    fi
+    for d in "$O/window" "$O"; do "$T" evaluate "$d" --gt "$F" > /dev/null 2>&1; done
+  done
+  /usr/bin/python3 - "$W/$name" "$dur" <<'PY'
+import json, sys
+root, dur = sys.argv[1], sys.argv[2]
+s = json.load(open(f"{root}/tags/summary.json"))
+t = s["tags"]
+print(f"\n== {dur} s flight: {t['detections']} detections in {t['images']} images "
+      f"({t['observations_used']} used), {t['tags_mapped']} tags mapped; detection per image "
+      f"p50 {t['detect_ms']['p50_ms']:.1f} ms, p99 {t['detect_ms']['p99_ms']:.1f} ms; "
+      f"scan latency p50 {s['latency']['p50_ms']:.1f} ms, p99 {s['latency']['p99_ms']:.1f} ms")
+for mode in ("tags", "no_tags"):
+    for sub, label in (("window", "window"), ("", "batch")):
+        e = json.load(open(f"{root}/{mode}/{sub}/evaluation/summary.json".replace("//", "/")))
+        g = e.get("tags", {})
+        a, o = g.get("axial_in_view_m"), g.get("own_map_axial_in_view_m")
+        line = f"{mode:8s} {label:6s}: in view on {g.get('keyframes_in_view', 0)} keyframes, axial "
+        line += f"RMS {100*a['rmse']:.1f} / max {100*a['max']:.1f} cm (aligned)" if a else "-"
+        if o:
+            line += f", {100*o['rmse']:.1f} / {100*o['max']:.1f} cm (own map, travelled)"
+        line += f"; whole flight axial RMS {100*e['axial_m']['rmse']:.1f} cm"
+        if "position_error_m" in g:
+            p, r = g["position_error_m"], g["rotation_error_deg"]
+            line += (f"; tag map {g['mapped']} tags: position median {100*p['median']:.1f} / max "
+                     f"{100*p['max']:.1f} cm, rotation median {r['median']:.2f} / max {r['max']:.1f} deg")
+        print(line)
+PY
+}
+case "$WHICH" in
+  short) run short 26 "$W/short.yaml" ;;
+  long) run long 60 "" ;;
+  *) run short 26 "$W/short.yaml"; run long 60 "" ;;
+esac
