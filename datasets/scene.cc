@@ -227,7 +227,8 @@ Status Scene::Build(const SceneConfig& config, uint64_t seed, Scene* out) {
       sc.obstacles_.push_back(c);
     }
   }
-  // Tags: a level line on the left wall of the level section, then random ones.
+  // Tags: a level line along the crown of the level section (theta = 90 deg: +A_z, the
+  // ceiling; the tags face down), then random ones.
   auto wall_tag = [&](double s, double theta, double spin) {
     const double u = sc.spine_.ParameterAtArcLength(s);
     const Eigen::Matrix3d A = sc.spine_.FrameA(u);

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 
 #include "core/geometry/so3.h"
 #include "factors/knot_slide_prior.h"
@@ -66,11 +67,12 @@ bool BatchConfig::IsValid(std::string* why) const {
 bool EstimatorTagsConfig::IsValid(std::string* why) const {
   if (!(size > 0) || !(pixel_noise > 0) || !(min_area_px >= 0) ||
       !(init_min_viewing_angle_deg >= 0) || !(init_ambiguity_angle_deg >= 0) ||
-      !(init_max_ambiguity_ratio >= 0) || (revisit != "constant" && revisit != "fresh")) {
+      !(init_max_ambiguity_ratio >= 0) || !(max_error_px >= 0) ||
+      (revisit != "constant" && revisit != "fresh")) {
     if (why) {
       *why =
-          "tags: size and pixel_noise > 0, min_area_px and the init gates >= 0, revisit "
-          "constant | fresh";
+          "tags: size and pixel_noise > 0, min_area_px, max_error_px and the init gates >= 0, "
+          "revisit fresh | constant";
     }
     return false;
   }
@@ -286,32 +288,43 @@ void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
       o.t_ns = f.t_ns;
       o.uv = d.corners;
       o.pim = pim;
-      if (!store_.tag(d.id)) {
+      const bool revisit = frozen_tags_.count(d.id) && config_.tags.revisit == "fresh";
+      if (!store_.tag(d.id) || revisit) {
         TagViewPose view;
         if (!EstimateTagViewPose(model, config_.tags.size, d.corners, &view).ok() ||
             !FailedGate(view, gates).empty()) {
           continue;  // not a good first view: wait for a better one
         }
-        const Pose T_W_C = kf->state.T_W_B() * CameraInBody(*kf, o);
-        const Pose T_W_tag = T_W_C * view.T_cam_tag;
-        if (!store_.AddTag(d.id, config_.tags.size, T_W_tag, nullptr).ok()) continue;
-        ++rep->tags_added;
-        spdlog::debug("tag {} initialised at ({:.2f}, {:.2f}, {:.2f})", d.id, T_W_tag.p.x(),
+        const Pose T_W_tag = kf->state.T_W_B() * CameraInBody(*kf, o) * view.T_cam_tag;
+        if (revisit) {
+          store_.tag(d.id)->Set(T_W_tag);
+          frozen_tags_.erase(d.id);
+          tag_keyframes_[d.id] = 0;  // a fresh single-view pose again
+        } else {
+          if (!store_.AddTag(d.id, config_.tags.size, T_W_tag, nullptr).ok()) continue;
+          ++rep->tags_added;
+        }
+        spdlog::debug("tag {} {} at ({:.2f}, {:.2f}, {:.2f})", d.id,
+                      revisit ? "re-initialised (revisit)" : "initialised", T_W_tag.p.x(),
                       T_W_tag.p.y(), T_W_tag.p.z());
       }
+      const bool first_in_kf = std::none_of(kf->tags.begin(), kf->tags.end(),
+                                            [&](const TagObservation& x) { return x.tag == d.id; });
+      if (first_in_kf) ++tag_keyframes_[d.id];
       kf->tags.push_back(std::move(o));
       ++rep->tag_observations;
     }
   }
 }
 
-int Estimator::AddTagFactors(FactorSink* sink, Keyframe* kf) {
+int Estimator::AddTagFactors(FactorSink* sink, Keyframe* kf, const std::function<bool(int)>& use) {
   int n = 0;
   for (const TagObservation& o : kf->tags) {
     TagState* tag = store_.tag(o.tag);
-    if (!tag) continue;
-    n += builder_->AddTagCorners(sink, &kf->state, tag, &cameras_[o.cam].model,
-                                 CameraInBody(*kf, o), o.uv, config_.tags.pixel_noise);
+    if (!tag || (use && !use(o.tag))) continue;
+    n +=
+        builder_->AddTagCorners(sink, &kf->state, tag, &cameras_[o.cam].model, CameraInBody(*kf, o),
+                                o.uv, config_.tags.pixel_noise, config_.tags.max_error_px);
   }
   return n;
 }
@@ -592,9 +605,6 @@ void Estimator::SolveWindow(ScanReport* rep) {
     for (const auto& kf : window_) {
       for (const TagObservation& o : kf->tags) tags.insert(o.tag);
     }
-    if (config_.tags.revisit == "fresh") {
-      for (int id : tags) frozen_tags_.erase(id);
-    }
     for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (int id : knots) builder_->AddKnotBlock(&problem, store_.knot(id));
     if (config_.factors.tags.enabled) {
@@ -613,8 +623,11 @@ void Estimator::SolveWindow(ScanReport* rep) {
       }
       if (kf.still) builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
-      AddTagFactors(&sink, &kf);
+      if (i == 0) rep->tags_gated = 0;
+      const int added = AddTagFactors(&sink, &kf);
+      if (config_.factors.tags.enabled) rep->tags_gated += static_cast<int>(kf.tags.size()) - added;
     }
+
     for (int id : knots) {
       if (knots.count(id + 1) && !absorbed_pairs_.count(id)) {
         builder_->AddKnotPair(&sink, store_.knot(id), store_.knot(id + 1), config_.chain);
@@ -626,6 +639,16 @@ void Estimator::SolveWindow(ScanReport* rep) {
       }
     }
     if (prior_) problem.AddResidualBlock(prior_->Clone(), nullptr, prior_blocks_);
+    // Tags whose every detection was gated out (and that the prior does not hold) carry
+    // nothing in this solve.
+    for (int id : tags) {
+      double* b = store_.tag(id)->pose;
+      std::vector<ceres::ResidualBlockId> rb;
+      if (problem.HasParameterBlock(b)) {
+        problem.GetResidualBlocksForParameterBlock(b, &rb);
+        if (rb.empty()) problem.RemoveParameterBlock(b);
+      }
+    }
     ceres::Solver::Options so;
     // Sparse: a cylinder row touches 18 of ~300 columns; the dense normal equations
     // cost 10x more at this size.
@@ -742,12 +765,20 @@ void Estimator::Marginalise() {
     // Tags like knots: variable if the old keyframe or the prior holds them (and they are not
     // frozen constants); dropped (then frozen) when no later window keyframe sees them.
     std::set<int> tag_later, tag_variable = PriorTagIds(), tag_drop;
-    if (!config_.factors.tags.enabled) tag_variable.clear();
+    const int min_kf = config_.tags.marginalise_min_keyframes;
+    auto marg_tag = [&](int id) {
+      if (!config_.factors.tags.enabled || min_kf < 0) return false;
+      auto it = tag_keyframes_.find(id);
+      return it != tag_keyframes_.end() && it->second >= min_kf;
+    };
+    std::set<int> from_prior;
+    from_prior.swap(tag_variable);
+    if (config_.factors.tags.enabled) tag_variable = from_prior;
     for (size_t i = 1; i < window_.size(); ++i) {
       for (const TagObservation& o : window_[i]->tags) tag_later.insert(o.tag);
     }
     for (const TagObservation& o : old.tags) {
-      if (config_.factors.tags.enabled) tag_variable.insert(o.tag);
+      if (marg_tag(o.tag)) tag_variable.insert(o.tag);
     }
     for (int id : tag_variable) {
       if (frozen_tags_.count(id) || !store_.tag(id)) continue;
@@ -755,7 +786,18 @@ void Estimator::Marginalise() {
       if (dropped) tag_drop.insert(id);
       m.AddBlock(store_.tag(id)->pose, 7, builder_->pose_manifold(), dropped);
     }
-    AddTagFactors(&m, &old);
+    {
+      // Marginalised: detections of tags seen by marginalise_min_keyframes keyframes (or
+      // that the prior holds already); the others leave with the keyframe. Marginalised tag
+      // detections made the 60 s flight diverge (bench/tunnel_tags_bench.sh: axial RMS 1.7 m,
+      // 0.62 m without tags): their linearisation frozen into a prior that is already
+      // over-confident axially (issue 6's NEES) pulls the velocity off on the return leg.
+      auto use = [&](int id) { return marg_tag(id) || from_prior.count(id) > 0; };
+      for (const TagObservation& o : old.tags) {
+        if (!use(o.tag) && !tag_later.count(o.tag)) tag_drop.insert(o.tag);
+      }
+      AddTagFactors(&m, &old, use);
+    }
     if (window_.size() > 1 && window_[1]->pim) {
       builder_->AddImu(&m, &old.state, &window_[1]->state, *window_[1]->pim);
     }

@@ -18,6 +18,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <map>
 #include <memory>
 #include <optional>
@@ -122,7 +123,8 @@ struct BatchConfig {
 // landmarks in the world frame) as KeyframeTagFactors on the keyframe at or before the image
 // (the IMU bridges the gap; no state per image). A tag is initialised from its first view
 // that passes the gates (single-view pose, tag_view_pose.h); the window keeps a tag as a
-// variable while a window keyframe sees it, then marginalises it like a knot and freezes it.
+// variable while a window keyframe sees it, then freezes it (its detections leave with their
+// keyframes unless marginalise_min_keyframes says otherwise).
 struct EstimatorTagsConfig {
   double size = 0.165;       // black-square edge of every tag [m]
   double pixel_noise = 1.0;  // corner sigma [px]
@@ -132,10 +134,20 @@ struct EstimatorTagsConfig {
   double init_min_viewing_angle_deg = 20;
   double init_ambiguity_angle_deg = 60;
   double init_max_ambiguity_ratio = 0.3;
-  // A frozen (marginalised) tag seen again: "constant" = a fixed landmark (the window
-  // closes the loop on it: the tag map was made before the drift of the leg since), or
-  // "fresh" = a variable again from its frozen value, without its old information.
-  std::string revisit = "constant";
+  // A detection whose corners are off by more than this (RMS) at the current estimate is
+  // left out of that solve: an outlier, or a view the state cannot explain (0 = no gate).
+  double max_error_px = 20;
+  // The oldest keyframe's detections of a tag go into the marginalisation prior only once
+  // that many keyframes have seen the tag; otherwise they are dropped with the keyframe
+  // (0 = always marginalise, -1 = never). Never, by default: with marginalised tags the 60 s
+  // flight diverged (axial RMS 1.7 m, also with 5), without them it is 0.23 m (0.62 m
+  // without tags at all); tags then tie only the keyframes inside the window.
+  int marginalise_min_keyframes = -1;
+  // A frozen (marginalised) tag seen again: "fresh" = re-initialised from that view (gates
+  // as for a first view) and a variable again, without its old information (like a revisited
+  // knot: the window is odometry, the batch closes the loop), or "constant" = a fixed
+  // landmark the window closes the loop on (its drift since must be within max_error_px).
+  std::string revisit = "fresh";
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -149,7 +161,11 @@ struct EstimatorTagsConfig {
       "a tag's first view: ambiguity gate below this viewing angle [deg]");
     v("init_max_ambiguity_ratio", init_max_ambiguity_ratio,
       "a tag's first view: largest error ratio best/flipped pose");
-    v("revisit", revisit, "frozen tag seen again: constant | fresh");
+    v("max_error_px", max_error_px,
+      "detections off by more than this at the current estimate are left out [px]");
+    v("marginalise_min_keyframes", marginalise_min_keyframes,
+      "marginalise a tag's detections once this many keyframes saw it (-1 never, 0 always)");
+    v("revisit", revisit, "frozen tag seen again: fresh (re-initialised) | constant");
   }
 };
 
@@ -188,6 +204,7 @@ struct ScanReport {
   double frontend_ms = 0, solve_ms = 0, marginalize_ms = 0, total_ms = 0;
   double associate_ms = 0, ceres_ms = 0, observability_ms = 0;  // parts of solve_ms
   int tag_observations = 0, tags_added = 0;  // detections attached to this keyframe, new tags
+  int tags_gated = 0;  // window detections left out of the last solve (max_error_px)
   std::optional<Observability> observability;
 };
 
@@ -276,7 +293,8 @@ class Estimator {
   struct TagObservation;
   void AttachTagFrames(int64_t t_end, ScanReport* rep);
   Pose CameraInBody(const Keyframe& kf, const TagObservation& obs) const;
-  int AddTagFactors(FactorSink* sink, Keyframe* kf);
+  // The keyframe's tag factors (those whose tag `use` accepts, if given); returns how many.
+  int AddTagFactors(FactorSink* sink, Keyframe* kf, const std::function<bool(int)>& use = {});
   std::set<int> PriorTagIds() const;
 
   static KeyframeEstimate EstimateOf(const Keyframe& kf);
@@ -321,6 +339,7 @@ class Estimator {
   };
   std::deque<TagFrame> tag_frames_;
   std::set<int> frozen_tags_;
+  std::map<int, int> tag_keyframes_;  // keyframes that saw each tag (window and history)
 };
 
 }  // namespace tunnelsam

@@ -220,11 +220,18 @@ int FactorBuilder::AddZeroVelocity(FactorSink* sink, KeyframeState* kf, double s
 
 int FactorBuilder::AddTagCorners(FactorSink* sink, KeyframeState* kf, TagState* tag,
                                  const CameraModel* camera, const Pose& T_B_C,
-                                 const std::array<Eigen::Vector2d, 4>& corners,
-                                 double pixel_noise) const {
+                                 const std::array<Eigen::Vector2d, 4>& corners, double pixel_noise,
+                                 double max_error_px) const {
   if (!factors_.tags.enabled) return 0;
-  sink->Add(new KeyframeTagFactor(camera, tag->size, corners, pixel_noise, T_B_C),
-            factors_.tags.MakeLoss(), {kf->pose, tag->pose});
+  auto f = std::make_unique<KeyframeTagFactor>(camera, tag->size, corners, pixel_noise, T_B_C);
+  // Gate at the current values: a factor Ceres cannot evaluate there (a corner outside the
+  // camera's field of view) would fail the whole solve or marginalisation.
+  double r[8];
+  const double* x[2] = {kf->pose, tag->pose};
+  if (!f->Evaluate(x, r, nullptr)) return 0;
+  const double rms_px = Eigen::Map<const Eigen::Matrix<double, 8, 1>>(r).norm() * pixel_noise / 2;
+  if (max_error_px > 0 && !(rms_px <= max_error_px)) return 0;
+  sink->Add(f.release(), factors_.tags.MakeLoss(), {kf->pose, tag->pose});
   return 1;
 }
 

@@ -128,10 +128,12 @@ class FactorBuilder {
   int AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
                   const KnotChainSigmas& sigmas) const;
   // factors.tags: a KeyframeTagFactor on (keyframe pose, tag pose): the detection's corners
-  // (camera model convention) in `camera`, fixed at T_B_C in the keyframe body.
+  // (camera model convention) in `camera`, fixed at T_B_C in the keyframe body. Not added
+  // (returns 0) when it cannot be evaluated at the current values or its corner RMS there
+  // exceeds max_error_px (> 0).
   int AddTagCorners(FactorSink* sink, KeyframeState* kf, TagState* tag, const CameraModel* camera,
                     const Pose& T_B_C, const std::array<Eigen::Vector2d, 4>& corners,
-                    double pixel_noise) const;
+                    double pixel_noise, double max_error_px) const;
   // AddKnotPair over all consecutive knots of the store.
   int AddKnotChain(FactorSink* sink, StateStore* store, const KnotChainSigmas& sigmas) const;
 
