@@ -67,11 +67,12 @@ bool BatchConfig::IsValid(std::string* why) const {
 bool EstimatorTagsConfig::IsValid(std::string* why) const {
   if (!(size > 0) || !(pixel_noise > 0) || !(min_area_px >= 0) ||
       !(init_min_viewing_angle_deg >= 0) || !(init_ambiguity_angle_deg >= 0) ||
-      !(init_max_ambiguity_ratio >= 0) || !(max_error_px >= 0) ||
+      !(init_max_ambiguity_ratio >= 0) || !(max_error_px >= 0) || !(marginalise_min_area_px >= 0) ||
       (revisit != "constant" && revisit != "fresh")) {
     if (why) {
       *why =
-          "tags: size and pixel_noise > 0, min_area_px, max_error_px and the init gates >= 0, "
+          "tunnel_tags: size and pixel_noise > 0; min_area_px, max_error_px, "
+          "marginalise_min_area_px and the init gates >= 0; marginalise_min_keyframes >= -1; "
           "revisit fresh | constant";
     }
     return false;
@@ -85,6 +86,7 @@ struct Estimator::TagObservation {
   int tag = 0, cam = 0;
   int64_t t_ns = 0;  // IMU clock
   std::array<Eigen::Vector2d, 4> uv;
+  double area = 0;  // [px^2]
   std::shared_ptr<ImuPreintegration> pim;
 };
 
@@ -287,6 +289,7 @@ void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
       o.cam = f.cam;
       o.t_ns = f.t_ns;
       o.uv = d.corners;
+      o.area = d.area;
       o.pim = pim;
       const bool revisit = frozen_tags_.count(d.id) && config_.tags.revisit == "fresh";
       if (!store_.tag(d.id) || revisit) {
@@ -317,11 +320,12 @@ void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
   }
 }
 
-int Estimator::AddTagFactors(FactorSink* sink, Keyframe* kf, const std::function<bool(int)>& use) {
+int Estimator::AddTagFactors(FactorSink* sink, Keyframe* kf,
+                             const std::function<bool(const TagObservation&)>& use) {
   int n = 0;
   for (const TagObservation& o : kf->tags) {
     TagState* tag = store_.tag(o.tag);
-    if (!tag || (use && !use(o.tag))) continue;
+    if (!tag || (use && !use(o))) continue;
     n +=
         builder_->AddTagCorners(sink, &kf->state, tag, &cameras_[o.cam].model, CameraInBody(*kf, o),
                                 o.uv, config_.tags.pixel_noise, config_.tags.max_error_px);
@@ -778,7 +782,9 @@ void Estimator::Marginalise() {
       for (const TagObservation& o : window_[i]->tags) tag_later.insert(o.tag);
     }
     for (const TagObservation& o : old.tags) {
-      if (marg_tag(o.tag)) tag_variable.insert(o.tag);
+      if (marg_tag(o.tag) && o.area >= config_.tags.marginalise_min_area_px) {
+        tag_variable.insert(o.tag);
+      }
     }
     for (int id : tag_variable) {
       if (frozen_tags_.count(id) || !store_.tag(id)) continue;
@@ -787,14 +793,19 @@ void Estimator::Marginalise() {
       m.AddBlock(store_.tag(id)->pose, 7, builder_->pose_manifold(), dropped);
     }
     {
-      // Marginalised: detections of tags seen by marginalise_min_keyframes keyframes (or
-      // that the prior holds already); the others leave with the keyframe. Marginalised tag
-      // detections made the 60 s flight diverge (bench/tunnel_tags_bench.sh: axial RMS 1.7 m,
-      // 0.62 m without tags): their linearisation frozen into a prior that is already
-      // over-confident axially (issue 6's NEES) pulls the velocity off on the return leg.
-      auto use = [&](int id) { return marg_tag(id) || from_prior.count(id) > 0; };
+      // Marginalised: detections (>= marginalise_min_area_px) of tags seen by
+      // marginalise_min_keyframes keyframes or held by the prior already; the others leave
+      // with the keyframe. All detections marginalised made the 60 s flight diverge
+      // (bench/tunnel_tags_bench.sh: axial RMS 1.7 m, 0.62 m without tags), only close ones
+      // did not (0.38 m): distant views determine a tag poorly, and their linearisation
+      // frozen into a prior that is already over-confident axially (issue 6's NEES) pulls
+      // the velocity off on the return leg.
+      auto use = [&](const TagObservation& o) {
+        return (marg_tag(o.tag) || from_prior.count(o.tag) > 0) &&
+               o.area >= config_.tags.marginalise_min_area_px;
+      };
       for (const TagObservation& o : old.tags) {
-        if (!use(o.tag) && !tag_later.count(o.tag)) tag_drop.insert(o.tag);
+        if (!use(o) && !tag_later.count(o.tag)) tag_drop.insert(o.tag);
       }
       AddTagFactors(&m, &old, use);
     }

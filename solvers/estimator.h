@@ -143,6 +143,10 @@ struct EstimatorTagsConfig {
   // flight diverged (axial RMS 1.7 m, also with 5), without them it is 0.23 m (0.62 m
   // without tags at all); tags then tie only the keyframes inside the window.
   int marginalise_min_keyframes = -1;
+  // ... and only detections at least this large (close views; distant ones determine a tag's
+  // pose poorly). Marginalising those >= 400 px^2 kept the 60 s flight from diverging (axial
+  // RMS 38 cm) but was still worse there than not marginalising (23 cm).
+  double marginalise_min_area_px = 400;
   // A frozen (marginalised) tag seen again: "fresh" = re-initialised from that view (gates
   // as for a first view) and a variable again, without its old information (like a revisited
   // knot: the window is odometry, the batch closes the loop), or "constant" = a fixed
@@ -165,6 +169,8 @@ struct EstimatorTagsConfig {
       "detections off by more than this at the current estimate are left out [px]");
     v("marginalise_min_keyframes", marginalise_min_keyframes,
       "marginalise a tag's detections once this many keyframes saw it (-1 never, 0 always)");
+    v("marginalise_min_area_px", marginalise_min_area_px,
+      "marginalise only detections at least this large [px^2]");
     v("revisit", revisit, "frozen tag seen again: fresh (re-initialised) | constant");
   }
 };
@@ -294,7 +300,8 @@ class Estimator {
   void AttachTagFrames(int64_t t_end, ScanReport* rep);
   Pose CameraInBody(const Keyframe& kf, const TagObservation& obs) const;
   // The keyframe's tag factors (those whose tag `use` accepts, if given); returns how many.
-  int AddTagFactors(FactorSink* sink, Keyframe* kf, const std::function<bool(int)>& use = {});
+  int AddTagFactors(FactorSink* sink, Keyframe* kf,
+                    const std::function<bool(const TagObservation&)>& use = {});
   std::set<int> PriorTagIds() const;
 
   static KeyframeEstimate EstimateOf(const Keyframe& kf);
