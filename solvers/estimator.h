@@ -346,7 +346,9 @@ class Estimator {
   };
   std::deque<TagFrame> tag_frames_;
   std::set<int> frozen_tags_;
-  std::map<int, int> tag_keyframes_;  // keyframes that saw each tag (window and history)
+  // Keyframes that saw each tag since its (re-)initialisation (marginalise_min_keyframes;
+  // TagKeyframeCounts() counts all keyframes instead).
+  std::map<int, int> tag_keyframes_;
 };
 
 }  // namespace tunnelsam
