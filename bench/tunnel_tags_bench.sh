@@ -2,11 +2,12 @@
 # Tags in the tunnel estimator (issue 7): simulated center-hill flights rendered with the four
 # cameras at 640 x 512 (camera scale 0.5, 10 Hz; at the default 160 x 128 the tags are ~6 px
 # and libapriltag finds almost none), `tunnelsam batch` with tags (detection in the images,
-# tag landmarks in the window and the batch) and, for comparison, with factors.tags off;
-# `evaluate` on all four outputs. Flights (seed 1):
+# tag landmarks in the window and the batch), the same with tag_detector.decimate 2 (about
+# 4x faster detection, fewer small tags) and, for comparison, with factors.tags off;
+# `evaluate` on every output. Flights (seed 1):
 #   short: 26 s, turning early (sim.flight.reach_gate false) after ~13 m along the tag line;
-#   long:  the 60 s acceptance flight of issue 6 (to the gate and back; passes the tag line
-#          at speed on both legs). Rendering it takes ~8 min on 2 cores.
+#   long:  the 60 s acceptance flight of issue 6 (takes off at s = 29 m, just past the tag
+#          line, to the gate and back). Rendering it takes ~8 min on 2 cores.
 # Prints, per output, the axial error while tags are in view and the tag-map error.
 # Usage: bash bench/tunnel_tags_bench.sh [work dir] [short|long|both]
 set -euo pipefail
@@ -18,6 +19,7 @@ T=./build/apps/tunnelsam
 mkdir -p "$W"
 printf "sim:\n  flight:\n    reach_gate: false\n" > "$W/short.yaml"
 printf "factors:\n  tags:\n    enabled: false\n" > "$W/no_tags.yaml"
+printf "tag_detector:\n  decimate: 2\n" > "$W/decimate2.yaml"
 echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
 run() {  # name duration sim-config
   local name=$1 dur=$2 cfg=$3
@@ -27,11 +29,13 @@ run() {  # name duration sim-config
     "$T" ${cfg:+--config "$cfg"} simulate --preset center-hill --duration "$dur" --seed 1 \
       --camera-scale 0.5 --camera-rate 10 --out "$F" > "$W/$name/simulate.log" 2>&1
   fi
-  for mode in tags no_tags; do
+  for mode in tags tags_decimate2 no_tags; do
     local O="$W/$name/$mode"
     rm -rf "$O"
     if [ "$mode" = tags ]; then
       "$T" batch "$F" --out "$O" > "$O.log" 2>&1
+    elif [ "$mode" = tags_decimate2 ]; then
+      "$T" --config "$W/decimate2.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
     else
       "$T" --config "$W/no_tags.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
       # Score the same keyframes as the run with tags.
@@ -43,18 +47,20 @@ run() {  # name duration sim-config
   /usr/bin/python3 - "$W/$name" "$dur" <<'PY'
 import json, sys
 root, dur = sys.argv[1], sys.argv[2]
-s = json.load(open(f"{root}/tags/summary.json"))
-t = s["tags"]
-print(f"\n== {dur} s flight: {t['detections']} detections in {t['images']} images "
-      f"({t['observations_used']} used), {t['tags_mapped']} tags mapped; detection per image "
-      f"p50 {t['detect_ms']['p50_ms']:.1f} ms, p99 {t['detect_ms']['p99_ms']:.1f} ms; "
-      f"scan latency p50 {s['latency']['p50_ms']:.1f} ms, p99 {s['latency']['p99_ms']:.1f} ms")
-for mode in ("tags", "no_tags"):
+print(f"\n== {dur} s flight")
+for mode in ("tags", "tags_decimate2"):
+    s = json.load(open(f"{root}/{mode}/summary.json"))
+    t = s["tags"]
+    print(f"{mode}: {t['detections']} detections in {t['images']} images "
+          f"({t['observations_used']} used), {t['tags_mapped']} tags mapped; detection per image "
+          f"p50 {t['detect_ms']['p50_ms']:.1f} ms, p99 {t['detect_ms']['p99_ms']:.1f} ms; "
+          f"scan latency p50 {s['latency']['p50_ms']:.1f} ms, p99 {s['latency']['p99_ms']:.1f} ms")
+for mode in ("tags", "tags_decimate2", "no_tags"):
     for sub, label in (("window", "window"), ("", "batch")):
         e = json.load(open(f"{root}/{mode}/{sub}/evaluation/summary.json".replace("//", "/")))
         g = e.get("tags", {})
         a, o = g.get("axial_in_view_m"), g.get("own_map_axial_in_view_m")
-        line = f"{mode:8s} {label:6s}: in view on {g.get('keyframes_in_view', 0)} keyframes, axial "
+        line = f"{mode:14s} {label:6s}: in view on {g.get('keyframes_in_view', 0)} keyframes, axial "
         line += f"RMS {100*a['rmse']:.1f} / max {100*a['max']:.1f} cm (aligned)" if a else "-"
         if o:
             line += f", {100*o['rmse']:.1f} / {100*o['max']:.1f} cm (own map, travelled)"
