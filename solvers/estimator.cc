@@ -68,7 +68,7 @@ bool EstimatorTagsConfig::IsValid(std::string* why) const {
   if (!(size > 0) || !(pixel_noise > 0) || !(min_area_px >= 0) ||
       !(init_min_viewing_angle_deg >= 0) || !(init_ambiguity_angle_deg >= 0) ||
       !(init_max_ambiguity_ratio >= 0) || !(max_error_px >= 0) || !(marginalise_min_area_px >= 0) ||
-      (revisit != "constant" && revisit != "fresh")) {
+      marginalise_min_keyframes < -1 || (revisit != "constant" && revisit != "fresh")) {
     if (why) {
       *why =
           "tunnel_tags: size and pixel_noise > 0; min_area_px, max_error_px, "

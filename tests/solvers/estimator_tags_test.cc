@@ -257,6 +257,12 @@ TEST(EstimatorTags, BadDetectionsAreErrors) {
   CameraCalibration cam;
   EXPECT_FALSE(est.SetCameras({cam}).ok());  // no T_cam_imu
   cam.T_cam_imu = Pose();
+  EstimatorConfig bad_cfg;
+  bad_cfg.tags.marginalise_min_keyframes = -2;
+  Estimator bad_est{bad_cfg, ImuCalibration{}, LidarCalibration{}};
+  const Status st = bad_est.SetCameras({cam});
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("tunnel_tags"), std::string::npos) << st.message();
   ASSERT_TRUE(est.SetCameras({cam}).ok());
   EXPECT_FALSE(est.AddTagDetections(1, 0, {d}).ok());  // unknown camera
   EXPECT_TRUE(est.AddTagDetections(0, 100, {d}).ok());
