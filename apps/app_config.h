@@ -3,9 +3,11 @@
 
 #include <string>
 
+#include "apps/benchmark.h"
 #include "core/config/config.h"
 #include "core/imu/preintegration.h"
 #include "core/map/knot_chain.h"
+#include "core/map/tag_centreline.h"
 #include "datasets/simulator.h"
 #include "frontends/imu/static_initializer.h"
 #include "frontends/lidar/knot_fitter.h"
@@ -19,28 +21,31 @@
 namespace tunnelsam::app {
 
 struct Config {
-  MapConfig map;                    // generalized-cylinder map geometry
-  InfoConfig info;                  // dataset inspection
-  SimulationConfig sim;             // synthetic flights
-  ImuPreintegrationConfig imu;      // IMU preintegration
-  StaticInitConfig static_init;     // static initialisation
-  LidarPreprocessConfig lidar;      // scan preprocessing
-  KnotFitConfig knots;              // per-scan knot fitting (chord from map.chord)
-  FactorsConfig factors;            // factor families of the graph (switches for ablations)
-  MapBuilderConfig map_builder;     // growing the world map from per-scan knots
-  WindowConfig window;              // the sliding-window smoother
-  BatchConfig batch;                // the full batch
-  KnotChainSigmas chain;            // knot chain smoothness (window and batch)
-  EstimatorTagsConfig tunnel_tags;  // AprilTags in the tunnel estimator (odometry, batch)
-  TagDetectorConfig tag_detector;   // AprilTag detection (libapriltag)
-  TagSlamConfig tagslam;            // TagSLAM-compatible tag SLAM (gates, families, batch)
+  MapConfig map;                       // generalized-cylinder map geometry
+  InfoConfig info;                     // dataset inspection
+  SimulationConfig sim;                // synthetic flights
+  ImuPreintegrationConfig imu;         // IMU preintegration
+  StaticInitConfig static_init;        // static initialisation
+  LidarPreprocessConfig lidar;         // scan preprocessing
+  KnotFitConfig knots;                 // per-scan knot fitting (chord from map.chord)
+  FactorsConfig factors;               // factor families of the graph (switches for ablations)
+  MapBuilderConfig map_builder;        // growing the world map from per-scan knots
+  WindowConfig window;                 // the sliding-window smoother
+  BatchConfig batch;                   // the full batch
+  KnotChainSigmas chain;               // knot chain smoothness (window and batch)
+  EstimatorTagsConfig tunnel_tags;     // AprilTags in the tunnel estimator (odometry, batch)
+  TagDetectorConfig tag_detector;      // AprilTag detection (libapriltag)
+  TagSlamConfig tagslam;               // TagSLAM-compatible tag SLAM (gates, families, batch)
+  BenchmarkConfig benchmark;           // the chapter-8 benchmark's tag estimate and gravity
+  TagCentrelineConfig tag_centreline;  // the centreline from tag normals (thesis §8.3)
 
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
            factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
            batch.IsValid(why) && chain.IsValid(why) && tunnel_tags.IsValid(why) &&
-           tag_detector.IsValid(why) && tagslam.IsValid(why);
+           tag_detector.IsValid(why) && tagslam.IsValid(why) && benchmark.IsValid(why) &&
+           tag_centreline.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -59,6 +64,8 @@ struct Config {
     v.Section("tunnel_tags", tunnel_tags);
     v.Section("tag_detector", tag_detector);
     v.Section("tagslam", tagslam);
+    v.Section("benchmark", benchmark);
+    v.Section("tag_centreline", tag_centreline);
   }
 };
 

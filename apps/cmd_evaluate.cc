@@ -19,7 +19,7 @@
 #include "apps/evaluation.h"
 #include "core/io/dataset.h"
 #include "core/io/map_io.h"
-#include "core/io/tagslam_io.h"
+#include "core/io/tag_poses.h"
 
 namespace tunnelsam::app {
 namespace {
@@ -111,20 +111,9 @@ Status EvaluateTags(const EvaluateOptions& o, const Dataset& d, const Trajectory
   }
   const std::string tags_yaml = o.out + "/tags.yaml", gt_yaml = d.root + "/groundtruth/tags.yaml";
   if (std::filesystem::exists(tags_yaml) && std::filesystem::exists(gt_yaml)) {
-    auto read = [](const std::string& path, std::map<int, Pose>* out) -> Status {
-      TagslamConfig c;
-      TS_RETURN_IF_ERROR(ReadTagslamConfig(path, &c));
-      for (const TagslamBody& b : c.bodies) {
-        const Pose T_W_body = b.pose ? b.pose->T : Pose();
-        for (const TagslamTag& t : b.tags) {
-          if (t.pose) (*out)[t.id] = T_W_body * t.pose->T;
-        }
-      }
-      return Status::Ok();
-    };
     std::map<int, Pose> est, truth;
-    TS_RETURN_IF_ERROR(read(tags_yaml, &est));
-    TS_RETURN_IF_ERROR(read(gt_yaml, &truth));
+    TS_RETURN_IF_ERROR(ReadTagMapYaml(tags_yaml, &est));
+    TS_RETURN_IF_ERROR(ReadTagMapYaml(gt_yaml, &truth));
     // Keyframes per tag (tag_keyframes.csv, when written): tags seen from several keyframes
     // are summarised apart too (a single view maps a tag with that view's error alone).
     std::map<int, int> views;

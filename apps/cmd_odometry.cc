@@ -24,6 +24,7 @@
 #include "apps/app_util.h"
 #include "apps/commands.h"
 #include "apps/config_yaml.h"
+#include "apps/runs.h"
 #include "core/io/dataset.h"
 #include "core/io/map_io.h"
 #include "core/io/tag_poses.h"
@@ -35,12 +36,6 @@ namespace {
 // The only process-wide state: a signal handler can do nothing but set a flag.
 std::atomic<bool> g_interrupted{false};
 extern "C" void OnSigint(int) { g_interrupted = true; }
-
-struct OdometryOptions {
-  std::string dataset, out;
-  bool realtime = false;
-  double max_duration = 0;  // process only this much of the flight [s] (0: all)
-};
 
 EstimatorConfig ToEstimatorConfig(const Config& c) {
   EstimatorConfig e;
@@ -306,7 +301,9 @@ nlohmann::json Latency(const std::vector<ScanReport>& reports) {
   return Percentiles(ms);
 }
 
-int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
+}  // namespace
+
+int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
   Dataset ds;
   if (Status st = OpenDataset(o.dataset, &ds); !st.ok()) {
     spdlog::error("{}", st.message());
@@ -327,11 +324,11 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
   sa.sa_handler = OnSigint;
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
-  Estimator est(ToEstimatorConfig(g.config), *ds.imu_calibration, *ds.lidar_calibration);
+  Estimator est(ToEstimatorConfig(cfg), *ds.imu_calibration, *ds.lidar_calibration);
   std::unique_ptr<ImageFeeder> images;
   size_t n_images = 0;
   for (const auto& f : ds.camera_frames) n_images += f.size();
-  if (n_images > 0 && g.config.factors.tags.enabled) {
+  if (n_images > 0 && cfg.factors.tags.enabled) {
     if (Status st = est.SetCameras(ds.cameras); !st.ok()) {
       spdlog::warn("{}: {}; running without tags", o.dataset, st.message());
     } else {
@@ -367,7 +364,7 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
     // The window's own trajectory first, beside the batch output.
     const std::string win = o.out + "/window";
     std::filesystem::create_directories(win, ec);
-    if (Status st = WriteOutputs(win, g.config, est, reports, summary, false); !st.ok()) {
+    if (Status st = WriteOutputs(win, cfg, est, reports, summary, false); !st.ok()) {
       spdlog::error("{}", st.message());
     }
     BatchReport br;
@@ -392,7 +389,7 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
     }
   }
   summary["peak_rss_mb"] = PeakRssMb();
-  if (Status st = WriteOutputs(o.out, g.config, est, reports, summary, batch_solved); !st.ok()) {
+  if (Status st = WriteOutputs(o.out, cfg, est, reports, summary, batch_solved); !st.ok()) {
     spdlog::error("{}", st.message());
     return 1;
   }
@@ -410,8 +407,6 @@ int Run(const OdometryOptions& o, const GlobalOptions& g, bool batch) {
   return stats.interrupted ? 130 : 0;
 }
 
-}  // namespace
-
 void RegisterOdometry(CLI::App& app, GlobalOptions& g) {
   for (bool batch : {false, true}) {
     auto o = std::make_shared<OdometryOptions>();
@@ -423,7 +418,7 @@ void RegisterOdometry(CLI::App& app, GlobalOptions& g) {
     cmd->add_option("--out", o->out, "output directory")->required();
     cmd->add_option("--max-duration", o->max_duration, "process only the first S seconds");
     if (!batch) cmd->add_flag("--realtime", o->realtime, "pace the input at sensor time");
-    cmd->callback([o, &g, batch] { g.exit_code = Run(*o, g, batch); });
+    cmd->callback([o, &g, batch] { g.exit_code = RunOdometry(*o, g.config, batch); });
   }
 }
 

@@ -21,6 +21,7 @@
 #include "apps/app_util.h"
 #include "apps/commands.h"
 #include "apps/config_yaml.h"
+#include "apps/runs.h"
 #include "core/geometry/so3.h"
 #include "core/io/csv.h"
 #include "core/io/image.h"
@@ -84,106 +85,6 @@ nlohmann::json CornerJson(const CornerStats& c) {
   return {{"detections", c.detections}, {"corners", c.corners},     {"missing", c.missing},
           {"rms_px", c.rms_px},         {"median_px", c.median_px}, {"p95_px", c.p95_px},
           {"max_px", c.max_px}};
-}
-
-Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
-                        const TagSlamReport& rep, const Config& cfg, double wall_s) {
-  const TagSlamSolution& s = slam.solution();
-  const TagSlamSigmas& sig = slam.sigmas();
-  TS_RETURN_IF_ERROR(WriteTagSlamSolution(out + "/solution.csv", s));
-  // poses.yaml: static bodies with their poses, every body's tags.
-  std::vector<BodyPoses> bodies;
-  for (const TagslamBody& b : in.config.bodies) {
-    BodyPoses bp;
-    bp.name = b.name;
-    bp.is_static = b.is_static;
-    if (auto it = s.static_bodies.find(b.name); it != s.static_bodies.end()) {
-      bp.pose = it->second;
-      if (auto js = sig.static_bodies.find(b.name); js != sig.static_bodies.end()) {
-        bp.rotation_sigma = js->second.head<3>();
-        bp.position_sigma = js->second.tail<3>();
-      }
-    }
-    bodies.push_back(bp);
-  }
-  std::map<std::string, size_t> body_of;
-  for (size_t i = 0; i < bodies.size(); ++i) body_of[bodies[i].name] = i;
-  std::map<int, std::pair<std::string, double>> tag_body;  // id -> body, size
-  for (const TagslamBody& b : in.config.bodies) {
-    for (const TagslamTag& t : b.tags)
-      tag_body[t.id] = {b.name, t.size > 0 ? t.size : b.default_tag_size};
-  }
-  const TagslamBody* def = nullptr;
-  for (const TagslamBody& b : in.config.bodies) {
-    if (b.name == in.config.default_body) def = &b;
-  }
-  for (const auto& [id, T] : s.tags) {
-    auto it = tag_body.find(id);
-    std::string body = it != tag_body.end() ? it->second.first : (def ? def->name : "");
-    if (body.empty()) continue;
-    TagPose tp;
-    tp.id = id;
-    tp.size = it != tag_body.end() ? it->second.second : def->default_tag_size;
-    tp.T_body_tag = T;
-    if (auto js = sig.tags.find(id); js != sig.tags.end()) {
-      tp.rotation_sigma = js->second.head<3>();
-      tp.position_sigma = js->second.tail<3>();
-    }
-    bodies[body_of[body]].tags.push_back(tp);
-  }
-  TS_RETURN_IF_ERROR(WriteBodiesYaml(out + "/poses.yaml", bodies));
-  // camera_poses.yaml: R = upper Cholesky factor of the marginal information.
-  std::vector<TagslamCameraPose> cps;
-  for (const TagslamCamera& c : in.cameras) {
-    TagslamCameraPose cp;
-    cp.camera = c.calibration.name;
-    if (auto it = s.cameras.find(cp.camera); it != s.cameras.end()) {
-      TagslamPose tp;
-      tp.T = it->second;
-      if (auto jt = sig.camera_covariances.find(cp.camera); jt != sig.camera_covariances.end()) {
-        Eigen::LLT<Matrix6d> llt(jt->second.inverse());
-        if (llt.info() == Eigen::Success) tp.sqrt_information = llt.matrixU();
-      }
-      cp.T_rig_cam = tp;
-    }
-    cps.push_back(cp);
-  }
-  TS_RETURN_IF_ERROR(WriteTagslamCameraPoses(out + "/camera_poses.yaml", cps));
-  for (const auto& [name, m] : s.dynamic_bodies) {
-    std::vector<StampedPose> tum;
-    for (const auto& [t, T] : m) tum.push_back({t * 1e-9, T});
-    TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory_" + name + ".tum", tum));
-  }
-  std::vector<TagCornerRecord> rec;
-  for (const TagSlam::CornerRecord& r : slam.AcceptedDetections()) {
-    for (int k = 0; k < 4; ++k) rec.push_back({r.t_ns, r.tag_id, r.camera, k, r.uv[k]});
-  }
-  TS_RETURN_IF_ERROR(WriteTagCornersTxt(out + "/tag_corners.txt", rec));
-  nlohmann::json j;
-  j["case"] = std::filesystem::absolute(in.dir).string();
-  j["frames"] = rep.frames;
-  j["detections"] = rep.detections;
-  j["accepted_detections"] = rep.accepted;
-  j["rejected"] = rep.rejected;
-  j["factors"] = {{"corner", rep.corner_factors},
-                  {"prior", rep.prior_factors},
-                  {"relative", rep.relative_factors},
-                  {"measurement", rep.measurement_factors}};
-  j["variables"] = rep.variables;
-  j["iterations"] = rep.iterations;
-  j["converged"] = rep.converged;
-  j["cost"] = {{"initial", rep.initial_cost}, {"final", rep.final_cost}};
-  j["time_s"] = {{"init", rep.init_s},
-                 {"final_batch", rep.solve_s},
-                 {"covariances", rep.covariance_s},
-                 {"wall", wall_s}};
-  j["peak_rss_mb"] = PeakRssMb();
-  j["unconstrained"] = rep.unconstrained;
-  j["covariances"] = rep.covariance_status;
-  j["corners"] = CornerJson(rep.corners);
-  std::ofstream(out + "/summary.json") << j.dump(2) << '\n';
-  std::ofstream(out + "/config.yaml") << ConfigToYaml(cfg);
-  return Status::Ok();
 }
 
 int RunTags(const TagsOptions& o, const Config& cfg) {
@@ -367,6 +268,106 @@ int RunTagsCompare(const CompareOptions& o, const Config& cfg) {
 }
 
 }  // namespace
+
+Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
+                        const TagSlamReport& rep, const Config& cfg, double wall_s) {
+  const TagSlamSolution& s = slam.solution();
+  const TagSlamSigmas& sig = slam.sigmas();
+  TS_RETURN_IF_ERROR(WriteTagSlamSolution(out + "/solution.csv", s));
+  // poses.yaml: static bodies with their poses, every body's tags.
+  std::vector<BodyPoses> bodies;
+  for (const TagslamBody& b : in.config.bodies) {
+    BodyPoses bp;
+    bp.name = b.name;
+    bp.is_static = b.is_static;
+    if (auto it = s.static_bodies.find(b.name); it != s.static_bodies.end()) {
+      bp.pose = it->second;
+      if (auto js = sig.static_bodies.find(b.name); js != sig.static_bodies.end()) {
+        bp.rotation_sigma = js->second.head<3>();
+        bp.position_sigma = js->second.tail<3>();
+      }
+    }
+    bodies.push_back(bp);
+  }
+  std::map<std::string, size_t> body_of;
+  for (size_t i = 0; i < bodies.size(); ++i) body_of[bodies[i].name] = i;
+  std::map<int, std::pair<std::string, double>> tag_body;  // id -> body, size
+  for (const TagslamBody& b : in.config.bodies) {
+    for (const TagslamTag& t : b.tags)
+      tag_body[t.id] = {b.name, t.size > 0 ? t.size : b.default_tag_size};
+  }
+  const TagslamBody* def = nullptr;
+  for (const TagslamBody& b : in.config.bodies) {
+    if (b.name == in.config.default_body) def = &b;
+  }
+  for (const auto& [id, T] : s.tags) {
+    auto it = tag_body.find(id);
+    std::string body = it != tag_body.end() ? it->second.first : (def ? def->name : "");
+    if (body.empty()) continue;
+    TagPose tp;
+    tp.id = id;
+    tp.size = it != tag_body.end() ? it->second.second : def->default_tag_size;
+    tp.T_body_tag = T;
+    if (auto js = sig.tags.find(id); js != sig.tags.end()) {
+      tp.rotation_sigma = js->second.head<3>();
+      tp.position_sigma = js->second.tail<3>();
+    }
+    bodies[body_of[body]].tags.push_back(tp);
+  }
+  TS_RETURN_IF_ERROR(WriteBodiesYaml(out + "/poses.yaml", bodies));
+  // camera_poses.yaml: R = upper Cholesky factor of the marginal information.
+  std::vector<TagslamCameraPose> cps;
+  for (const TagslamCamera& c : in.cameras) {
+    TagslamCameraPose cp;
+    cp.camera = c.calibration.name;
+    if (auto it = s.cameras.find(cp.camera); it != s.cameras.end()) {
+      TagslamPose tp;
+      tp.T = it->second;
+      if (auto jt = sig.camera_covariances.find(cp.camera); jt != sig.camera_covariances.end()) {
+        Eigen::LLT<Matrix6d> llt(jt->second.inverse());
+        if (llt.info() == Eigen::Success) tp.sqrt_information = llt.matrixU();
+      }
+      cp.T_rig_cam = tp;
+    }
+    cps.push_back(cp);
+  }
+  TS_RETURN_IF_ERROR(WriteTagslamCameraPoses(out + "/camera_poses.yaml", cps));
+  for (const auto& [name, m] : s.dynamic_bodies) {
+    std::vector<StampedPose> tum;
+    for (const auto& [t, T] : m) tum.push_back({t * 1e-9, T});
+    TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory_" + name + ".tum", tum));
+  }
+  std::vector<TagCornerRecord> rec;
+  for (const TagSlam::CornerRecord& r : slam.AcceptedDetections()) {
+    for (int k = 0; k < 4; ++k) rec.push_back({r.t_ns, r.tag_id, r.camera, k, r.uv[k]});
+  }
+  TS_RETURN_IF_ERROR(WriteTagCornersTxt(out + "/tag_corners.txt", rec));
+  nlohmann::json j;
+  j["case"] = std::filesystem::absolute(in.dir).string();
+  j["frames"] = rep.frames;
+  j["detections"] = rep.detections;
+  j["accepted_detections"] = rep.accepted;
+  j["rejected"] = rep.rejected;
+  j["factors"] = {{"corner", rep.corner_factors},
+                  {"prior", rep.prior_factors},
+                  {"relative", rep.relative_factors},
+                  {"measurement", rep.measurement_factors}};
+  j["variables"] = rep.variables;
+  j["iterations"] = rep.iterations;
+  j["converged"] = rep.converged;
+  j["cost"] = {{"initial", rep.initial_cost}, {"final", rep.final_cost}};
+  j["time_s"] = {{"init", rep.init_s},
+                 {"final_batch", rep.solve_s},
+                 {"covariances", rep.covariance_s},
+                 {"wall", wall_s}};
+  j["peak_rss_mb"] = PeakRssMb();
+  j["unconstrained"] = rep.unconstrained;
+  j["covariances"] = rep.covariance_status;
+  j["corners"] = CornerJson(rep.corners);
+  std::ofstream(out + "/summary.json") << j.dump(2) << '\n';
+  std::ofstream(out + "/config.yaml") << ConfigToYaml(cfg);
+  return Status::Ok();
+}
 
 void RegisterTags(CLI::App& app, GlobalOptions& g) {
   auto o = std::make_shared<DetectTagsOptions>();

@@ -23,5 +23,6 @@ void RegisterFit(CLI::App& app, GlobalOptions& g);
 void RegisterEvaluate(CLI::App& app, GlobalOptions& g);
 void RegisterOdometry(CLI::App& app, GlobalOptions& g);
 void RegisterTags(CLI::App& app, GlobalOptions& g);
+void RegisterBenchmark(CLI::App& app, GlobalOptions& g);
 
 }  // namespace tunnelsam::app

@@ -38,6 +38,7 @@ int main(int argc, char** argv) {
   app::RegisterEvaluate(app, g);
   app::RegisterOdometry(app, g);
   app::RegisterTags(app, g);
+  app::RegisterBenchmark(app, g);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

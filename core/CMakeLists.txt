@@ -7,6 +7,7 @@ tunnelsam_library(core
     geometry/s2.cc
     geometry/manifolds.cc
     map/knot_chain.cc
+    map/tag_centreline.cc
     camera/camera_model.cc
     io/csv.cc
     io/yaml_util.cc

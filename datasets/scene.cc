@@ -108,6 +108,10 @@ bool SceneConfig::IsValid(std::string* why) const {
   if (!(tag_size > 0.01 && tag_line_spacing > tag_size && tag_line_length >= 0)) {
     return fail("tag_size > 0.01 m and tag_line_spacing > tag_size");
   }
+  if (!(std::abs(tag_line_theta_deg) <= 360)) return fail("tag_line_theta_deg in [-360, 360]");
+  if (tag_line_mirror && std::abs(std::remainder(tag_line_theta_deg - 90, 180)) < 10) {
+    return fail("tag_line_mirror needs tag_line_theta_deg at least 10 deg off the crown/floor");
+  }
   return true;
 }
 
@@ -227,8 +231,9 @@ Status Scene::Build(const SceneConfig& config, uint64_t seed, Scene* out) {
       sc.obstacles_.push_back(c);
     }
   }
-  // Tags: a level line along the crown of the level section (theta = 90 deg: +A_z, the
-  // ceiling; the tags face down), then random ones.
+  // Tags: a level line along the level section at tag_line_theta_deg around the wall (the
+  // default 90 deg: +A_z, the crown; the tags face down), its mirror image on the other side
+  // when asked (ids interleaved along s), then random ones.
   auto wall_tag = [&](double s, double theta, double spin) {
     const double u = sc.spine_.ParameterAtArcLength(s);
     const Eigen::Matrix3d A = sc.spine_.FrameA(u);
@@ -266,7 +271,9 @@ Status Scene::Build(const SceneConfig& config, uint64_t seed, Scene* out) {
     for (double s = s_lo;
          s <= std::min(s_lo + config.tag_line_length, config.horizontal_length - 1);
          s += config.tag_line_spacing) {
-      wall_tag(s, M_PI / 2, 0.0);
+      const double theta = config.tag_line_theta_deg * M_PI / 180;
+      wall_tag(s, theta, 0.0);
+      if (config.tag_line_mirror) wall_tag(s, M_PI - theta, 0.0);
     }
   }
   const double L = sc.spine_.length();

@@ -40,7 +40,14 @@ struct SceneConfig {
   double tag_size = 0.165;             // black-square edge of the AprilTags [m]
   double tag_line_spacing = 1.0;       // tags on a level line along the level section [m]
   double tag_line_length = 20;         // length of that line [m] (0 = none)
-  int random_tags = 12;                // tags scattered over the walls
+  // Where the line runs around the wall: 90 = the crown (ceiling); 0 = the left wall at
+  // spine height (+A_y side), angles from +A_y towards +A_z.
+  double tag_line_theta_deg = 90;
+  // A second level line mirrored across the vertical plane through the spine (at
+  // 180 - theta): the thesis's tags on both sides, whose opposite normals give the
+  // centreline (ch. 8.3).
+  bool tag_line_mirror = false;
+  int random_tags = 12;  // tags scattered over the walls
 
   bool IsValid(std::string* why) const;
   // Applies a preset's geometry (call before overriding fields).
@@ -66,6 +73,10 @@ struct SceneConfig {
     v("tag_size", tag_size, "AprilTag black-square edge [m]");
     v("tag_line_spacing", tag_line_spacing, "spacing of the level tag line [m]");
     v("tag_line_length", tag_line_length, "length of the level tag line [m]");
+    v("tag_line_theta_deg", tag_line_theta_deg,
+      "position of the line around the wall [deg]: 90 crown, 0 left wall, 180 right wall");
+    v("tag_line_mirror", tag_line_mirror,
+      "a second line at 180 - theta (tags on both sides, for the tag centreline)");
     v("random_tags", random_tags, "tags scattered over the walls");
   }
 };

@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include "core/geometry/so3.h"
+#include "core/io/tagslam_io.h"
 
 namespace tunnelsam {
 
@@ -68,6 +69,18 @@ Status WriteTagCornersTxt(const std::string& path, const std::vector<TagCornerRe
     o << line;
   }
   return o ? Status::Ok() : Status::Error(path + ": write failed");
+}
+
+Status ReadTagMapYaml(const std::string& path, std::map<int, Pose>* tags) {
+  TagslamConfig c;
+  TS_RETURN_IF_ERROR(ReadTagslamConfig(path, &c));
+  for (const TagslamBody& b : c.bodies) {
+    const Pose T_map_body = b.pose ? b.pose->T : Pose();
+    for (const TagslamTag& t : b.tags) {
+      if (t.pose) (*tags)[t.id] = T_map_body * t.pose->T;
+    }
+  }
+  return Status::Ok();
 }
 
 }  // namespace tunnelsam

@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -44,6 +45,8 @@ Status WriteBodiesYaml(const std::string& path, const std::vector<BodyPoses>& bo
 // One static body `body` (at the identity) holding `tags`.
 Status WriteTagPosesYaml(const std::string& path, const std::string& body,
                          const std::vector<TagPose>& tags);
+// Every tag with a pose in a poses.yaml-form file, in the map frame (T_map_body * T_body_tag).
+Status ReadTagMapYaml(const std::string& path, std::map<int, Pose>* tags);
 // Times as seconds with nine decimals (exact).
 Status WriteTagCornersTxt(const std::string& path, const std::vector<TagCornerRecord>& corners);
 

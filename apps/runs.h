@@ -1,0 +1,27 @@
+// Runs one command's job for another (the chapter-8 `benchmark` runs the lidar window and
+// batch and a tag SLAM of the same flight).
+#pragma once
+
+#include <string>
+
+#include "apps/app_config.h"
+#include "core/common/status.h"
+#include "core/io/tagslam_io.h"
+#include "solvers/tag_slam.h"
+
+namespace tunnelsam::app {
+
+struct OdometryOptions {
+  std::string dataset, out;
+  bool realtime = false;
+  double max_duration = 0;  // process only this much of the flight [s] (0: all)
+};
+// `tunnelsam odometry` (batch false) or `tunnelsam batch`: the exit code.
+int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch);
+
+// `tunnelsam tags`' outputs: solution.csv, poses.yaml, camera_poses.yaml,
+// trajectory_<body>.tum, tag_corners.txt, summary.json, config.yaml.
+Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
+                        const TagSlamReport& rep, const Config& cfg, double wall_s);
+
+}  // namespace tunnelsam::app
