@@ -26,7 +26,9 @@ bool BenchmarkConfig::IsValid(std::string* why) const {
         max_subgraph_error >= 0)) {
     return fail("gates: minimum_viewing_angle in [0, 90), area and subgraph error >= 0");
   }
-  if (!(pixel_noise > 0 && extrinsic_sigma > 0)) return fail("pixel_noise, extrinsic_sigma > 0");
+  if (!(pixel_noise > 0 && extrinsic_sigma > 0 && max_tag_sigma > 0 && max_tag_sigma_ratio >= 1)) {
+    return fail("pixel_noise, extrinsic_sigma, max_tag_sigma > 0 and max_tag_sigma_ratio >= 1");
+  }
   if (!(level_plane_threshold > 0 && min_level_tags >= 3)) {
     return fail("level_plane_threshold > 0 and min_level_tags >= 3");
   }
@@ -239,7 +241,14 @@ std::vector<AdjacentTags> AdjacentLevelTags(const std::map<int, Pose>& tags,
   std::vector<AdjacentTags> out;
   for (auto& [side, v] : sides) {
     std::sort(v.begin(), v.end());
+    std::vector<double> ds;
+    for (size_t i = 1; i < v.size(); ++i) ds.push_back(v[i].first - v[i - 1].first);
+    if (ds.empty()) continue;
+    std::vector<double> sorted = ds;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double max_ds = 1.5 * sorted[sorted.size() / 2];
     for (size_t i = 1; i < v.size(); ++i) {
+      if (ds[i - 1] > max_ds) continue;  // a tag missing in between
       AdjacentTags a;
       a.side = side;
       a.id1 = v[i - 1].second;
@@ -289,6 +298,16 @@ bool AlignSeriesFourDof(const std::vector<StampedPose>& est, const std::vector<S
   if (matched) *matched = static_cast<int>(a.size());
   if (a.size() < 3) return false;
   *T_ref_est = AlignFourDof(a, b);
+  std::vector<double> r;
+  for (size_t i = 0; i < a.size(); ++i) r.push_back((*T_ref_est * a[i] - b[i]).norm());
+  std::vector<double> sorted = r;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double keep = std::max(3 * sorted[sorted.size() / 2], 0.05);
+  std::vector<Eigen::Vector3d> a2, b2;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (r[i] <= keep) a2.push_back(a[i]), b2.push_back(b[i]);
+  }
+  if (a2.size() >= 3 && a2.size() < a.size()) *T_ref_est = AlignFourDof(a2, b2);
   return true;
 }
 

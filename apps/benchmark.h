@@ -32,6 +32,12 @@ struct BenchmarkConfig {
   double max_subgraph_error = 50;            // TagSLAM's frame gate (0.5 r^2 per factor)
   double pixel_noise = 1;                    // [px]
   double extrinsic_sigma = 1e-4;             // prior on the calibrated camera extrinsics [m], [rad]
+  // Tags whose marginal position sigma exceeds both max_tag_sigma and max_tag_sigma_ratio x
+  // the median tag's are not part of the reference (a tag seen only from frames that fake
+  // odometry alone ties to the rest floats with them), nor are the frames that see only such
+  // tags. (The sigmas grow with the distance from the anchor tag: the gauge.)
+  double max_tag_sigma = 0.05;     // [m]
+  double max_tag_sigma_ratio = 4;  // to the median tag's sigma
   // Gravity from the level tags: the largest plane of tag centres (RANSAC).
   double level_plane_threshold = 0.02;  // inlier distance [m]
   int min_level_tags = 6;
@@ -48,6 +54,10 @@ struct BenchmarkConfig {
     v("max_subgraph_error", max_subgraph_error, "tag estimate: TagSLAM frame gate");
     v("pixel_noise", pixel_noise, "tag estimate: corner noise [px]");
     v("extrinsic_sigma", extrinsic_sigma, "tag estimate: prior on the camera extrinsics [m, rad]");
+    v("max_tag_sigma", max_tag_sigma,
+      "tag estimate: tags with a larger position sigma than this and than max_tag_sigma_ratio x "
+      "the median (and frames seeing only them) are left out [m]");
+    v("max_tag_sigma_ratio", max_tag_sigma_ratio, "tag estimate: see max_tag_sigma");
     v("level_plane_threshold", level_plane_threshold,
       "gravity: inlier distance of the level tag plane [m]");
     v("min_level_tags", min_level_tags, "gravity: fewest tags on the level plane");
@@ -93,7 +103,8 @@ struct FrameReprojection {
 std::vector<FrameReprojection> ReprojectionPerFrame(const TagSlamInputs& in, const TagSlam& slam,
                                                     double tag_size);
 
-// Adjacent tags of the level line, per side of the centreline, ordered by s (Fig. 8.9).
+// Adjacent tags of the level line, per side of the centreline, ordered by s (Fig. 8.9);
+// neighbours more than 1.5 median spacings apart (a tag missing from the map) are skipped.
 struct AdjacentTags {
   int side = 0;  // +1: +A_y side of the centreline, -1: the other
   int id1 = 0, id2 = 0;
@@ -108,7 +119,8 @@ std::vector<AdjacentTags> AdjacentLevelTags(const std::map<int, Pose>& tags,
 bool InterpolatePose(const std::vector<StampedPose>& series, double t, Pose* out);
 // Series -> (target frame) by a fixed transform.
 std::vector<StampedPose> Transformed(const Pose& T, const std::vector<StampedPose>& series);
-// 4-DoF alignment (yaw + translation) of `est` onto `ref` over ref's stamps within est's span;
+// 4-DoF alignment (yaw + translation) of `est` onto `ref` over ref's stamps within est's span,
+// once more without the pairs farther apart than max(3 x median, 5 cm) after the first;
 // false with fewer than 3 common stamps.
 bool AlignSeriesFourDof(const std::vector<StampedPose>& est, const std::vector<StampedPose>& ref,
                         Pose* T_ref_est, int* matched = nullptr);

@@ -14,6 +14,7 @@
 // --reuse keeps DIR/lidar when it is complete (the tags and the comparison run again).
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -206,8 +207,36 @@ int RunBenchmark(const BenchmarkOptions& o, const Config& cfg) {
   const TagSlamSolution& sol = slam->solution();
   const Pose T_map_tunnel =
       sol.static_bodies.count("tunnel") ? sol.static_bodies.at("tunnel") : Pose();
+  // Tags the solution pins down (marginal position sigma); without covariances all.
+  const std::map<int, Vector6d>& sig = slam->sigmas().tags;
+  if (sig.empty()) {
+    spdlog::warn("benchmark: no tag covariances ({}); every tag is used", rep.covariance_status);
+  }
+  std::vector<double> sigmas;
+  for (const auto& [id, s] : sig) sigmas.push_back(s.tail<3>().norm());
+  std::sort(sigmas.begin(), sigmas.end());
+  const double max_sigma = std::max(
+      cfg.benchmark.max_tag_sigma,
+      sigmas.empty() ? 0.0 : cfg.benchmark.max_tag_sigma_ratio * sigmas[sigmas.size() / 2]);
   std::map<int, Pose> tags_map;
-  for (const auto& [id, T] : sol.tags) tags_map[id] = T_map_tunnel * T;
+  std::vector<int> weak;
+  for (const auto& [id, T] : sol.tags) {
+    auto it = sig.find(id);
+    if (it != sig.end() && !(it->second.tail<3>().norm() <= max_sigma)) {
+      weak.push_back(id);
+      continue;
+    }
+    tags_map[id] = T_map_tunnel * T;
+  }
+  if (!weak.empty()) {
+    std::string list;
+    for (int id : weak) list += " " + std::to_string(id);
+    spdlog::warn(
+        "benchmark: {} tags with a position sigma above {:.3f} m are left out of the reference, "
+        "with the frames that see only them:{}",
+        weak.size(), max_sigma, list);
+  }
+  j["tags"]["weak_tags"] = weak;
   LevelPlane level;
   if (Status s = FitLevelPlane(tags_map, cfg.benchmark, &level); !s.ok()) {
     spdlog::error("benchmark: {} (no gravity in the tag map; the tag outputs are in {}/tagslam)",
@@ -222,9 +251,11 @@ int RunBenchmark(const BenchmarkOptions& o, const Config& cfg) {
     spdlog::error("benchmark: {} (the tag outputs are in {}/tagslam)", s.message(), o.out);
     return 1;
   }
-  // The tag estimate: rig poses of the frames with accepted detections.
+  // The tag estimate: rig poses of the frames with accepted detections of pinned-down tags.
   std::set<int64_t> seen;
-  for (const TagSlam::CornerRecord& r : slam->AcceptedDetections()) seen.insert(r.t_ns);
+  for (const TagSlam::CornerRecord& r : slam->AcceptedDetections()) {
+    if (tags_map.count(r.tag_id)) seen.insert(r.t_ns);
+  }
   Series tag_traj;
   if (auto it = sol.dynamic_bodies.find("rig"); it != sol.dynamic_bodies.end()) {
     for (const auto& [t, T] : it->second) {
@@ -320,10 +351,11 @@ int RunBenchmark(const BenchmarkOptions& o, const Config& cfg) {
   };
   md += fmt::format(
       "Tag estimate: {} detections in {} images, {} accepted in {} frames, corner RMS {:.3f} px, "
-      "anchor tag {}; {} tags mapped, {} on the level plane; centreline from {} opposite pairs, "
-      "{:.1f} m. Lidar: `{}`.\n\n",
+      "anchor tag {}; {} tags mapped ({} more left out: position sigma above {:.3f} m), {} on the "
+      "level plane; centreline from {} opposite pairs, {:.1f} m. Lidar: `{}`.\n\n",
       detections, images.size(), rep.accepted, seen.size(), rep.corners.rms_px, anchor,
-      tags_M.size(), level.tags.size(), cl.control_points.size(), cl.chain.length(), lidar);
+      tags_M.size(), weak.size(), max_sigma, level.tags.size(), cl.control_points.size(),
+      cl.chain.length(), lidar);
   diff_tables("tag_centreline", "Local frames along the tag centreline (thesis Fig. 8.13-8.16)",
               on_tags);
   diff_tables("own_map", "Local frames along the lidar estimators' own maps", on_own);

@@ -19,6 +19,7 @@ bool TagCentrelineConfig::IsValid(std::string* why) const {
     return fail("max_pair_distance and max_line_gap > 0, min_radius >= 0");
   }
   if (!(knot_spacing >= 0.05 && knot_spacing <= 5)) return fail("knot_spacing in [0.05, 5] m");
+  if (!(axial_window >= 0)) return fail("axial_window >= 0");
   return true;
 }
 
@@ -110,6 +111,21 @@ Status FitTagCentreline(const std::map<int, Pose>& tags, const TagCentrelineConf
     if ((x - pos[i]).dot(nor[i]) < config.min_radius ||
         (x - pos[best]).dot(nor[best]) < config.min_radius) {
       continue;
+    }
+    if (config.axial_window > 0) {
+      // The tags around the pair along the axis: their normals cross the axis near x too.
+      const Eigen::Vector3d axis = nor[i].cross(nor[best]).normalized();
+      std::vector<Eigen::Vector3d> pw, nw;
+      for (size_t k = 0; k < ids.size(); ++k) {
+        const Eigen::Vector3d d = pos[k] - x;
+        if (std::abs(d.dot(axis)) > config.axial_window || d.dot(nor[k]) > -config.min_radius) {
+          continue;  // too far along the axis, or not facing x
+        }
+        pw.push_back(pos[k]);
+        nw.push_back(nor[k]);
+      }
+      Eigen::Vector3d xw;
+      if (pw.size() > 2 && IntersectLines(pw, nw, &xw)) x = xw;
     }
     points.push_back({x, key});
     gaps.push_back(2 * gap);

@@ -3,7 +3,8 @@
 // tunnel axis. For each tag, its "opposite" is the nearest tag whose normal is at least
 // min_pair_angle_deg away (on the other side of the tunnel); the least-squares intersection
 // of the two normal lines (eq. 8.1-8.3: p = S^-1 C, S = sum (n n^T - I), C = sum (n n^T - I) p)
-// is a centreline point. The ordered points are the control points of one 3D Bernstein
+// is a centreline point (refined with the normals of the tags within axial_window of it).
+// The ordered points are the control points of one 3D Bernstein
 // polynomial (a Bezier curve of degree n - 1), as in the thesis; its radius is a degree-2
 // Bernstein polynomial in arc length fitted to the tags' distances from the curve. The curve
 // is sampled into a KnotChain so that every local-frame tool (A(s), G(s), ToLocal,
@@ -29,6 +30,11 @@ struct TagCentrelineConfig {
   double max_line_gap = 0.5;       // the two normal lines pass within this of each other [m]
   double min_radius = 0.3;         // the intersection is at least this far from both tags [m]
   double knot_spacing = 0.5;       // sampling of the curve into knots [m]
+  // Each point is refined with the normals of every tag within this axial distance of it
+  // (the axis direction being the cross product of the pair's normals): a tag's rotation
+  // error moves a single pair's point by ~ r * error; n tags average it. 0: pairs only (the
+  // thesis).
+  double axial_window = 1.0;
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -39,6 +45,8 @@ struct TagCentrelineConfig {
     v("max_line_gap", max_line_gap, "the two normal lines pass within this of each other [m]");
     v("min_radius", min_radius, "the intersection is at least this far from both tags [m]");
     v("knot_spacing", knot_spacing, "knot spacing of the sampled centreline [m]");
+    v("axial_window", axial_window,
+      "refine each point with all tag normals within this axial distance [m] (0: pairs only)");
   }
 };
 
