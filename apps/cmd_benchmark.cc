@@ -153,7 +153,12 @@ int RunBenchmark(const BenchmarkOptions& o, const Config& cfg) {
     oo.out = lidar;
     oo.max_duration = o.max_duration;
     spdlog::info("benchmark 1/3: lidar window and batch -> {}", lidar);
-    if (int rc = RunOdometry(oo, lc, true); rc != 0) {
+    const int rc = RunOdometry(oo, lc, true);
+    if (rc == 130) {
+      spdlog::warn("benchmark: interrupted; the lidar run's outputs are in {}", lidar);
+      return 130;
+    }
+    if (rc != 0) {
       spdlog::error("benchmark: the lidar run failed ({}); comparing what exists", rc);
       j["lidar_error"] = rc;
     }

@@ -320,10 +320,22 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
     return 2;
   }
   g_interrupted = false;
-  struct sigaction sa {};
-  sa.sa_handler = OnSigint;
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+  // Ctrl-C stops this run; the previous handlers come back when it returns (the benchmark
+  // runs more after it).
+  struct SignalGuard {
+    struct sigaction old_int {
+    }, old_term{};
+    SignalGuard() {
+      struct sigaction sa {};
+      sa.sa_handler = OnSigint;
+      sigaction(SIGINT, &sa, &old_int);
+      sigaction(SIGTERM, &sa, &old_term);
+    }
+    ~SignalGuard() {
+      sigaction(SIGINT, &old_int, nullptr);
+      sigaction(SIGTERM, &old_term, nullptr);
+    }
+  } signal_guard;
   Estimator est(ToEstimatorConfig(cfg), *ds.imu_calibration, *ds.lidar_calibration);
   std::unique_ptr<ImageFeeder> images;
   size_t n_images = 0;
