@@ -347,6 +347,17 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
       images = std::make_unique<ImageFeeder>(ds, &est);
     }
   }
+  if (!o.tag_map.empty()) {
+    std::map<int, Pose> tag_map;
+    Status st = ReadTagMapYaml(o.tag_map, &tag_map);
+    if (st.ok() && tag_map.empty()) st = Status::Error(o.tag_map + ": no tag with a pose");
+    if (st.ok()) st = est.SetTagMap(std::move(tag_map));
+    if (!st.ok()) {
+      spdlog::error("--tag-map: {}", st.message());
+      return 2;
+    }
+    if (!images) spdlog::warn("--tag-map {}: no camera images (or tags off); not used", o.tag_map);
+  }
   std::vector<ScanReport> reports;
   RunStats stats;
   spdlog::info("odometry on {} ({} scans, {} IMU samples{}) -> {}", o.dataset,
@@ -361,6 +372,16 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
   if (images) {
     int observations = 0;
     for (const ScanReport& r : reports) observations += r.tag_observations;
+    if (!o.tag_map.empty()) {
+      const std::optional<Pose> T_W_M = est.TagMapRegistration();
+      summary["tag_map"] = {{"file", o.tag_map}, {"registered", T_W_M.has_value()}};
+      if (T_W_M) {
+        summary["tag_map"]["T_W_M"] = {T_W_M->p.x(), T_W_M->p.y(), T_W_M->p.z(), T_W_M->q.x(),
+                                       T_W_M->q.y(), T_W_M->q.z(), T_W_M->q.w()};
+      } else {
+        spdlog::warn("--tag-map {}: never registered (too few of its tags seen)", o.tag_map);
+      }
+    }
     summary["tags"] = {
         {"images", stats.images},           {"image_errors", stats.image_errors},
         {"detections", stats.detections},   {"observations_used", observations},
@@ -429,6 +450,9 @@ void RegisterOdometry(CLI::App& app, GlobalOptions& g) {
     cmd->add_option("dataset", o->dataset, "dataset directory")->required();
     cmd->add_option("--out", o->out, "output directory")->required();
     cmd->add_option("--max-duration", o->max_duration, "process only the first S seconds");
+    cmd->add_option("--tag-map", o->tag_map,
+                    "a surveyed tag map (poses.yaml form) to localise against (config "
+                    "tunnel_tags.map_*)");
     if (!batch) cmd->add_flag("--realtime", o->realtime, "pace the input at sensor time");
     cmd->callback([o, &g, batch] { g.exit_code = RunOdometry(*o, g.config, batch); });
   }

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "core/common/status.h"
+#include "core/geometry/se3.h"
 #include "core/io/csv.h"
 #include "core/map/knot_chain.h"
 
@@ -78,11 +79,7 @@ struct EvaluationConfig {
   std::vector<double> rpe_segments{1, 5, 10};        // [m]
 };
 
-// Best rigid alignments estimate -> truth of matched positions (Eigen::umeyama for SE(3);
-// closed-form yaw for 4-DoF, gravity being observable).
-Pose AlignSe3(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& truth);
-Pose AlignFourDof(const std::vector<Eigen::Vector3d>& est,
-                  const std::vector<Eigen::Vector3d>& truth);
+// Best rigid alignments: AlignSe3, AlignFourDof (core/geometry/se3.h).
 
 Status EvaluateTrajectory(const std::vector<StampedPose>& estimate,
                           const std::vector<GroundTruthState>& truth, const KnotChain& map,

@@ -15,6 +15,7 @@ struct OdometryOptions {
   std::string dataset, out;
   bool realtime = false;
   double max_duration = 0;  // process only this much of the flight [s] (0: all)
+  std::string tag_map;      // a surveyed tag map (poses.yaml form) to localise against
 };
 // `tunnelsam odometry` (batch false) or `tunnelsam batch`: the exit code.
 int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch);

@@ -68,12 +68,13 @@ bool EstimatorTagsConfig::IsValid(std::string* why) const {
   if (!(size > 0) || !(pixel_noise > 0) || !(min_area_px >= 0) ||
       !(init_min_viewing_angle_deg >= 0) || !(init_ambiguity_angle_deg >= 0) ||
       !(init_max_ambiguity_ratio >= 0) || !(max_error_px >= 0) || !(marginalise_min_area_px >= 0) ||
-      marginalise_min_keyframes < -1 || (revisit != "constant" && revisit != "fresh")) {
+      marginalise_min_keyframes < -1 || (revisit != "constant" && revisit != "fresh") ||
+      map_min_tags < 1 || map_min_views < 1 || !(map_min_spread >= 0)) {
     if (why) {
       *why =
           "tunnel_tags: size and pixel_noise > 0; min_area_px, max_error_px, "
           "marginalise_min_area_px and the init gates >= 0; marginalise_min_keyframes >= -1; "
-          "revisit fresh | constant";
+          "revisit fresh | constant; map_min_tags, map_min_views >= 1, map_min_spread >= 0";
     }
     return false;
   }
@@ -291,7 +292,8 @@ void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
       o.uv = d.corners;
       o.area = d.area;
       o.pim = pim;
-      const bool revisit = frozen_tags_.count(d.id) && config_.tags.revisit == "fresh";
+      const bool revisit =
+          frozen_tags_.count(d.id) && config_.tags.revisit == "fresh" && !MapTag(d.id);
       if (!store_.tag(d.id) || revisit) {
         TagViewPose view;
         if (!EstimateTagViewPose(model, config_.tags.size, d.corners, &view).ok() ||
@@ -314,6 +316,7 @@ void Estimator::AttachTagFrames(int64_t t_end, ScanReport* rep) {
       const bool first_in_kf = std::none_of(kf->tags.begin(), kf->tags.end(),
                                             [&](const TagObservation& x) { return x.tag == d.id; });
       if (first_in_kf) ++tag_keyframes_[d.id];
+      if (first_in_kf && !T_W_M_ && tag_map_.count(d.id)) ++map_views_;
       kf->tags.push_back(std::move(o));
       ++rep->tag_observations;
     }
@@ -331,6 +334,53 @@ int Estimator::AddTagFactors(FactorSink* sink, Keyframe* kf,
                                 o.uv, config_.tags.pixel_noise, config_.tags.max_error_px);
   }
   return n;
+}
+
+Status Estimator::SetTagMap(std::map<int, Pose> T_M_tag) {
+  if (!window_.empty() || !store_.tags().empty()) {
+    return Status::Error("SetTagMap after the estimator started");
+  }
+  for (const auto& [id, T] : T_M_tag) {
+    if (!T.p.allFinite() || !T.q.coeffs().allFinite()) {
+      return Status::Error("tag map: tag " + std::to_string(id) + " has a non-finite pose");
+    }
+  }
+  tag_map_ = std::move(T_M_tag);
+  return Status::Ok();
+}
+
+void Estimator::MaybeRegisterTagMap() {
+  if (tag_map_.empty() || T_W_M_ || map_views_ < config_.tags.map_min_views) return;
+  // The centres of the map tags seen so far, as estimated, against the map (gravity known:
+  // yaw and translation); their spread sets the yaw's accuracy.
+  std::vector<Eigen::Vector3d> w, m;
+  double spread = 0;
+  for (const auto& [id, ts] : store_.tags()) {
+    auto it = tag_map_.find(id);
+    if (it == tag_map_.end()) continue;
+    for (const Eigen::Vector3d& q : m) spread = std::max(spread, (q - it->second.p).norm());
+    w.push_back(ts->T_W_tag().p);
+    m.push_back(it->second.p);
+  }
+  const int tags = static_cast<int>(w.size());
+  if (tags < config_.tags.map_min_tags || spread < config_.tags.map_min_spread) return;
+  const Pose T_M_W = AlignFourDof(w, m);
+  double sq = 0;
+  for (size_t i = 0; i < w.size(); ++i) sq += (T_M_W * w[i] - m[i]).squaredNorm();
+  T_W_M_ = T_M_W.Inverse();
+  for (const auto& [id, T] : tag_map_) {
+    const Pose T_W_tag = *T_W_M_ * T;
+    if (TagState* ts = store_.tag(id)) {
+      ts->Set(T_W_tag);
+    } else if (!store_.AddTag(id, config_.tags.size, T_W_tag, nullptr).ok()) {
+      continue;
+    }
+    frozen_tags_.insert(id);
+  }
+  spdlog::info(
+      "tag map registered from {} tags {:.1f} m apart ({} keyframe views): residual RMS "
+      "{:.3f} m; its {} tags are now fixed",
+      tags, spread, map_views_, std::sqrt(sq / w.size()), tag_map_.size());
 }
 
 std::set<int> Estimator::PriorTagIds() const {
@@ -675,6 +725,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
     }
   }
   SyncMapFromStore();
+  MaybeRegisterTagMap();
 }
 
 void Estimator::ComputeObservability(ceres::Problem* problem, ScanReport* rep) {
@@ -933,7 +984,9 @@ Status Estimator::SolveBatch(BatchReport* report) {
     for (Keyframe* kf : kfs) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (KnotState* k : knots) builder_->AddKnotBlock(&problem, k);
     if (config_.factors.tags.enabled) {
-      for (const auto& [id, ts] : store_.tags()) builder_->AddTagBlock(&problem, ts.get(), false);
+      for (const auto& [id, ts] : store_.tags()) {
+        builder_->AddTagBlock(&problem, ts.get(), MapTag(id));  // a registered map: fixed
+      }
     }
     rep.residuals = 0;
     for (size_t i = 0; i < kfs.size(); ++i) {
@@ -1007,6 +1060,9 @@ Status Estimator::SolveBatch(BatchReport* report) {
   }
   frozen_.clear();
   frozen_tags_.clear();
+  for (const auto& [id, T] : tag_map_) {
+    if (MapTag(id)) frozen_tags_.insert(id);
+  }
   SyncMapFromStore();
   for (Keyframe* kf : kfs) kf->local.reset();  // one joint solution: the final map holds
   rep.keyframes = static_cast<int>(kfs.size());

@@ -152,6 +152,12 @@ struct EstimatorTagsConfig {
   // knot: the window is odometry, the batch closes the loop), or "constant" = a fixed
   // landmark the window closes the loop on (its drift since must be within max_error_px).
   std::string revisit = "fresh";
+  // With a surveyed tag map (Estimator::SetTagMap): register it once this many of its tags,
+  // at least map_min_spread apart (the yaw of the fit), have been seen from this many
+  // keyframe views in all.
+  int map_min_tags = 3;
+  int map_min_views = 10;
+  double map_min_spread = 3.0;  // [m]
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -172,6 +178,9 @@ struct EstimatorTagsConfig {
     v("marginalise_min_area_px", marginalise_min_area_px,
       "marginalise only detections at least this large [px^2]");
     v("revisit", revisit, "frozen tag seen again: fresh (re-initialised) | constant");
+    v("map_min_tags", map_min_tags, "tag map: register once this many of its tags were seen");
+    v("map_min_views", map_min_views, "tag map: ... from this many keyframe views in all");
+    v("map_min_spread", map_min_spread, "tag map: ... the farthest two at least this apart [m]");
   }
 };
 
@@ -269,6 +278,16 @@ class Estimator {
   // Every keyframe so far, in time order (marginalised ones with their final window values).
   std::vector<KeyframeEstimate> Keyframes() const;
   const std::vector<Observability>& observability() const { return observability_; }
+  // A surveyed tag map (T_M_tag by id, M gravity-aligned, e.g. an earlier run's tags.yaml or
+  // a TagSLAM map): localisation against it, as the thesis's second TagSLAM run. Its tags
+  // are estimated as unknown ones until map_min_tags of them were seen from map_min_views
+  // keyframe views; then the map is registered to the world (T_W_M, 4-DoF fit of the
+  // tags' corners as estimated then) and every map tag is held at T_W_M T_M_tag, constant,
+  // in the window and the batch, so that each later view fixes the robot to the map.
+  // Call before the first scan; tags not in the map stay landmarks.
+  Status SetTagMap(std::map<int, Pose> T_M_tag);
+  // T_W_M once the map is registered.
+  std::optional<Pose> TagMapRegistration() const { return T_W_M_; }
   // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values.
   std::vector<TagPose> Tags() const;
   // Per tag id: how many keyframes saw it (a tag seen by one keyframe is mapped from that
@@ -346,6 +365,12 @@ class Estimator {
   };
   std::deque<TagFrame> tag_frames_;
   std::set<int> frozen_tags_;
+  // The surveyed tag map, its registration, and the keyframe views of its tags before that.
+  std::map<int, Pose> tag_map_;
+  std::optional<Pose> T_W_M_;
+  int map_views_ = 0;
+  void MaybeRegisterTagMap();
+  bool MapTag(int id) const { return T_W_M_ && tag_map_.count(id) > 0; }
   // Keyframes that saw each tag since its (re-)initialisation (marginalise_min_keyframes;
   // TagKeyframeCounts() counts all keyframes instead).
   std::map<int, int> tag_keyframes_;

@@ -1,5 +1,7 @@
 #include "core/geometry/se3.h"
 
+#include <Eigen/Geometry>
+
 namespace tunnelsam::se3 {
 namespace {
 
@@ -73,3 +75,41 @@ Matrix6d LeftJacobianInverse(const Vector6d& xi) {
 Matrix6d RightJacobianInverse(const Vector6d& xi) { return LeftJacobianInverse(-xi); }
 
 }  // namespace tunnelsam::se3
+
+namespace tunnelsam {
+
+Pose AlignSe3(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& tr) {
+  Pose T;
+  if (est.size() < 3) return T;
+  Eigen::Matrix3Xd a(3, est.size()), b(3, tr.size());
+  for (size_t i = 0; i < est.size(); ++i) a.col(i) = est[i], b.col(i) = tr[i];
+  const Eigen::Matrix4d M = Eigen::umeyama(a, b, false);
+  T.q = Eigen::Quaterniond(Eigen::Matrix3d(M.topLeftCorner<3, 3>())).normalized();
+  T.p = M.topRightCorner<3, 1>();
+  return T;
+}
+
+Pose AlignFourDof(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& tr) {
+  // Yaw maximising sum (R_z(psi) a_i) . b_i over centred points: psi = atan2(S_xy - S_yx,
+  // S_xx + S_yy) with S = sum a_i b_i^T in the horizontal plane; translation from the means.
+  Pose T;
+  if (est.empty()) return T;
+  Eigen::Vector3d ma = Eigen::Vector3d::Zero(), mb = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < est.size(); ++i) ma += est[i], mb += tr[i];
+  ma /= est.size();
+  mb /= est.size();
+  double sxx = 0, syy = 0, sxy = 0, syx = 0;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const Eigen::Vector3d a = est[i] - ma, b = tr[i] - mb;
+    sxx += a.x() * b.x();
+    syy += a.y() * b.y();
+    sxy += a.x() * b.y();
+    syx += a.y() * b.x();
+  }
+  const double psi = est.size() >= 2 ? std::atan2(sxy - syx, sxx + syy) : 0.0;
+  T.q = Eigen::Quaterniond(Eigen::AngleAxisd(psi, Eigen::Vector3d::UnitZ()));
+  T.p = mb - T.q * ma;
+  return T;
+}
+
+}  // namespace tunnelsam

@@ -5,6 +5,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <vector>
 
 #include "core/geometry/so3.h"
 
@@ -67,4 +68,11 @@ Matrix6d LeftJacobianInverse(const Vector6d& xi);
 Matrix6d RightJacobianInverse(const Vector6d& xi);
 
 }  // namespace se3
+
+// Best rigid alignments est -> ref of matched points: SE(3) (Eigen::umeyama; identity with
+// fewer than 3 points) and 4-DoF (yaw about z + translation, for gravity-aligned frames;
+// closed form; yaw 0 with fewer than 2 points).
+Pose AlignSe3(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& ref);
+Pose AlignFourDof(const std::vector<Eigen::Vector3d>& est, const std::vector<Eigen::Vector3d>& ref);
+
 }  // namespace tunnelsam

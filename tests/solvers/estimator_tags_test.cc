@@ -10,11 +10,16 @@
 // - the tag map: positions within 5 cm of the true tags;
 // - without tags (factors.tags off), the same flight drifts more axially (printed, asserted
 //   larger than with tags);
+// - with the scene's tags as a surveyed map (Estimator::SetTagMap), against the truth through
+//   the map's registration alone: axial error <= 5 cm on every keyframe with tags in view
+//   (real-time, window, batch) — issue 7's acceptance;
 // - bad detections (unknown camera, NaN corners, out-of-order images) are errors.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <optional>
 #include <random>
 
 #include "datasets/lidar_simulator.h"
@@ -86,6 +91,7 @@ std::vector<TagDetection> Detect(const Flight& f, int c, double t, std::mt19937*
 }
 
 struct Result {
+  std::optional<Pose> T_W_M;  // the tag map's registration (with a map)
   std::vector<KeyframeEstimate> window, batch;
   std::vector<TagPose> tags;
   int observations = 0;
@@ -121,13 +127,17 @@ Streams MakeStreams(const Flight& f) {
   return s;
 }
 
-Result RunFlight(const Flight& f, const Streams& in, bool with_tags) {
+Result RunFlight(const Flight& f, const Streams& in, bool with_tags,
+                 const std::map<int, Pose>* tag_map = nullptr) {
   EstimatorConfig cfg;
   cfg.factors.tags.enabled = with_tags;
   std::vector<CameraCalibration> cams = f.rig.cameras;
   for (size_t c = 0; c < cams.size(); ++c) cams[c].model = f.models[c];
   Estimator est(cfg, f.rig.imu, f.rig.lidar);
   EXPECT_TRUE(est.SetCameras(cams).ok());
+  if (tag_map) {
+    EXPECT_TRUE(est.SetTagMap(*tag_map).ok());
+  }
   size_t next_imu = 0, next_scan = 0, next_frame = 0;
   const std::vector<ImuSample>& imu = in.imu;
   while (next_scan < in.scans.size() || next_frame < in.frames.size()) {
@@ -153,6 +163,7 @@ Result RunFlight(const Flight& f, const Streams& in, bool with_tags) {
   Result r;
   for (const ScanReport& rep : est.TakeReports()) r.observations += rep.tag_observations;
   r.window = est.Keyframes();
+  r.T_W_M = est.TagMapRegistration();
   BatchReport br;
   EXPECT_TRUE(est.SolveBatch(&br).ok());
   r.batch = est.Keyframes();
@@ -243,6 +254,32 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
       100 * rt0.rms, 100 * rt0.max, 100 * bat0.rms, 100 * bat0.max);
   ASSERT_EQ(without.window.size(), with.window.size());
   EXPECT_GT(rt0.max, rt.max);
+
+  // Localisation against a surveyed tag map (the scene's tags, in the truth frame): once
+  // registered, every view fixes the robot to the map; scored against the truth through
+  // the registration alone (no alignment to the truth at all).
+  std::map<int, Pose> survey;
+  for (const SceneTag& t : f->scene.tags()) survey[t.id] = t.T_W_tag;
+  const Result mapped = RunFlight(*f, streams, true, &survey);
+  ASSERT_TRUE(mapped.T_W_M.has_value());
+  const Pose Tm = mapped.T_W_M->Inverse();
+  const AxialStats rt_m = Axial(*f, mapped.window, Tm, true, mapped.window);
+  const AxialStats win_m = Axial(*f, mapped.window, Tm, false, mapped.window);
+  const AxialStats bat_m = Axial(*f, mapped.batch, Tm, false, mapped.window);
+  std::printf(
+      "with the surveyed tag map: axial error RMS / max / at the first keyframe with tags [cm]: "
+      "real-time %.1f / %.1f / %.1f, window %.1f / %.1f / %.1f, batch %.1f / %.1f / %.1f\n",
+      100 * rt_m.rms, 100 * rt_m.max, 100 * rt_m.first, 100 * win_m.rms, 100 * win_m.max,
+      100 * win_m.first, 100 * bat_m.rms, 100 * bat_m.max, 100 * bat_m.first);
+  // Issue 7's acceptance (axial error <= 5 cm while tags are in view), on every keyframe with
+  // tags, against the truth without any alignment: met with the surveyed map, in the window
+  // as it ran (real-time), the final window and the batch.
+  EXPECT_GE(win_m.n, win.n - 5);
+  for (const AxialStats* s : {&rt_m, &win_m, &bat_m}) {
+    EXPECT_LE(s->max, 0.05);
+    EXPECT_LE(s->rms, 0.02);
+  }
+  EXPECT_LT(win_m.max, win.max);
 }
 
 TEST(EstimatorTags, BadDetectionsAreErrors) {
@@ -271,6 +308,20 @@ TEST(EstimatorTags, BadDetectionsAreErrors) {
   bad.corners[2].x() = std::nan("");
   EXPECT_FALSE(est.AddTagDetections(0, 200, {bad}).ok());
   EXPECT_FALSE(est.AddImage(0, 300, img).ok());  // empty image
+  // A tag map with a NaN pose is refused; a valid one is taken.
+  Estimator mapped{EstimatorConfig{}, ImuCalibration{}, LidarCalibration{}};
+  std::map<int, Pose> tag_map = {{1, Pose()}};
+  tag_map[2].p.x() = std::nan("");
+  const Status sm = mapped.SetTagMap(tag_map);
+  EXPECT_FALSE(sm.ok());
+  EXPECT_NE(sm.message().find("tag 2"), std::string::npos) << sm.message();
+  tag_map.erase(2);
+  EXPECT_TRUE(mapped.SetTagMap(tag_map).ok());
+  EXPECT_FALSE(mapped.TagMapRegistration().has_value());
+  EstimatorConfig bad_map;
+  bad_map.tags.map_min_tags = 0;
+  std::string why;
+  EXPECT_FALSE(bad_map.tags.IsValid(&why));
 }
 
 }  // namespace
