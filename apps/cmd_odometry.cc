@@ -4,7 +4,8 @@
 // estimate, or the batch's), trajectory_realtime.tum (each keyframe right after its own
 // scan's solve, what a robot had), trajectory_local.csv (s, y, z, roll, pitch, yaw in the
 // estimated map's frames A(s)/G(s) with sigmas), map.yaml, timing.csv, observability.csv,
-// config.yaml (effective) and summary.json. With camera images in the dataset and
+// config.yaml (effective) and summary.json; with --tag-map, once the map is registered,
+// trajectory_map.tum (the trajectory in the map's frame). With camera images in the dataset and
 // factors.tags enabled, the images are run through the AprilTag detector (config
 // tag_detector) in time order and the tags become landmarks (config tunnel_tags): tags.yaml
 // (the tag map, TagSLAM's poses.yaml form), tag_views.csv (detections per keyframe) and
@@ -187,6 +188,14 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
   }
   TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory.tum", traj));
   TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory_realtime.tum", rt));
+  if (const std::optional<Pose> T_W_M = est.TagMapRegistration()) {
+    // With a registered tag map: the trajectory in the map's frame too (what a robot
+    // localising against a surveyed map reports).
+    const Pose T_M_W = T_W_M->Inverse();
+    std::vector<StampedPose> in_map;
+    for (const StampedPose& p : traj) in_map.push_back({p.t, T_M_W * p.T_W_B});
+    TS_RETURN_IF_ERROR(WriteTum(out + "/trajectory_map.tum", in_map));
+  }
   const KnotChain& map = est.map();
   if (map.size() >= 2) TS_RETURN_IF_ERROR(WriteMapYaml(out + "/map.yaml", MapFromChain(map)));
   {
@@ -374,7 +383,9 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
     for (const ScanReport& r : reports) observations += r.tag_observations;
     if (!o.tag_map.empty()) {
       const std::optional<Pose> T_W_M = est.TagMapRegistration();
-      summary["tag_map"] = {{"file", o.tag_map}, {"registered", T_W_M.has_value()}};
+      summary["tag_map"] = {{"file", o.tag_map},
+                            {"registered", T_W_M.has_value()},
+                            {"registered_at_s", est.TagMapRegistrationTime() * 1e-9}};
       if (T_W_M) {
         summary["tag_map"]["T_W_M"] = {T_W_M->p.x(), T_W_M->p.y(), T_W_M->p.z(), T_W_M->q.x(),
                                        T_W_M->q.y(), T_W_M->q.z(), T_W_M->q.w()};

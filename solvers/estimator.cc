@@ -368,6 +368,7 @@ void Estimator::MaybeRegisterTagMap() {
   double sq = 0;
   for (size_t i = 0; i < w.size(); ++i) sq += (T_M_W * w[i] - m[i]).squaredNorm();
   T_W_M_ = T_M_W.Inverse();
+  map_registered_t_ns_ = window_.empty() ? 0 : window_.back()->state.t_ns;
   for (const auto& [id, T] : tag_map_) {
     const Pose T_W_tag = *T_W_M_ * T;
     if (TagState* ts = store_.tag(id)) {
@@ -378,9 +379,10 @@ void Estimator::MaybeRegisterTagMap() {
     frozen_tags_.insert(id);
   }
   spdlog::info(
-      "tag map registered from {} tags {:.1f} m apart ({} keyframe views): residual RMS "
-      "{:.3f} m; its {} tags are now fixed",
-      tags, spread, map_views_, std::sqrt(sq / w.size()), tag_map_.size());
+      "tag map registered at {:.2f} s from {} tags {:.1f} m apart ({} keyframe views): residual "
+      "RMS {:.3f} m; its {} tags are now fixed",
+      map_registered_t_ns_ * 1e-9, tags, spread, map_views_, std::sqrt(sq / w.size()),
+      tag_map_.size());
 }
 
 std::set<int> Estimator::PriorTagIds() const {

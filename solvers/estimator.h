@@ -288,6 +288,8 @@ class Estimator {
   Status SetTagMap(std::map<int, Pose> T_M_tag);
   // T_W_M once the map is registered.
   std::optional<Pose> TagMapRegistration() const { return T_W_M_; }
+  // The newest keyframe's time when the map was registered (0 before).
+  int64_t TagMapRegistrationTime() const { return map_registered_t_ns_; }
   // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values.
   std::vector<TagPose> Tags() const;
   // Per tag id: how many keyframes saw it (a tag seen by one keyframe is mapped from that
@@ -369,6 +371,7 @@ class Estimator {
   std::map<int, Pose> tag_map_;
   std::optional<Pose> T_W_M_;
   int map_views_ = 0;
+  int64_t map_registered_t_ns_ = 0;
   void MaybeRegisterTagMap();
   bool MapTag(int id) const { return T_W_M_ && tag_map_.count(id) > 0; }
   // Keyframes that saw each tag since its (re-)initialisation (marginalise_min_keyframes;
