@@ -113,6 +113,15 @@ TEST(Benchmark, BadInputIsAnError) {
   r = RunCli("benchmark " + top + "/nocam --out " + top + "/o");
   EXPECT_EQ(r.code, 2) << r.out;
   EXPECT_NE(r.out.find("no camera images"), std::string::npos) << r.out;
+  // odometry --tag-map: a missing map file is an error naming it; a map without images to
+  // use it is a warning.
+  r = RunCli("odometry " + top + "/nocam --out " + top + "/o2 --tag-map " + top + "/none.yaml");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("none.yaml"), std::string::npos) << r.out;
+  r = RunCli("odometry " + top + "/nocam --out " + top + "/o3 --tag-map " + top +
+             "/nocam/groundtruth/tags.yaml");
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("not used"), std::string::npos) << r.out;
 }
 
 }  // namespace
