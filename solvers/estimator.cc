@@ -853,7 +853,11 @@ void Estimator::Marginalise() {
       // did not (0.38 m): distant views determine a tag poorly, and their linearisation
       // frozen into a prior that is already over-confident axially (issue 6's NEES) pulls
       // the velocity off on the return leg.
+      // Registered map tags are fixed: their detections are marginalised (map_marginalise).
       auto use = [&](const TagObservation& o) {
+        if (config_.factors.tags.enabled && config_.tags.map_marginalise && MapTag(o.tag)) {
+          return true;
+        }
         return (marg_tag(o.tag) || from_prior.count(o.tag) > 0) &&
                o.area >= config_.tags.marginalise_min_area_px;
       };

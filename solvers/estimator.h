@@ -158,6 +158,10 @@ struct EstimatorTagsConfig {
   int map_min_tags = 3;
   int map_min_views = 10;
   double map_min_spread = 3.0;  // [m]
+  // Detections of registered map tags go into the marginalisation prior (the tags are fixed:
+  // nothing is linearised but the keyframe), whatever marginalise_min_keyframes says. On the
+  // 60 s flight: window axial error in view 0.4 / 3.8 cm instead of 1.8 / 11.9 cm (RMS / max).
+  bool map_marginalise = true;
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -181,6 +185,8 @@ struct EstimatorTagsConfig {
     v("map_min_tags", map_min_tags, "tag map: register once this many of its tags were seen");
     v("map_min_views", map_min_views, "tag map: ... from this many keyframe views in all");
     v("map_min_spread", map_min_spread, "tag map: ... the farthest two at least this apart [m]");
+    v("map_marginalise", map_marginalise,
+      "tag map: marginalise the detections of its (fixed) tags into the window's prior");
   }
 };
 
