@@ -113,9 +113,6 @@ Status MakeTagSlamInputs(const std::vector<CameraCalibration>& cameras,
       BagTag bt;
       bt.id = d.id;
       bt.hamming = d.hamming;
-      bt.family = "tag36h11";
-      bt.bits = 6;
-      bt.border = 1;
       // libapriltag puts pixel centres at +0.5; TagSLAM's detections (and our camera
       // models) at integers.
       bt.center = d.center - Eigen::Vector2d(0.5, 0.5);
@@ -261,21 +258,6 @@ std::vector<AdjacentTags> AdjacentLevelTags(const std::map<int, Pose>& tags,
     }
   }
   return out;
-}
-
-bool InterpolatePose(const std::vector<StampedPose>& series, double t, Pose* out) {
-  if (series.empty() || t < series.front().t || t > series.back().t) return false;
-  auto it = std::lower_bound(series.begin(), series.end(), t,
-                             [](const StampedPose& p, double x) { return p.t < x; });
-  if (it == series.begin()) {
-    *out = it->T_W_B;
-    return true;
-  }
-  const StampedPose& b = *it;
-  const StampedPose& a = *std::prev(it);
-  const double f = b.t > a.t ? (t - a.t) / (b.t - a.t) : 0;
-  *out = Pose(a.T_W_B.q.slerp(f, b.T_W_B.q), (1 - f) * a.T_W_B.p + f * b.T_W_B.p);
-  return true;
 }
 
 std::vector<StampedPose> Transformed(const Pose& T, const std::vector<StampedPose>& series) {

@@ -115,8 +115,6 @@ std::vector<AdjacentTags> AdjacentLevelTags(const std::map<int, Pose>& tags,
                                             const std::vector<int>& level, const KnotChain& spine,
                                             const std::map<int, Pose>& truth);
 
-// Poses interpolated (lerp / slerp) at t [s]; false outside the series' span.
-bool InterpolatePose(const std::vector<StampedPose>& series, double t, Pose* out);
 // Series -> (target frame) by a fixed transform.
 std::vector<StampedPose> Transformed(const Pose& T, const std::vector<StampedPose>& series);
 // 4-DoF alignment (yaw + translation) of `est` onto `ref` over ref's stamps within est's span,

@@ -269,20 +269,39 @@ Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses) 
   return f ? Status::Ok() : Status::Error(path + ": write failed");
 }
 
-bool InterpolateGroundTruth(const std::vector<GroundTruthState>& gt, int64_t t, Pose* out) {
-  if (gt.empty() || t < gt.front().t_ns || t > gt.back().t_ns) return false;
-  const auto it = std::lower_bound(gt.begin(), gt.end(), t,
-                                   [](const GroundTruthState& g, int64_t x) { return g.t_ns < x; });
-  if (it->t_ns == t || it == gt.begin()) {
-    *out = it->T_W_B;
+namespace {
+
+// Lerp / slerp between the bracketing elements of a time-sorted sequence (`time(e)` and
+// `pose(e)` read an element); false outside its span.
+template <class T, class Time, class GetTime, class GetPose>
+bool InterpolateSorted(const std::vector<T>& v, Time t, GetTime time, GetPose pose, Pose* out) {
+  if (v.empty() || t < time(v.front()) || t > time(v.back())) return false;
+  const auto it =
+      std::lower_bound(v.begin(), v.end(), t, [&](const T& e, Time x) { return time(e) < x; });
+  if (time(*it) == t || it == v.begin()) {
+    *out = pose(*it);
     return true;
   }
-  const GroundTruthState& a = *(it - 1);
-  const GroundTruthState& b = *it;
-  const double f = double(t - a.t_ns) / double(b.t_ns - a.t_ns);
-  out->p = (1 - f) * a.T_W_B.p + f * b.T_W_B.p;
-  out->q = a.T_W_B.q.slerp(f, b.T_W_B.q).normalized();
+  const T& a = *(it - 1);
+  const T& b = *it;
+  const double f = double(t - time(a)) / double(time(b) - time(a));
+  out->p = (1 - f) * pose(a).p + f * pose(b).p;
+  out->q = pose(a).q.slerp(f, pose(b).q).normalized();
   return true;
+}
+
+}  // namespace
+
+bool InterpolateGroundTruth(const std::vector<GroundTruthState>& gt, int64_t t, Pose* out) {
+  return InterpolateSorted(
+      gt, t, [](const GroundTruthState& g) { return g.t_ns; },
+      [](const GroundTruthState& g) -> const Pose& { return g.T_W_B; }, out);
+}
+
+bool InterpolatePose(const std::vector<StampedPose>& series, double t, Pose* out) {
+  return InterpolateSorted(
+      series, t, [](const StampedPose& p) { return p.t; },
+      [](const StampedPose& p) -> const Pose& { return p.T_W_B; }, out);
 }
 
 }  // namespace tunnelsam

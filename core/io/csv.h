@@ -78,6 +78,8 @@ struct StampedPose {
   double t = 0;  // seconds
   Pose T_W_B;
 };
+// A pose series interpolated (lerp / slerp) at t [s]; false outside its span.
+bool InterpolatePose(const std::vector<StampedPose>& series, double t, Pose* out);
 Status ReadTum(const std::string& path, std::vector<StampedPose>* out);
 Status WriteTum(const std::string& path, const std::vector<StampedPose>& poses);
 
