@@ -3,8 +3,6 @@
 #include <ceres/ceres.h>
 #include <spdlog/spdlog.h>
 
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseCore>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -14,6 +12,7 @@
 #include "factors/knot_slide_prior.h"
 #include "factors/vector_prior_factor.h"
 #include "frontends/tags/tag_view_pose.h"
+#include "solvers/marginal_covariance.h"
 #include "solvers/marginalizer.h"
 
 namespace tunnelsam {
@@ -732,33 +731,8 @@ void Estimator::SolveWindow(ScanReport* rep) {
 
 void Estimator::ComputeObservability(ceres::Problem* problem, ScanReport* rep) {
   Keyframe& kf = *window_.back();
-  std::vector<double*> blocks{kf.state.pose};
-  std::vector<double*> all;
-  problem->GetParameterBlocks(&all);
-  for (double* b : all) {
-    if (b != kf.state.pose && !problem->IsParameterBlockConstant(b)) blocks.push_back(b);
-  }
-  ceres::Problem::EvaluateOptions eo;
-  eo.parameter_blocks = blocks;
-  ceres::CRSMatrix crs;
-  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &crs)) return;
-  std::vector<Eigen::Triplet<double>> tr;
-  tr.reserve(crs.values.size());
-  for (int r = 0; r < crs.num_rows; ++r) {
-    for (int i = crs.rows[r]; i < crs.rows[r + 1]; ++i)
-      tr.emplace_back(r, crs.cols[i], crs.values[i]);
-  }
-  Eigen::SparseMatrix<double> J(crs.num_rows, crs.num_cols);
-  J.setFromTriplets(tr.begin(), tr.end());
-  Eigen::SparseMatrix<double> H = J.transpose() * J;
-  double dmax = 0;
-  for (int i = 0; i < H.rows(); ++i) dmax = std::max(dmax, H.coeff(i, i));
-  Eigen::SparseMatrix<double> reg(H.rows(), H.cols());
-  reg.setIdentity();
-  H += (1e-9 * dmax) * reg;  // numerically singular directions
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
-  if (ldlt.info() != Eigen::Success) return;
-  const Eigen::MatrixXd S = ldlt.solve(Eigen::MatrixXd::Identity(H.rows(), 6)).topRows(6).eval();
+  Eigen::MatrixXd S;
+  if (!MarginalCovariance(problem, kf.state.pose, &S).ok()) return;
   const Eigen::Matrix3d R = kf.state.T_W_B().q.toRotationMatrix();
   const Eigen::Matrix3d S_rot = R * S.topLeftCorner<3, 3>() * R.transpose();
   const Eigen::Matrix3d S_pos = R * S.bottomRightCorner<3, 3>() * R.transpose();
