@@ -1,14 +1,17 @@
-// Marginal covariance of one parameter block given every residual of a Ceres problem, in
-// the block's tangent space. For the window's observability report: the window leaves
-// gauges free (the map's slide along a straight tube, no absolute position without a
-// prior), so the information matrix may be singular, which ceres::Covariance's sparse QR
-// rejects and its dense SVD pays O(n^3) for on every keyframe. Here H = J^T J over the
-// problem's variable blocks gets a regulariser that cannot create information of its own
-// (1e-12 of each diagonal entry plus 1e-9 absolute), and the block's columns of H^-1 come
-// from one sparse LDLT (Eigen).
+// Marginal covariances of chosen parameter blocks given every residual of a Ceres problem,
+// in the blocks' tangent spaces. Used by the window's observability report (the newest
+// pose) and TagSLAM's final batch (tags, static bodies, extrinsics). Why not
+// ceres::Covariance: its sparse QR fails on any rank-deficient system (the window leaves
+// gauges free; TagSLAM's frames tied only by fake odometry) and took 2.4 s on test_14; its
+// dense SVD is O(n^3). Here H = J^T J over the problem's variable blocks gets a regulariser
+// that cannot create information of its own (1e-12 of each diagonal entry + 1e-9), the
+// wanted blocks are ordered last (the rest by AMD), and one sparse LDL^T (Eigen) gives
+// their joint marginal as the inverse of the trailing Schur complement, L_kk D_k L_kk^T.
+// The pivots name directions nothing determines.
 #pragma once
 
 #include <Eigen/Core>
+#include <vector>
 
 #include "core/common/status.h"
 
@@ -18,8 +21,22 @@ class Problem;
 
 namespace tunnelsam {
 
-// `block` must be a variable block of `problem`. `cov` gets tangent x tangent. Residuals
-// are evaluated with the problem's robust losses (as the solver sees them).
+struct MarginalCovariances {
+  std::vector<Eigen::MatrixXd> covariance;  // per wanted block, tangent x tangent
+  // Blocks with a pivot below `weak_pivot` (information in whitened units: 1e-6 = a
+  // conditional sigma of 1000 m or rad), each once, in the problem's block order.
+  std::vector<const double*> weak_blocks;
+  int weak_directions = 0;
+  double weakest_pivot = 0;  // over all variable blocks
+  const double* weakest_block = nullptr;
+};
+
+// Every wanted block must be a variable block of `problem` (listed once). Residuals are
+// evaluated with the problem's robust losses (as the solver sees them).
+Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<double*>& wanted,
+                                  MarginalCovariances* out, double weak_pivot = 1e-6);
+
+// One block's marginal covariance.
 Status MarginalCovariance(ceres::Problem* problem, double* block, Eigen::MatrixXd* cov);
 
 }  // namespace tunnelsam

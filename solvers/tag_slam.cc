@@ -1,11 +1,8 @@
 #include "solvers/tag_slam.h"
 
 #include <ceres/ceres.h>
-#include <ceres/covariance.h>
 #include <spdlog/spdlog.h>
 
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseCore>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -22,6 +19,7 @@
 #include "factors/tag_corner_factor.h"
 #include "factors/tag_distance_factor.h"
 #include "frontends/tags/tag_view_pose.h"
+#include "solvers/marginal_covariance.h"
 
 namespace tunnelsam {
 
@@ -191,7 +189,6 @@ struct TagSlam::Impl {
   void Refine(int iterations);
   void Covariances(ceres::Problem* p, TagSlamReport* rep);
   void FindUnconstrained(ceres::Problem* p, TagSlamReport* rep);
-  void NameSingularVariables(ceres::Problem* p, TagSlamReport* rep);
   void FillSolution();
   CornerStats Evaluate(const TagSlamSolution& s, bool complete_wiggle) const;
 };
@@ -1048,6 +1045,7 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
   so.function_tolerance = cfg.function_tolerance;
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-12;
+  so.use_nonmonotonic_steps = cfg.nonmonotonic_steps;
   so.num_threads = cfg.threads;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary sum;
@@ -1129,99 +1127,79 @@ void TagSlam::Impl::FindUnconstrained(ceres::Problem* p, TagSlamReport* rep) {
   }
 }
 
-// Which variables a joint singularity involves: LDL^T of J^T J (Eigen's simplicial
-// factorisation, AMD ordering). The residuals are whitened, so a pivot is information in
-// 1/sigma^2: below 1e-6 (sigma above 1000 m or rad) its column is not determined by the
-// ones eliminated before it, and its variable is named (each variable once).
-void TagSlam::Impl::NameSingularVariables(ceres::Problem* p, TagSlamReport* rep) {
-  std::vector<double*> blocks;
-  p->GetParameterBlocks(&blocks);
-  ceres::Problem::EvaluateOptions eo;
-  eo.parameter_blocks = blocks;
-  ceres::CRSMatrix J;
-  if (!p->Evaluate(eo, nullptr, nullptr, nullptr, &J)) return;
-  std::vector<Eigen::Triplet<double>> trip;
-  trip.reserve(J.values.size());
-  for (int r = 0; r < J.num_rows; ++r) {
-    for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) trip.emplace_back(r, J.cols[i], J.values[i]);
-  }
-  Eigen::SparseMatrix<double> Js(J.num_rows, J.num_cols);
-  Js.setFromTriplets(trip.begin(), trip.end());
-  const Eigen::SparseMatrix<double> H = Js.transpose() * Js;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(H);
-  if (ldlt.info() != Eigen::Success) return;
-  const Eigen::VectorXd D = ldlt.vectorD();
-  std::map<const double*, const Var*> of;
-  for (const Var& v : vars) of[v.x.data()] = &v;
-  std::set<std::string> named(rep->unconstrained.begin(), rep->unconstrained.end());
-  double weakest = 1e300;
-  std::string weakest_name;
-  int col = 0;
-  for (double* b : blocks) {
-    const int n = p->IsParameterBlockConstant(b) ? 0 : p->ParameterBlockTangentSize(b);
-    for (int i = 0; i < n; ++i) {
-      const int k = ldlt.permutationP().indices()[col + i];
-      const auto it = of.find(b);
-      if (it == of.end()) continue;
-      if (D[k] < weakest) weakest = D[k], weakest_name = it->second->name;
-      if (D[k] < 1e-6 && named.insert(it->second->name).second) {
-        rep->unconstrained.push_back(it->second->name + " (jointly)");
-      }
-    }
-    col += n;
-  }
-  if (!weakest_name.empty()) {
-    char buf[256];
-    std::snprintf(buf, sizeof buf, "; weakest LDL^T pivot %.3g (conditional sigma ~%.3g) at %s",
-                  weakest, weakest > 0 ? 1 / std::sqrt(weakest) : INFINITY, weakest_name.c_str());
-    rep->covariance_status += buf;
-    if (rep->unconstrained.empty()) {
-      rep->covariance_status += " - ill-conditioned, not singular: no direction has sigma > 1000";
-    }
-  }
-}
-
+// Marginal covariances of tags, static bodies and extrinsics, and which variables a joint
+// singularity involves (ComputeMarginalCovariances: one sparse LDL^T with the wanted blocks
+// last). ceres::Covariance's SuiteSparse QR took 2.4 s on test_14 and then failed on its
+// rank deficiency (frames tied only by fake odometry), losing every sigma. A wanted block
+// whose marginal sigma exceeds 1000 (m or rad) gets none.
 void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
-  std::vector<std::pair<const double*, const double*>> pairs;
   std::vector<std::pair<std::string, const Var*>> want;
   for (size_t b = 0; b < bodies.size(); ++b) {
     const Var* v = static_body_var[b];
-    if (v && v->known && p->HasParameterBlock(v->x.data())) {
+    if (v && v->known && p->HasParameterBlock(v->x.data()) &&
+        !p->IsParameterBlockConstant(v->x.data())) {
       want.push_back({"body:" + bodies[b].cfg->name, v});
     }
   }
   for (const auto& [id, v] : tag_var) {
-    if (v->known && p->HasParameterBlock(v->x.data())) {
+    if (v->known && p->HasParameterBlock(v->x.data()) &&
+        !p->IsParameterBlockConstant(v->x.data())) {
       want.push_back({"tag:" + std::to_string(id), v});
     }
   }
   for (size_t c = 0; c < cams.size(); ++c) {
-    if (cam_var[c]->known && p->HasParameterBlock(cam_var[c]->x.data())) {
-      want.push_back({"cam:" + cams[c].name, cam_var[c]});
+    const Var* v = cam_var[c];
+    if (v->known && p->HasParameterBlock(v->x.data()) &&
+        !p->IsParameterBlockConstant(v->x.data())) {
+      want.push_back({"cam:" + cams[c].name, v});
     }
   }
-  for (const auto& w : want) pairs.push_back({w.second->x.data(), w.second->x.data()});
-  ceres::Covariance::Options co;
-  co.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  co.algorithm_type = ceres::SPARSE_QR;
-  co.num_threads = cfg.threads;
-  co.apply_loss_function = true;
-  ceres::Covariance cov(co);
-  if (!cov.Compute(pairs, p)) {
-    rep->covariance_status = "failed: SuiteSparse QR finds the system rank deficient";
-    spdlog::warn("tags: covariances failed, the system is singular; looking for the variables");
-    NameSingularVariables(p, rep);
+  std::vector<double*> blocks;
+  for (const auto& w : want) blocks.push_back(const_cast<double*>(w.second->x.data()));
+  MarginalCovariances m;
+  const Status st = ComputeMarginalCovariances(p, blocks, &m);
+  if (!st.ok()) {
+    rep->covariance_status = "failed: " + st.message();
     return;
   }
-  rep->covariance_status = "ok";
-  for (const auto& [name, v] : want) {
-    Matrix6d C;
-    if (!cov.GetCovarianceBlockInTangentSpace(v->x.data(), v->x.data(), C.data())) continue;
-    C = 0.5 * (C + C.transpose()).eval();
-    const Vector6d s = C.diagonal().cwiseMax(0).cwiseSqrt();
-    if (name.rfind("body:", 0) == 0) sigmas.static_bodies[name.substr(5)] = s;
-    if (name.rfind("tag:", 0) == 0) sigmas.tags[std::stoi(name.substr(4))] = s;
+  int without = 0;
+  for (size_t i = 0; i < want.size(); ++i) {
+    const std::string& name = want[i].first;
+    const Matrix6d C = m.covariance[i];
+    if (!C.allFinite() || C.diagonal().maxCoeff() > 1e6) {
+      ++without;
+      continue;
+    }
+    const Vector6d sd = C.diagonal().cwiseMax(0).cwiseSqrt();
+    if (name.rfind("body:", 0) == 0) sigmas.static_bodies[name.substr(5)] = sd;
+    if (name.rfind("tag:", 0) == 0) sigmas.tags[std::stoi(name.substr(4))] = sd;
     if (name.rfind("cam:", 0) == 0) sigmas.camera_covariances[name.substr(4)] = C;
+  }
+  std::map<const double*, const Var*> of;
+  for (const Var& v : vars) of[v.x.data()] = &v;
+  std::set<std::string> named(rep->unconstrained.begin(), rep->unconstrained.end());
+  for (const double* b : m.weak_blocks) {
+    const auto it = of.find(b);
+    if (it != of.end() && named.insert(it->second->name).second) {
+      rep->unconstrained.push_back(it->second->name + " (jointly)");
+    }
+  }
+  rep->covariance_status = m.weak_directions == 0 ? "ok" : "ok; the system is rank deficient";
+  if (without > 0) {
+    rep->covariance_status += "; " + std::to_string(without) + " of " +
+                              std::to_string(want.size()) + " blocks without a sigma (> 1000)";
+  }
+  const auto wb = of.find(m.weakest_block);
+  if (m.weak_directions > 0 && wb != of.end()) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "; weakest LDL^T pivot %.3g (conditional sigma ~%.3g) at %s",
+                  m.weakest_pivot, m.weakest_pivot > 0 ? 1 / std::sqrt(m.weakest_pivot) : INFINITY,
+                  wb->second->name.c_str());
+    rep->covariance_status += buf;
+    spdlog::warn(
+        "tags: the final system is rank deficient ({} directions nothing determines); sigmas of "
+        "the determined blocks are kept",
+        m.weak_directions);
   }
 }
 

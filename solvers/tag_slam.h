@@ -53,6 +53,11 @@ struct TagSlamConfig {
   int max_iterations = 100;
   std::string trust_region = "levenberg_marquardt";  // | dogleg
   double function_tolerance = 1e-10;
+  // Ceres' non-monotonic trust region (steps may raise the cost for a few iterations): a
+  // weak absolute prior (test_14: tag 44's rotation, 0.1 rad) leaves a curved valley
+  // along which monotonic LM creeps (37 iterations, 12.2 s); non-monotonic: 15, 5.4 s,
+  // the same cost and solution (rig 0.007 cm apart).
+  bool nonmonotonic_steps = true;
   int threads = 1;
   bool covariances = true;
 
@@ -79,6 +84,8 @@ struct TagSlamConfig {
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
     v("trust_region", trust_region, "final batch strategy: levenberg_marquardt | dogleg");
     v("function_tolerance", function_tolerance, "relative cost change that ends the batch");
+    v("nonmonotonic_steps", nonmonotonic_steps,
+      "final batch may raise the cost for a few steps (faster along curved valleys)");
     v("threads", threads, "Ceres threads");
     v("covariances", covariances, "marginal covariances of tags, static bodies, extrinsics");
   }

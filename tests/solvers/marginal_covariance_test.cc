@@ -7,6 +7,9 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <cmath>
+#include <cstdlib>
+#include <vector>
 
 namespace tunnelsam {
 namespace {
@@ -55,6 +58,54 @@ TEST(MarginalCovariance, ExactNextToStiffBlocks) {
   EXPECT_NEAR(c(0, 0), 1e-10, 1e-15);
 }
 
+// r = A a + B b - c (3-D blocks), a linear residual with random coupling.
+struct Linear3 {
+  Eigen::Matrix3d A, B;
+  Eigen::Vector3d c;
+  template <typename T>
+  bool operator()(const T* a, const T* b, T* r) const {
+    for (int i = 0; i < 3; ++i) {
+      r[i] = T(-c[i]);
+      for (int j = 0; j < 3; ++j) r[i] += T(A(i, j)) * a[j] + T(B(i, j)) * b[j];
+    }
+    return true;
+  }
+};
+
+TEST(MarginalCovariance, JointMarginalsMatchTheDenseInverse) {
+  // A chain of six 3-D blocks with random couplings and two priors; the wanted blocks are
+  // asked for out of the problem's order.
+  std::srand(7);
+  std::vector<Eigen::Vector3d> x(6, Eigen::Vector3d::Zero());
+  ceres::Problem p;
+  Eigen::MatrixXd Jd = Eigen::MatrixXd::Zero(3 * 7, 18);
+  int row = 0;
+  auto add = [&](int i, int j) {
+    auto* f = new Linear3{Eigen::Matrix3d::Random() * 3, Eigen::Matrix3d::Random() * 3,
+                          Eigen::Vector3d::Random()};
+    Jd.block(row, 3 * i, 3, 3) += f->A;
+    Jd.block(row, 3 * j, 3, 3) += f->B;
+    row += 3;
+    p.AddResidualBlock(new ceres::AutoDiffCostFunction<Linear3, 3, 3, 3>(f), nullptr, x[i].data(),
+                       x[j].data());
+  };
+  for (int i = 0; i + 1 < 6; ++i) add(i, i + 1);
+  add(0, 3);
+  add(5, 2);
+  const Eigen::MatrixXd Cd = (Jd.transpose() * Jd).inverse();
+  MarginalCovariances m;
+  ASSERT_TRUE(ComputeMarginalCovariances(&p, {x[4].data(), x[1].data(), x[5].data()}, &m).ok());
+  ASSERT_EQ(m.covariance.size(), 3u);
+  const int want[3] = {4, 1, 5};
+  for (int k = 0; k < 3; ++k) {
+    const Eigen::Matrix3d ref = Cd.block(3 * want[k], 3 * want[k], 3, 3);
+    EXPECT_LT((m.covariance[k] - ref).norm(), 1e-6 * ref.norm()) << "block " << want[k];
+  }
+  EXPECT_EQ(m.weak_directions, 0);
+  EXPECT_TRUE(m.weak_blocks.empty());
+  EXPECT_GT(m.weakest_pivot, 1e-3);
+}
+
 TEST(MarginalCovariance, FreeGaugeGivesAHugeFiniteVariance) {
   // Only a relative measurement: a common shift of a and b is unobserved.
   double a = 0, b = 1;
@@ -64,6 +115,13 @@ TEST(MarginalCovariance, FreeGaugeGivesAHugeFiniteVariance) {
   ASSERT_TRUE(MarginalCovariance(&p, &a, &c).ok());
   EXPECT_TRUE(std::isfinite(c(0, 0)));
   EXPECT_GT(c(0, 0), 1e6);
+  // The common shift is one direction nothing determines, named by its pivot.
+  MarginalCovariances m;
+  ASSERT_TRUE(ComputeMarginalCovariances(&p, {&b}, &m).ok());
+  EXPECT_EQ(m.weak_directions, 1);
+  ASSERT_EQ(m.weak_blocks.size(), 1u);
+  EXPECT_LT(m.weakest_pivot, 1e-6);
+  EXPECT_GT(m.covariance[0](0, 0), 1e6);
 }
 
 TEST(MarginalCovariance, RejectsConstantAndForeignBlocks) {
@@ -74,6 +132,8 @@ TEST(MarginalCovariance, RejectsConstantAndForeignBlocks) {
   Eigen::MatrixXd c;
   EXPECT_FALSE(MarginalCovariance(&p, &a, &c).ok());
   EXPECT_FALSE(MarginalCovariance(&p, &other, &c).ok());
+  MarginalCovariances m;
+  EXPECT_FALSE(ComputeMarginalCovariances(&p, {&b, &b}, &m).ok());  // twice
   ASSERT_TRUE(MarginalCovariance(&p, &b, &c).ok());  // a held constant: b is anchored
   EXPECT_NEAR(c(0, 0), 1e-4, 1e-10);
 }
