@@ -34,6 +34,7 @@ bool TagSlamConfig::IsValid(std::string* why) const {
   if (!(corner_loss_scale > 0)) return fail("corner_loss_scale must be > 0");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
   if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
+  if (!(initial_trust_region > 0)) return fail("initial_trust_region must be > 0");
   if (trust_region != "levenberg_marquardt" && trust_region != "dogleg") {
     return fail("trust_region must be levenberg_marquardt or dogleg (got " + trust_region + ")");
   }
@@ -1046,6 +1047,7 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
   so.gradient_tolerance = 1e-12;
   so.parameter_tolerance = 1e-12;
   so.use_nonmonotonic_steps = cfg.nonmonotonic_steps;
+  so.initial_trust_region_radius = cfg.initial_trust_region;
   so.num_threads = cfg.threads;
   so.logging_type = ceres::SILENT;
   ceres::Solver::Summary sum;

@@ -58,6 +58,11 @@ struct TagSlamConfig {
   // along which monotonic LM creeps (37 iterations, 12.2 s); non-monotonic: 15, 5.4 s,
   // the same cost and solution (rig 0.007 cm apart).
   bool nonmonotonic_steps = true;
+  // Levenberg-Marquardt's first trust region (1 / lambda). The initialisation is already
+  // close (test_14's cost drops 403573 -> 8966 in two steps), so near-Gauss-Newton steps
+  // from the start: with Ceres' 1e4 the radius grew x3 per step and test_14 took 15
+  // iterations (5.4 s); with 1e8, 7 (2.8 s); failed steps still shrink it.
+  double initial_trust_region = 1e8;
   int threads = 1;
   bool covariances = true;
 
@@ -84,6 +89,8 @@ struct TagSlamConfig {
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
     v("trust_region", trust_region, "final batch strategy: levenberg_marquardt | dogleg");
     v("function_tolerance", function_tolerance, "relative cost change that ends the batch");
+    v("initial_trust_region", initial_trust_region,
+      "final batch: first trust region radius (1 / LM lambda)");
     v("nonmonotonic_steps", nonmonotonic_steps,
       "final batch may raise the cost for a few steps (faster along curved valleys)");
     v("threads", threads, "Ceres threads");
