@@ -869,9 +869,11 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
     };
     ceres::Solver::Options so;
     so.max_num_iterations = 10;
-    // Dense: a sparse factorisation's symbolic analysis per frame cost more (test_13 init
-    // 12.6 s against 5.5 s).
-    so.linear_solver_type = ceres::DENSE_NORMAL_CHOLESKY;
+    // Dense Schur: the tags (and other landmarks) are eliminated onto the frame's pose and
+    // extrinsic blocks, a few 6x6 systems. Dense normal Cholesky formed J^T J over all of a
+    // frame's 66-246 parameters (test_13: 1017 subgraph solves 3.9 s, dense Schur 1.0 s); a
+    // sparse factorisation's symbolic analysis per frame cost more still (init 12.6 s).
+    so.linear_solver_type = ceres::DENSE_SCHUR;
     so.num_threads = 1;
     so.logging_type = ceres::SILENT;
     auto solve = [&] {
