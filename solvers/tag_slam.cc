@@ -1137,9 +1137,9 @@ void TagSlam::Impl::FindUnconstrained(ceres::Problem* p, TagSlamReport* rep) {
 // rank deficiency (frames tied only by fake odometry), losing every sigma. A wanted block
 // whose marginal sigma exceeds 1000 (m or rad) gets none.
 void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
-  std::vector<std::pair<std::string, const Var*>> want;
+  std::vector<std::pair<std::string, Var*>> want;
   for (size_t b = 0; b < bodies.size(); ++b) {
-    const Var* v = static_body_var[b];
+    Var* v = static_body_var[b];
     if (v && v->known && p->HasParameterBlock(v->x.data()) &&
         !p->IsParameterBlockConstant(v->x.data())) {
       want.push_back({"body:" + bodies[b].cfg->name, v});
@@ -1152,14 +1152,14 @@ void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
     }
   }
   for (size_t c = 0; c < cams.size(); ++c) {
-    const Var* v = cam_var[c];
+    Var* v = cam_var[c];
     if (v->known && p->HasParameterBlock(v->x.data()) &&
         !p->IsParameterBlockConstant(v->x.data())) {
       want.push_back({"cam:" + cams[c].name, v});
     }
   }
   std::vector<double*> blocks;
-  for (const auto& w : want) blocks.push_back(const_cast<double*>(w.second->x.data()));
+  for (const auto& w : want) blocks.push_back(w.second->x.data());
   MarginalCovariances m;
   const Status st = ComputeMarginalCovariances(p, blocks, &m);
   if (!st.ok()) {
