@@ -50,6 +50,18 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   Eigen::SparseMatrix<double> J(crs.num_rows, dim);
   J.setFromTriplets(tr.begin(), tr.end());
   Eigen::SparseMatrix<double> H = J.transpose() * J;
+  // Each block's own information, before the regulariser.
+  for (double* b : blocks) {
+    const int o = offset[b], n = problem->ParameterBlockTangentSize(b);
+    Eigen::MatrixXd Hb = Eigen::MatrixXd::Zero(n, n);
+    for (int c = o; c < o + n; ++c) {
+      for (Eigen::SparseMatrix<double>::InnerIterator it(H, c); it; ++it) {
+        if (it.row() >= o && it.row() < o + n) Hb(it.row() - o, c - o) = it.value();
+      }
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(Hb, Eigen::EigenvaluesOnly);
+    if (!(es.eigenvalues()(0) > 1e-10)) out->singular_blocks.push_back(b);
+  }
   // The regulariser must stay far below the weakest information that matters (an axial
   // sigma of a metre spread over tens of blocks). One scaled by the largest diagonal entry
   // (1e-9 x 5e10 on the 20 s flight) added ~50 m^-2 per block and capped the window's

@@ -27,11 +27,16 @@ struct MarginalCovariances {
   // conditional sigma of 1000 m or rad), each once, in the problem's block order.
   std::vector<const double*> weak_blocks;
   int weak_directions = 0;
+  // Blocks whose own information J_b^T J_b (before the regulariser) has an eigenvalue
+  // <= 1e-10: not pinned down by their factors even with every other block held (necessary,
+  // not sufficient: couplings can still leave the joint system singular — weak_blocks).
+  std::vector<const double*> singular_blocks;
   double weakest_pivot = 0;  // over all variable blocks
   const double* weakest_block = nullptr;
 };
 
-// Every wanted block must be a variable block of `problem` (listed once). Residuals are
+// Every wanted block must be a variable block of `problem` (listed once); none wanted only
+// checks the system. Residuals are
 // evaluated with the problem's robust losses (as the solver sees them).
 Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<double*>& wanted,
                                   MarginalCovariances* out, double weak_pivot = 1e-6);

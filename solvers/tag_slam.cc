@@ -188,8 +188,7 @@ struct TagSlam::Impl {
   Status FinalBatch(TagSlamReport* rep);
   int BuildProblem(ceres::Problem* p, int* n_prior, int* n_meas);
   void Refine(int iterations);
-  void Covariances(ceres::Problem* p, TagSlamReport* rep);
-  void FindUnconstrained(ceres::Problem* p, TagSlamReport* rep);
+  void Covariances(ceres::Problem* p, bool want_sigmas, TagSlamReport* rep);
   void FillSolution();
   CornerStats Evaluate(const TagSlamSolution& s, bool complete_wiggle) const;
 };
@@ -1074,88 +1073,42 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
                     it.step_is_successful, it.trust_region_radius, it.cumulative_time_in_seconds);
     }
   }
-  FindUnconstrained(&p, rep);
   FillSolution();
-  if (cfg.covariances) {
-    const auto t1 = std::chrono::steady_clock::now();
-    Covariances(&p, rep);
-    rep->covariance_s =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-  }
+  const auto t1 = std::chrono::steady_clock::now();
+  Covariances(&p, cfg.covariances, rep);
+  rep->covariance_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
   return Status::Ok();
 }
 
-// A variable whose own information block J_b^T J_b has a (numerically) zero eigenvalue is
-// not pinned down by its factors (necessary, not sufficient: couplings can still leave the
-// joint system singular, which the covariance step then reports).
-void TagSlam::Impl::FindUnconstrained(ceres::Problem* p, TagSlamReport* rep) {
-  std::vector<double*> blocks;
-  p->GetParameterBlocks(&blocks);
-  std::map<const double*, const Var*> of;
-  for (const Var& v : vars) of[v.x.data()] = &v;
-  ceres::Problem::EvaluateOptions eo;
-  eo.parameter_blocks = blocks;
-  ceres::CRSMatrix J;
-  if (!p->Evaluate(eo, nullptr, nullptr, nullptr, &J)) {
-    rep->unconstrained.push_back("(Jacobian evaluation failed)");
-    return;
-  }
-  std::vector<Eigen::Matrix<double, 6, 6>> H(blocks.size(), Matrix6d::Zero());
-  std::vector<int> col_block(J.num_cols);
-  int col = 0;
-  for (size_t b = 0; b < blocks.size(); ++b) {
-    const int n = p->ParameterBlockTangentSize(blocks[b]);
-    for (int i = 0; i < n; ++i) col_block[col + i] = static_cast<int>(b);
-    col += n;
-  }
-  std::vector<int> col_start(blocks.size());
-  col = 0;
-  for (size_t b = 0; b < blocks.size(); ++b) {
-    col_start[b] = col;
-    col += p->ParameterBlockTangentSize(blocks[b]);
-  }
-  for (int r = 0; r < J.num_rows; ++r) {
-    for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) {
-      for (int k = J.rows[r]; k < J.rows[r + 1]; ++k) {
-        const int bi = col_block[J.cols[i]], bk = col_block[J.cols[k]];
-        if (bi != bk) continue;
-        H[bi](J.cols[i] - col_start[bi], J.cols[k] - col_start[bk]) += J.values[i] * J.values[k];
+// Which variables the final system leaves undetermined — alone (their own information
+// block is singular) or jointly (a near-zero pivot) — and, with `want_sigmas`, the marginal
+// covariances of tags, static bodies and extrinsics (ComputeMarginalCovariances: one sparse
+// LDL^T with the wanted blocks last; one Jacobian evaluation for both). ceres::Covariance's
+// SuiteSparse QR took 2.4 s on test_14 and then failed on its rank deficiency (frames tied
+// only by fake odometry), losing every sigma. A wanted block whose marginal sigma exceeds
+// 1000 (m or rad) gets none.
+void TagSlam::Impl::Covariances(ceres::Problem* p, bool want_sigmas, TagSlamReport* rep) {
+  std::vector<std::pair<std::string, Var*>> want;
+  if (want_sigmas) {
+    for (size_t b = 0; b < bodies.size(); ++b) {
+      Var* v = static_body_var[b];
+      if (v && v->known && p->HasParameterBlock(v->x.data()) &&
+          !p->IsParameterBlockConstant(v->x.data())) {
+        want.push_back({"body:" + bodies[b].cfg->name, v});
       }
     }
-  }
-  for (size_t b = 0; b < blocks.size(); ++b) {
-    if (p->IsParameterBlockConstant(blocks[b])) continue;
-    Eigen::SelfAdjointEigenSolver<Matrix6d> es(H[b]);
-    const double lo = es.eigenvalues()(0);
-    if (!(lo > 1e-10)) rep->unconstrained.push_back(of.at(blocks[b])->name);
-  }
-}
-
-// Marginal covariances of tags, static bodies and extrinsics, and which variables a joint
-// singularity involves (ComputeMarginalCovariances: one sparse LDL^T with the wanted blocks
-// last). ceres::Covariance's SuiteSparse QR took 2.4 s on test_14 and then failed on its
-// rank deficiency (frames tied only by fake odometry), losing every sigma. A wanted block
-// whose marginal sigma exceeds 1000 (m or rad) gets none.
-void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
-  std::vector<std::pair<std::string, Var*>> want;
-  for (size_t b = 0; b < bodies.size(); ++b) {
-    Var* v = static_body_var[b];
-    if (v && v->known && p->HasParameterBlock(v->x.data()) &&
-        !p->IsParameterBlockConstant(v->x.data())) {
-      want.push_back({"body:" + bodies[b].cfg->name, v});
+    for (const auto& [id, v] : tag_var) {
+      if (v->known && p->HasParameterBlock(v->x.data()) &&
+          !p->IsParameterBlockConstant(v->x.data())) {
+        want.push_back({"tag:" + std::to_string(id), v});
+      }
     }
-  }
-  for (const auto& [id, v] : tag_var) {
-    if (v->known && p->HasParameterBlock(v->x.data()) &&
-        !p->IsParameterBlockConstant(v->x.data())) {
-      want.push_back({"tag:" + std::to_string(id), v});
-    }
-  }
-  for (size_t c = 0; c < cams.size(); ++c) {
-    Var* v = cam_var[c];
-    if (v->known && p->HasParameterBlock(v->x.data()) &&
-        !p->IsParameterBlockConstant(v->x.data())) {
-      want.push_back({"cam:" + cams[c].name, v});
+    for (size_t c = 0; c < cams.size(); ++c) {
+      Var* v = cam_var[c];
+      if (v->known && p->HasParameterBlock(v->x.data()) &&
+          !p->IsParameterBlockConstant(v->x.data())) {
+        want.push_back({"cam:" + cams[c].name, v});
+      }
     }
   }
   std::vector<double*> blocks;
@@ -1164,6 +1117,7 @@ void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
   const Status st = ComputeMarginalCovariances(p, blocks, &m);
   if (!st.ok()) {
     rep->covariance_status = "failed: " + st.message();
+    rep->unconstrained.push_back("(the final system could not be checked: " + st.message() + ")");
     return;
   }
   int without = 0;
@@ -1182,13 +1136,21 @@ void TagSlam::Impl::Covariances(ceres::Problem* p, TagSlamReport* rep) {
   std::map<const double*, const Var*> of;
   for (const Var& v : vars) of[v.x.data()] = &v;
   std::set<std::string> named(rep->unconstrained.begin(), rep->unconstrained.end());
+  for (const double* b : m.singular_blocks) {
+    const auto it = of.find(b);
+    if (it != of.end() && named.insert(it->second->name).second) {
+      rep->unconstrained.push_back(it->second->name);
+    }
+  }
   for (const double* b : m.weak_blocks) {
     const auto it = of.find(b);
     if (it != of.end() && named.insert(it->second->name).second) {
       rep->unconstrained.push_back(it->second->name + " (jointly)");
     }
   }
-  rep->covariance_status = m.weak_directions == 0 ? "ok" : "ok; the system is rank deficient";
+  rep->covariance_status = !want_sigmas             ? "not computed (tagslam.covariances: false)"
+                           : m.weak_directions == 0 ? "ok"
+                                                    : "ok; the system is rank deficient";
   if (without > 0) {
     rep->covariance_status += "; " + std::to_string(without) + " of " +
                               std::to_string(want.size()) + " blocks without a sigma (> 1000)";
