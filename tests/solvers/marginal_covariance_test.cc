@@ -124,6 +124,31 @@ TEST(MarginalCovariance, FreeGaugeGivesAHugeFiniteVariance) {
   EXPECT_GT(m.covariance[0](0, 0), 1e6);
 }
 
+// r = x[0], x[1] of a 3-D block: its third coordinate is observed by nothing.
+struct FirstTwo {
+  template <typename T>
+  bool operator()(const T* x, T* r) const {
+    r[0] = x[0];
+    r[1] = x[1];
+    return true;
+  }
+};
+
+TEST(MarginalCovariance, NamesABlockItsOwnFactorsDoNotPinDown) {
+  Eigen::Vector3d x(1, 2, 3);
+  double y = 0;
+  ceres::Problem p;
+  p.AddResidualBlock(new ceres::AutoDiffCostFunction<FirstTwo, 2, 3>(new FirstTwo), nullptr,
+                     x.data());
+  p.AddResidualBlock(Prior::Create(0, 0.1), nullptr, &y);
+  MarginalCovariances m;
+  ASSERT_TRUE(ComputeMarginalCovariances(&p, {}, &m).ok());  // nothing wanted: checks only
+  EXPECT_TRUE(m.covariance.empty());
+  ASSERT_EQ(m.singular_blocks.size(), 1u);
+  EXPECT_EQ(m.singular_blocks[0], x.data());
+  EXPECT_EQ(m.weak_directions, 1);
+}
+
 TEST(MarginalCovariance, RejectsConstantAndForeignBlocks) {
   double a = 0, b = 1, other = 0;
   ceres::Problem p;
