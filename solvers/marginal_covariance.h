@@ -35,9 +35,9 @@ struct MarginalCovariances {
   const double* weakest_block = nullptr;
 };
 
-// Every wanted block must be a variable block of `problem` (listed once); none wanted only
-// checks the system. Residuals are
-// evaluated with the problem's robust losses (as the solver sees them).
+// Every wanted block must be a variable block of `problem` (listed once); with none wanted
+// only the checks run. Residuals are evaluated with the problem's robust losses (as the
+// solver sees them).
 Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<double*>& wanted,
                                   MarginalCovariances* out, double weak_pivot = 1e-6);
 

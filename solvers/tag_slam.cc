@@ -1089,26 +1089,21 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
 // 1000 (m or rad) gets none.
 void TagSlam::Impl::Covariances(ceres::Problem* p, bool want_sigmas, TagSlamReport* rep) {
   std::vector<std::pair<std::string, Var*>> want;
+  auto variable = [p](const Var* v) {
+    return v && v->known && p->HasParameterBlock(v->x.data()) &&
+           !p->IsParameterBlockConstant(v->x.data());
+  };
   if (want_sigmas) {
     for (size_t b = 0; b < bodies.size(); ++b) {
-      Var* v = static_body_var[b];
-      if (v && v->known && p->HasParameterBlock(v->x.data()) &&
-          !p->IsParameterBlockConstant(v->x.data())) {
-        want.push_back({"body:" + bodies[b].cfg->name, v});
+      if (variable(static_body_var[b])) {
+        want.push_back({"body:" + bodies[b].cfg->name, static_body_var[b]});
       }
     }
     for (const auto& [id, v] : tag_var) {
-      if (v->known && p->HasParameterBlock(v->x.data()) &&
-          !p->IsParameterBlockConstant(v->x.data())) {
-        want.push_back({"tag:" + std::to_string(id), v});
-      }
+      if (variable(v)) want.push_back({"tag:" + std::to_string(id), v});
     }
     for (size_t c = 0; c < cams.size(); ++c) {
-      Var* v = cam_var[c];
-      if (v->known && p->HasParameterBlock(v->x.data()) &&
-          !p->IsParameterBlockConstant(v->x.data())) {
-        want.push_back({"cam:" + cams[c].name, v});
-      }
+      if (variable(cam_var[c])) want.push_back({"cam:" + cams[c].name, cam_var[c]});
     }
   }
   std::vector<double*> blocks;
