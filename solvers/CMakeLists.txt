@@ -4,4 +4,4 @@ tunnelsam_library(solvers
   SOURCES factor_config.cc state_store.cc factor_builder.cc map_builder.cc marginalizer.cc marginal_covariance.cc estimator.cc
           tag_slam.cc
   PUBLIC_DEPS tunnelsam::frontends
-  PRIVATE_DEPS spdlog::spdlog)
+  PRIVATE_DEPS spdlog::spdlog LAPACK::LAPACK)

@@ -4,6 +4,11 @@
 
 #include <Eigen/Eigenvalues>
 #include <cmath>
+#include <cstddef>
+
+// LAPACK (Fortran; gfortran's hidden length of the character argument last).
+extern "C" void dpstrf_(const char* uplo, const int* n, double* a, const int* lda, int* piv,
+                        int* rank, const double* tol, double* work, int* info, size_t uplo_len);
 
 namespace tunnelsam {
 
@@ -177,28 +182,43 @@ Status Marginalizer::Compute(std::unique_ptr<MarginalizationPriorFactor>* prior,
     if (report) *report = rep;
     return Status::Ok();
   }
-  const Scaled k_s = ScaledEigen(H_kept_);
-  rep.max_eigenvalue = k_s.values.maxCoeff();
-  std::vector<int> keep;
+  // H* = J^T J by a rank-revealing Cholesky factorisation with complete (diagonal) pivoting
+  // of the Jacobi-scaled H* (LAPACK dpstrf: P^T A P = L L^T, A = S H* S, S =
+  // diag(1/sqrt(H*_ii)); it stops when the largest remaining Schur-complement diagonal is
+  // below relative_eps, so the undetermined directions are left out). J = L_r^T P^T S^-1,
+  // r0 = L_rr^-1 (P^T S g*)_r: J^T r0 = g* on the kept range. A symmetric
+  // eigen-decomposition (Eigen) gave the same prior at 2-10 ms per scan for n = 110-210,
+  // ~75 % of the marginalisation (estimator_bench). Eigen's LDLT is no substitute: it
+  // pivots on the original diagonal, so its pivots are not ordered and a cut loses
+  // information.
+  Eigen::VectorXd d_inv = Eigen::VectorXd::Ones(n);
   for (int i = 0; i < n; ++i) {
-    if (k_s.values[i] > eps_ * rep.max_eigenvalue) keep.push_back(i);
+    if (H_kept_(i, i) > 0) d_inv[i] = 1 / std::sqrt(H_kept_(i, i));
   }
-  rep.rank = static_cast<int>(keep.size());
-  if (keep.empty()) {
+  Eigen::MatrixXd L = d_inv.asDiagonal() * H_kept_ * d_inv.asDiagonal();
+  rep.max_pivot = L.diagonal().maxCoeff();
+  std::vector<int> piv(n);
+  std::vector<double> work(2 * n);
+  int rank = 0, info = 0;
+  const double tol = eps_ * L.trace();  // the trace bounds the largest eigenvalue
+  const char uplo = 'L';
+  dpstrf_(&uplo, &n, L.data(), &n, piv.data(), &rank, &tol, work.data(), &info, 1);
+  if (info < 0) return Status::Error("marginalisation: dpstrf rejected its arguments");
+  rep.rank = rank;
+  if (rank == 0) {
     if (report) *report = rep;
     return Status::Ok();
   }
-  rep.min_kept_eigenvalue = k_s.values[keep.front()];
-  // H* = D U S U^T D = J^T J with J = S^1/2 U^T D; r0 = S^-1/2 U^T D^-1 g*.
-  Eigen::MatrixXd J(rep.rank, n);
-  Eigen::VectorXd r0(rep.rank);
-  const Eigen::VectorXd g_s = k_s.d_inv.cwiseProduct(g_kept_);
-  for (int k = 0; k < rep.rank; ++k) {
-    const double s = k_s.values[keep[k]];
-    const Eigen::VectorXd u = k_s.vectors.col(keep[k]);
-    J.row(k) = std::sqrt(s) * u.cwiseQuotient(k_s.d_inv).transpose();
-    r0[k] = u.dot(g_s) / std::sqrt(s);
+  rep.min_kept_pivot = L(rank - 1, rank - 1) * L(rank - 1, rank - 1);
+  const Eigen::MatrixXd Lr = L.leftCols(rank).triangularView<Eigen::Lower>();
+  Eigen::MatrixXd J(rank, n);
+  Eigen::VectorXd Pg(rank);
+  for (int i = 0; i < n; ++i) {
+    const int col = piv[i] - 1;  // row i of P^T A P is row piv[i] of A (1-based)
+    J.col(col) = Lr.row(i).transpose() / d_inv[col];
+    if (i < rank) Pg[i] = d_inv[col] * g_kept_[col];
   }
+  const Eigen::VectorXd r0 = Lr.topRows(rank).triangularView<Eigen::Lower>().solve(Pg);
   std::vector<PriorBlockInfo> infos;
   for (double* ptr : order) {
     const Block& b = blocks_.at(ptr);

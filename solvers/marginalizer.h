@@ -11,7 +11,8 @@
 // `relative_eps` x the largest treated as zero, so a rank-deficient dropped block cannot
 // inject information):
 //   H* = H_kk - H_km H_mm^+ H_mk,   g* = g_k - H_km H_mm^+ g_m,
-// and H* = J^T J with J = S^1/2 U^T, r0 = S^-1/2 U^T g* over the eigenvalues S kept.
+// and H* = J^T J from a rank-revealing (diagonally pivoted) LDL^T of the Jacobi-scaled H*,
+// pivots below `relative_eps` x the largest dropped.
 // Blocks that residuals use but nobody registered are constants (a frozen map).
 #pragma once
 
@@ -27,9 +28,9 @@
 namespace tunnelsam {
 
 struct MarginalizationReport {
-  int residual_blocks = 0, ignored_blocks = 0;         // ignored: touched no dropped block
-  int dropped_dim = 0, kept_dim = 0, rank = 0;         // tangent dimensions; rank of H*
-  double max_eigenvalue = 0, min_kept_eigenvalue = 0;  // of H*, Jacobi-scaled
+  int residual_blocks = 0, ignored_blocks = 0;  // ignored: touched no dropped block
+  int dropped_dim = 0, kept_dim = 0, rank = 0;  // tangent dimensions; rank of H*
+  double max_pivot = 0, min_kept_pivot = 0;     // of H*'s pivoted LDL^T, Jacobi-scaled
 };
 
 class Marginalizer final : public FactorSink {
