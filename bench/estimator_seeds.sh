@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# Robustness of the sliding window (issue 6) across simulator seeds: the 60 s center-hill
+# acceptance flight (lidar + IMU) with seeds 1..N (different sensor noise, IMU biases,
+# passers-by), `tunnelsam odometry` and `evaluate` on each, one line per seed. Seed 1 is the
+# flight bench/estimator_bench.sh measures in detail; the others show whether its figures
+# carry over. Two flights run at a time (2 cores), so no latency is reported here.
+# Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W=${1:-out/estimator_seeds}
+N=${2:-3}
+CFG=${3:-}
+T=./build/apps/tunnelsam
+[ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
+mkdir -p "$W"
+one() {  # seed
+  local F="$W/flight_$1" O="$W/odometry_$1"
+  [ -d "$F" ] || "$T" simulate --preset center-hill --duration 60 --seed "$1" --cameras 0 \
+    --out "$F" > "$W/simulate_$1.log" 2>&1
+  rm -rf "$O"
+  "$T" ${CFG:+--config "$CFG"} odometry "$F" --out "$O" > "$W/odometry_$1.log" 2>&1 || true
+  "$T" evaluate "$O" --gt "$F" > "$W/evaluate_$1.log" 2>&1 || true
+}
+for ((s = 1; s <= N; s += 2)); do
+  one "$s" &
+  if ((s + 1 <= N)); then one $((s + 1)) & fi
+  wait
+done
+echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}"
+/usr/bin/python3 - "$W" "$N" <<'PY'
+import json, sys
+w, n = sys.argv[1], int(sys.argv[2])
+print("| seed | arc-length RMSE [cm] | axial NEES | own-map y / z [cm] | yaw own map [deg] | "
+      "world z [cm] | roll / pitch [deg] | radius [%] | inclination [deg] |")
+print("|---|---|---|---|---|---|---|---|---|")
+for s in range(1, n + 1):
+    try:
+        j = json.load(open(f"{w}/odometry_{s}/evaluation/summary.json"))
+    except (OSError, ValueError) as e:
+        print(f"| {s} | failed: {e} |||||||")
+        continue
+    o, mp = j["own_map"], j["map"]
+    print(f"| {s} | {100 * o['axial_travelled_m']['rmse']:.1f} | {o['axial_nees']:.0f} | "
+          f"{100 * o['cross_section_y_m']['rmse']:.2f} / {100 * o['cross_section_z_m']['rmse']:.2f} | "
+          f"{o['yaw_deg']['rmse']:.2f} | {100 * j['cross_section_z_m']['rmse']:.1f} | "
+          f"{j['roll_deg']['rmse']:.2f} / {j['pitch_deg']['rmse']:.2f} | "
+          f"{mp['radius_pct']['rmse']:.2f} | {mp['inclination_deg']['rmse']:.2f} |")
+PY
