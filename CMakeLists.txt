@@ -30,6 +30,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 find_package(LAPACK REQUIRED)  # dpstrf (rank-revealing Cholesky) in the marginaliser
+find_package(OpenMP REQUIRED COMPONENTS CXX)  # only to keep CHOLMOD on one thread (apps/main.cc)
 # ROS1 bags without ROS (Debian's librosbag-storage-dev): rosbag/bag.h pulls in the ROS 2
 # pluginlib Debian ships, hence the extra include paths (../shared/docs/ENVIRONMENT.md).
 find_package(BZip2 REQUIRED)

@@ -14,6 +14,6 @@ target_compile_definitions(tunnelsam_app_lib PRIVATE
   TUNNELSAM_SCRIPTS_DIR="${PROJECT_SOURCE_DIR}/scripts")
 
 add_executable(tunnelsam main.cc)
-target_link_libraries(tunnelsam PRIVATE tunnelsam_app_lib)
+target_link_libraries(tunnelsam PRIVATE tunnelsam_app_lib OpenMP::OpenMP_CXX)
 target_compile_definitions(tunnelsam PRIVATE TUNNELSAM_VERSION="${PROJECT_VERSION}")
 install(TARGETS tunnelsam RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

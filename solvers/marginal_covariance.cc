@@ -6,10 +6,87 @@
 #include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
+#include <algorithm>
 #include <map>
 #include <set>
+#include <tuple>
+#include <utility>
 
 namespace tunnelsam {
+namespace {
+
+// The lower triangle of J^T J for a Jacobian in Ceres' CRS form (Gustavson's column-by-column
+// sparse product over J's columns). Written here because neither Eigen nor Ceres' public API
+// has a sparse J^T J that forms only one triangle: Eigen's `J.transpose() * J` forms both
+// (0.73 s of the 1.65 s covariance step on TagSLAM's test_14, 3.5 M Jacobian entries; this
+// takes about a third of that), and everything downstream reads the lower triangle only.
+Eigen::SparseMatrix<double> LowerGram(ceres::CRSMatrix* jacobian, int dim) {
+  ceres::CRSMatrix& J = *jacobian;
+  // Rows with their columns ascending (Ceres writes them so; kept cheap to check).
+  for (int r = 0; r < J.num_rows; ++r) {
+    const int b = J.rows[r], e = J.rows[r + 1];
+    if (std::is_sorted(J.cols.begin() + b, J.cols.begin() + e)) continue;
+    std::vector<std::pair<int, double>> row;
+    for (int i = b; i < e; ++i) row.emplace_back(J.cols[i], J.values[i]);
+    std::sort(row.begin(), row.end());
+    for (int i = b; i < e; ++i) std::tie(J.cols[i], J.values[i]) = row[i - b];
+  }
+  // J's columns (J^T's rows): row indices and values per column, rows ascending.
+  std::vector<int> col_start(dim + 1, 0);
+  for (int c : J.cols) ++col_start[c + 1];
+  for (int c = 0; c < dim; ++c) col_start[c + 1] += col_start[c];
+  std::vector<int> col_rows(J.cols.size());
+  std::vector<double> col_vals(J.cols.size());
+  {
+    std::vector<int> next(col_start.begin(), col_start.end() - 1);
+    for (int r = 0; r < J.num_rows; ++r) {
+      for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) {
+        const int k = next[J.cols[i]]++;
+        col_rows[k] = r;
+        col_vals[k] = J.values[i];
+      }
+    }
+  }
+  // H(:, j) for rows >= j: sum over the rows r of J holding column j of J(r, j) J(r, k).
+  std::vector<double> acc(dim, 0.0);
+  std::vector<int> mark(dim, -1), pattern;
+  std::vector<int> outer(dim + 1, 0), inner;
+  std::vector<double> values;
+  inner.reserve(2 * J.cols.size());
+  values.reserve(2 * J.cols.size());
+  for (int j = 0; j < dim; ++j) {
+    pattern.clear();
+    for (int p = col_start[j]; p < col_start[j + 1]; ++p) {
+      const int r = col_rows[p];
+      const double v = col_vals[p];
+      // Start at column j in row r.
+      const int* first = std::lower_bound(&J.cols[J.rows[r]], &J.cols[0] + J.rows[r + 1], j);
+      for (int i = static_cast<int>(first - &J.cols[0]); i < J.rows[r + 1]; ++i) {
+        const int k = J.cols[i];
+        if (mark[k] != j) {
+          mark[k] = j;
+          acc[k] = 0;
+          pattern.push_back(k);
+        }
+        acc[k] += v * J.values[i];
+      }
+    }
+    std::sort(pattern.begin(), pattern.end());
+    for (int k : pattern) {
+      inner.push_back(k);
+      values.push_back(acc[k]);
+    }
+    outer[j + 1] = static_cast<int>(inner.size());
+  }
+  Eigen::SparseMatrix<double> H(dim, dim);
+  H.resizeNonZeros(static_cast<Eigen::Index>(inner.size()));
+  std::copy(outer.begin(), outer.end(), H.outerIndexPtr());
+  std::copy(inner.begin(), inner.end(), H.innerIndexPtr());
+  std::copy(values.begin(), values.end(), H.valuePtr());
+  return H;
+}
+
+}  // namespace
 
 Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<double*>& wanted,
                                   MarginalCovariances* out, double weak_pivot) {
@@ -40,16 +117,7 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &crs) || crs.num_cols != dim) {
     return Status::Error("marginal covariance: a residual could not be evaluated");
   }
-  std::vector<Eigen::Triplet<double>> tr;
-  tr.reserve(crs.values.size());
-  for (int r = 0; r < crs.num_rows; ++r) {
-    for (int i = crs.rows[r]; i < crs.rows[r + 1]; ++i) {
-      tr.emplace_back(r, crs.cols[i], crs.values[i]);
-    }
-  }
-  Eigen::SparseMatrix<double> J(crs.num_rows, dim);
-  J.setFromTriplets(tr.begin(), tr.end());
-  Eigen::SparseMatrix<double> H = J.transpose() * J;
+  Eigen::SparseMatrix<double> H = LowerGram(&crs, dim);
   // Each block's own information, before the regulariser.
   for (double* b : blocks) {
     const int o = offset[b], n = problem->ParameterBlockTangentSize(b);
@@ -98,15 +166,11 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
     for (int k = 0; k < nr; ++k) new_index[rest[amd.indices()[k]]] = k;
   }
   for (int m = 0; m < nk; ++m) new_index[want_cols[m]] = nr + m;
-  std::vector<Eigen::Triplet<double>> hp;
-  hp.reserve(H.nonZeros());
-  for (int c = 0; c < H.outerSize(); ++c) {
-    for (Eigen::SparseMatrix<double>::InnerIterator it(H, c); it; ++it) {
-      hp.emplace_back(new_index[it.row()], new_index[c], it.value());
-    }
-  }
+  // P H P^T with P moving column c to new_index[c] (lower triangle suffices for the LDL^T).
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> perm(dim);
+  for (int c = 0; c < dim; ++c) perm.indices()[c] = new_index[c];
   Eigen::SparseMatrix<double> Hp(dim, dim);
-  Hp.setFromTriplets(hp.begin(), hp.end());
+  Hp.selfadjointView<Eigen::Lower>() = H.selfadjointView<Eigen::Lower>().twistedBy(perm);
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>>
       ldlt(Hp);
   if (ldlt.info() != Eigen::Success) {

@@ -35,6 +35,7 @@ bool TagSlamConfig::IsValid(std::string* why) const {
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
   if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
   if (!(initial_trust_region > 0)) return fail("initial_trust_region must be > 0");
+  if (!(refine_until >= 0 && refine_until <= 1)) return fail("refine_until must be in [0, 1]");
   if (trust_region != "levenberg_marquardt" && trust_region != "dogleg") {
     return fail("trust_region must be levenberg_marquardt or dogleg (got " + trust_region + ")");
   }
@@ -1328,7 +1329,8 @@ Status TagSlam::Run(TagSlamReport* rep) {
   size_t next_refine = 64;
   for (size_t f = 0; f < m.frames.size(); ++f) {
     m.ProcessFrame(static_cast<int>(f), false);
-    if (m.cfg.refine_iterations > 0 && m.corners.size() >= next_refine) {
+    if (m.cfg.refine_iterations > 0 && m.corners.size() >= next_refine &&
+        f < m.cfg.refine_until * m.frames.size()) {
       m.Refine(m.cfg.refine_iterations);
       next_refine = 4 * m.corners.size();
     }

@@ -49,6 +49,10 @@ struct TagSlamConfig {
   // Re-optimisation of everything established so far whenever the number of accepted
   // detections has grown fourfold (0: off), iterations each.
   int refine_iterations = 5;
+  // ... only while fewer than this fraction of the frames are processed: the final batch
+  // redoes a late one (test_14: the last, at frame 3817 of 5178, cost 0.75 s of 7.9 and
+  // changed no accepted detection or result).
+  double refine_until = 0.5;
   // Final batch.
   int max_iterations = 100;
   std::string trust_region = "levenberg_marquardt";  // | dogleg
@@ -86,6 +90,8 @@ struct TagSlamConfig {
     v("corner_loss_scale", corner_loss_scale, "robust loss scale [pixel_noise]");
     v("refine_iterations", refine_iterations,
       "iterations of the intermediate re-optimisations (each time the detections grow 4x; 0: off)");
+    v("refine_until", refine_until,
+      "intermediate re-optimisations only before this fraction of the frames (1: throughout)");
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
     v("trust_region", trust_region, "final batch strategy: levenberg_marquardt | dogleg");
     v("function_tolerance", function_tolerance, "relative cost change that ends the batch");
