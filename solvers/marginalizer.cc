@@ -185,18 +185,16 @@ Status Marginalizer::Compute(std::unique_ptr<MarginalizationPriorFactor>* prior,
   // H* = J^T J by a rank-revealing Cholesky factorisation with complete (diagonal) pivoting
   // of the Jacobi-scaled H* (LAPACK dpstrf: P^T A P = L L^T, A = S H* S, S =
   // diag(1/sqrt(H*_ii)); it stops when the largest remaining Schur-complement diagonal is
-  // below relative_eps, so the undetermined directions are left out). J = L_r^T P^T S^-1,
-  // r0 = L_rr^-1 (P^T S g*)_r: J^T r0 = g* on the kept range. A symmetric
-  // eigen-decomposition (Eigen) gave the same prior at 2-10 ms per scan for n = 110-210,
-  // ~75 % of the marginalisation (estimator_bench). Eigen's LDLT is no substitute: it
-  // pivots on the original diagonal, so its pivots are not ordered and a cut loses
-  // information.
+  // below relative_eps x trace(A), so the undetermined directions are left out). J = L_r^T P^T
+  // S^-1, r0 = L_rr^-1 (P^T S g*)_r: J^T r0 = g* on the kept range. A symmetric eigen-decomposition
+  // (Eigen) gave the same prior at 2-10 ms per scan for n = 110-210, ~75 % of the marginalisation
+  // (estimator_bench). Eigen's LDLT is no substitute: it pivots on the original diagonal, so its
+  // pivots are not ordered and a cut loses information.
   Eigen::VectorXd d_inv = Eigen::VectorXd::Ones(n);
   for (int i = 0; i < n; ++i) {
     if (H_kept_(i, i) > 0) d_inv[i] = 1 / std::sqrt(H_kept_(i, i));
   }
   Eigen::MatrixXd L = d_inv.asDiagonal() * H_kept_ * d_inv.asDiagonal();
-  rep.max_pivot = L.diagonal().maxCoeff();
   std::vector<int> piv(n);
   std::vector<double> work(2 * n);
   int rank = 0, info = 0;
@@ -209,6 +207,7 @@ Status Marginalizer::Compute(std::unique_ptr<MarginalizationPriorFactor>* prior,
     if (report) *report = rep;
     return Status::Ok();
   }
+  rep.max_pivot = L(0, 0) * L(0, 0);
   rep.min_kept_pivot = L(rank - 1, rank - 1) * L(rank - 1, rank - 1);
   const Eigen::MatrixXd Lr = L.leftCols(rank).triangularView<Eigen::Lower>();
   Eigen::MatrixXd J(rank, n);

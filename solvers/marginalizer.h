@@ -11,8 +11,9 @@
 // `relative_eps` x the largest treated as zero, so a rank-deficient dropped block cannot
 // inject information):
 //   H* = H_kk - H_km H_mm^+ H_mk,   g* = g_k - H_km H_mm^+ g_m,
-// and H* = J^T J from a rank-revealing (diagonally pivoted) LDL^T of the Jacobi-scaled H*,
-// pivots below `relative_eps` x the largest dropped.
+// and H* = J^T J from a rank-revealing Cholesky factorisation (complete pivoting, LAPACK
+// dpstrf) of the Jacobi-scaled H*, stopped where the remaining Schur-complement diagonal
+// falls below `relative_eps` x its trace: the directions below that are left out.
 // Blocks that residuals use but nobody registered are constants (a frozen map).
 #pragma once
 
@@ -30,7 +31,7 @@ namespace tunnelsam {
 struct MarginalizationReport {
   int residual_blocks = 0, ignored_blocks = 0;  // ignored: touched no dropped block
   int dropped_dim = 0, kept_dim = 0, rank = 0;  // tangent dimensions; rank of H*
-  double max_pivot = 0, min_kept_pivot = 0;     // of H*'s pivoted LDL^T, Jacobi-scaled
+  double max_pivot = 0, min_kept_pivot = 0;     // first and last kept L_ii^2, Jacobi-scaled
 };
 
 class Marginalizer final : public FactorSink {
