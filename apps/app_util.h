@@ -12,4 +12,9 @@ bool RunPlotScript(const std::string& name, const std::string& dir);
 // Peak resident memory of this process so far [MB].
 double PeakRssMb();
 
+// Process-wide settings `tunnelsam` makes before anything runs (see the .cc): OpenMP regions
+// inactive (one core, unless OMP_MAX_ACTIVE_LEVELS or OMP_THREAD_LIMIT is set) and glibc
+// keeping freed large blocks for reuse.
+void ConfigureProcess();
+
 }  // namespace tunnelsam::app
