@@ -13,6 +13,7 @@ D=../shared/data/tagslam_test
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 CASES=${*:-"1 2 3 4 11 12 13 14 21 22 20"}
 mkdir -p "$W"
+rm -f "$W/start.time"
 for n in $CASES; do
   c=test_$n
   echo "== $c" >&2
@@ -26,13 +27,17 @@ for n in $CASES; do
       echo "$c: compare failed (see $W/$c.compare.log)" >&2
   fi
 done
+# Process start alone (loading the shared libraries): the floor under every case's wall time.
+for i in 1 2 3; do /usr/bin/time -f "%e" -a -o "$W/start.time" "$T" --version > /dev/null; done
 /usr/bin/python3 - "$W" $CASES <<'PY'
 import json, os, sys
 w, cases = sys.argv[1], sys.argv[2:]
 tagslam = {1: (0.7, 98), 2: (4.5, 206), 3: (73.8, 235), 4: (1.2, 98), 11: (23.7, 251),
            12: (22.3, 251), 13: (11.0, 484), 14: (68.4, 590), 21: (2.5, 166), 22: (0.2, 78)}
 cpu = open('/proc/cpuinfo').read().split('model name')[1].split(':')[1].splitlines()[0].strip()
-print(f"machine: {cpu}, {os.cpu_count()} cores; one thread\n")
+print(f"machine: {cpu}, {os.cpu_count()} cores; one thread")
+starts = sorted(float(x) for x in open(f"{w}/start.time").read().split())
+print(f"process start (`tunnelsam --version`, median of {len(starts)}): {starts[len(starts) // 2]:.2f} s\n")
 print("| case | frames | detections used | rig frames (ours/TagSLAM) | rig mean diff [cm] / [deg] | same, frames in >= 2 detections (n) | "
       "tags mean diff [cm] / [deg] | extrinsics [cm] / [deg] | corner RMS ours / TagSLAM [px] | "
       "wall [s] (final batch) | TagSLAM wall [s] | speed-up | peak RSS [MB] (TagSLAM) |")
