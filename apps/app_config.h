@@ -10,6 +10,7 @@
 #include "core/map/tag_centreline.h"
 #include "datasets/simulator.h"
 #include "frontends/imu/static_initializer.h"
+#include "frontends/lidar/end_wall.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
 #include "frontends/tags/tag_detector.h"
@@ -28,6 +29,7 @@ struct Config {
   StaticInitConfig static_init;        // static initialisation
   LidarPreprocessConfig lidar;         // scan preprocessing
   KnotFitConfig knots;                 // per-scan knot fitting (chord from map.chord)
+  EndWallConfig end_walls;             // end walls (gates) in the scans: axial measurements
   FactorsConfig factors;               // factor families of the graph (switches for ablations)
   MapBuilderConfig map_builder;        // growing the world map from per-scan knots
   WindowConfig window;                 // the sliding-window smoother
@@ -42,10 +44,10 @@ struct Config {
   bool IsValid(std::string* why) const {
     return map.IsValid(why) && info.IsValid(why) && sim.IsValid(why) && imu.IsValid(why) &&
            static_init.IsValid(why) && lidar.IsValid(why) && knots.IsValid(why) &&
-           factors.IsValid(why) && map_builder.IsValid(why) && window.IsValid(why) &&
-           batch.IsValid(why) && chain.IsValid(why) && tunnel_tags.IsValid(why) &&
-           tag_detector.IsValid(why) && tagslam.IsValid(why) && benchmark.IsValid(why) &&
-           tag_centreline.IsValid(why);
+           end_walls.IsValid(why) && factors.IsValid(why) && map_builder.IsValid(why) &&
+           window.IsValid(why) && batch.IsValid(why) && chain.IsValid(why) &&
+           tunnel_tags.IsValid(why) && tag_detector.IsValid(why) && tagslam.IsValid(why) &&
+           benchmark.IsValid(why) && tag_centreline.IsValid(why);
   }
   template <class V>
   void Visit(V& v) {
@@ -56,6 +58,7 @@ struct Config {
     v.Section("static_init", static_init);
     v.Section("lidar", lidar);
     v.Section("knots", knots);
+    v.Section("end_walls", end_walls);
     v.Section("factors", factors);
     v.Section("map_builder", map_builder);
     v.Section("window", window);

@@ -4,7 +4,8 @@
 // estimate, or the batch's), trajectory_realtime.tum (each keyframe right after its own
 // scan's solve, what a robot had), trajectory_local.csv (s, y, z, roll, pitch, yaw in the
 // estimated map's frames A(s)/G(s) with sigmas), map.yaml, timing.csv, observability.csv,
-// config.yaml (effective) and summary.json; with --tag-map, once the map is registered,
+// config.yaml (effective), summary.json and, when end walls (gates) were seen, walls.csv (the
+// planes n . x = d in W); with --tag-map, once the map is registered,
 // trajectory_map.tum (the trajectory in the map's frame). With camera images in the dataset and
 // factors.tags enabled, the images are run through the AprilTag detector (config
 // tag_detector) in time order and the tags become landmarks (config tunnel_tags): tags.yaml
@@ -45,6 +46,7 @@ EstimatorConfig ToEstimatorConfig(const Config& c) {
   e.static_init = c.static_init;
   e.lidar = c.lidar;
   e.knots = c.knots;
+  e.walls = c.end_walls;
   e.factors = c.factors;
   e.map_builder = c.map_builder;
   e.window = c.window;
@@ -248,7 +250,7 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
     std::ofstream f(out + "/timing.csv");
     f << "t_ns,keyframe,frontend_ms,solve_ms,marginalize_ms,total_ms,iterations,residuals,"
          "knots_fitted,map_knots,associate_ms,ceres_ms,observability_ms,still,tag_observations,"
-         "tags_gated,skipped\n";
+         "tags_gated,wall_points,skipped\n";
     for (const ScanReport& r : reports) {
       std::string why = r.skipped;
       std::replace(why.begin(), why.end(), ',', ';');
@@ -256,7 +258,8 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
         << r.marginalize_ms << ',' << r.total_ms << ',' << r.iterations << ','
         << r.association.added << ',' << r.knots_fitted << ',' << r.map_knots << ','
         << r.associate_ms << ',' << r.ceres_ms << ',' << r.observability_ms << ',' << int(r.still)
-        << ',' << r.tag_observations << ',' << r.tags_gated << ",\"" << why << "\"\n";
+        << ',' << r.tag_observations << ',' << r.tags_gated << ',' << r.wall_points << ",\"" << why
+        << "\"\n";
     }
   }
   {
@@ -268,6 +271,15 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
         << o.info_vertical << ',' << o.info_roll << ',' << o.sigma_axial << ',' << o.sigma_lateral
         << ',' << o.sigma_vertical << ',' << o.sigma_roll << '\n';
     }
+  }
+  if (const std::vector<Estimator::Wall> walls = est.Walls(); !walls.empty()) {
+    std::ofstream f(out + "/walls.csv");
+    f << "wall_id,nx,ny,nz,d,keyframes\n";
+    for (const Estimator::Wall& w : walls) {
+      f << w.id << ',' << w.n.x() << ',' << w.n.y() << ',' << w.n.z() << ',' << w.d << ','
+        << w.keyframes << '\n';
+    }
+    if (!f) return Status::Error(out + "/walls.csv: write failed");
   }
   if (const std::vector<TagPose> tags = est.Tags(); !tags.empty()) {
     TS_RETURN_IF_ERROR(WriteTagPosesYaml(out + "/tags.yaml", "tunnel", tags));

@@ -20,10 +20,14 @@ struct KnotChainSigmas {
   double tangent = 0.01;   // [rad]
   double curvature = 0.1;  // [1/m]: penstock bends have radii of several diameters (>= 10 m)
   double radius = 0.01;    // [m] per chord
+  // KnotBendChangeFactor over three consecutive knots [1/m] (0: none); the batch's only: in
+  // the window it made the map worse (60 s flight seeds 1 / 3: inclination 0.49 -> 0.79,
+  // 0.71 -> 1.54 deg).
+  double curvature_change = 0.1;
 
   bool IsValid(std::string* why) const {
-    if (!(chord > 0 && tangent > 0 && curvature > 0 && radius > 0)) {
-      if (why) *why = "chain: sigmas must be > 0";
+    if (!(chord > 0 && tangent > 0 && curvature > 0 && radius > 0 && curvature_change >= 0)) {
+      if (why) *why = "chain: sigmas must be > 0 (curvature_change >= 0, 0 = off)";
       return false;
     }
     return true;
@@ -34,6 +38,8 @@ struct KnotChainSigmas {
     v("tangent", tangent, "knot tangents' asymmetry about their chord [rad]");
     v("curvature", curvature, "bending between adjacent knots [1/m]");
     v("radius", radius, "radius change per chord [m]");
+    v("curvature_change", curvature_change,
+      "bend change over three knots [1/m] (0: off; zero along any circular arc)");
   }
 };
 

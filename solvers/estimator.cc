@@ -31,6 +31,17 @@ ceres::Problem::Options ProblemOptions() {
   return po;
 }
 
+// The ids of a store map's entries whose block (`block(state)`) the prior holds.
+template <class Map, class Block>
+std::set<int> IdsInPrior(const std::vector<double*>& prior_blocks, const Map& states, Block block) {
+  const std::set<double*> blocks(prior_blocks.begin(), prior_blocks.end());
+  std::set<int> ids;
+  for (const auto& [id, st] : states) {
+    if (blocks.count(block(*st))) ids.insert(id);
+  }
+  return ids;
+}
+
 // A new knot's prior: only its slide along the spine (KnotSlidePrior).
 ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
   return new KnotSlidePrior(k.r, k.t, sigma);
@@ -101,6 +112,11 @@ struct Estimator::Keyframe {
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;
   std::optional<Eigen::Matrix<double, 6, 1>> local;  // in the map when it left the window
   std::vector<TagObservation> tags;
+  struct WallObservation {
+    int wall = 0;  // store id
+    std::vector<ScanPoint> points;
+  };
+  std::vector<WallObservation> walls;
 };
 
 Estimator::Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
@@ -385,12 +401,77 @@ void Estimator::MaybeRegisterTagMap() {
 }
 
 std::set<int> Estimator::PriorTagIds() const {
-  std::set<double*> blocks(prior_blocks_.begin(), prior_blocks_.end());
-  std::set<int> ids;
-  for (const auto& [id, ts] : store_.tags()) {
-    if (blocks.count(ts->pose)) ids.insert(id);
+  return IdsInPrior(prior_blocks_, store_.tags(), [](auto& st) { return st.pose; });
+}
+
+std::set<int> Estimator::PriorWallIds() const {
+  return IdsInPrior(prior_blocks_, store_.walls(), [](auto& st) { return st.block; });
+}
+
+int Estimator::AttachWalls(const ProcessedScan& scan, const KnotFitResult& fit, const Pose& T_W_L,
+                           Keyframe* kf) {
+  std::vector<EndWall> found;
+  if (Status st = DetectEndWalls(scan, fit, config_.walls, &found); !st.ok()) {
+    spdlog::warn("end walls: {}", st.message());
+    return 0;
   }
-  return ids;
+  int residuals = 0;
+  for (const EndWall& w : found) {
+    const Eigen::Vector3d n_W = T_W_L.q * w.n;
+    const double d_W = w.d + n_W.dot(T_W_L.p);
+    // The known wall this is (the predicted pose's axial drift stays well inside
+    // match_distance over the few seconds a gate is in view), else a new one.
+    int id = -1;
+    double best = config_.walls.match_distance;
+    for (const auto& [wid, ws] : store_.walls()) {
+      const double off = std::abs(ws->n().dot(T_W_L * w.centroid) - ws->d());
+      if (ws->n().dot(n_W) >= std::cos(config_.walls.match_angle_deg * M_PI / 180) && off < best) {
+        best = off;
+        id = wid;
+      }
+    }
+    if (id < 0) {
+      id = store_.walls().empty() ? 0 : store_.walls().rbegin()->first + 1;
+      if (!store_.AddWall(id, n_W, d_W, nullptr).ok()) continue;
+      spdlog::info("end wall {} at {:.2f} s: {} points, {:.1f} m ahead of the sensor", id,
+                   kf->state.t_ns * 1e-9, w.inliers.size(), -w.d);
+    }
+    Keyframe::WallObservation o;
+    o.wall = id;
+    const size_t n = w.inliers.size(), keep = std::min<size_t>(n, config_.walls.max_points);
+    for (size_t j = 0; j < keep; ++j) {
+      const ProcessedPoint& p = scan.points[w.inliers[j * n / keep]];
+      o.points.push_back({p.p.cast<double>(), p.cov.cast<double>()});
+    }
+    residuals += static_cast<int>(o.points.size());
+    kf->walls.push_back(std::move(o));
+  }
+  return residuals;
+}
+
+int Estimator::AddWallFactors(FactorSink* sink, Keyframe* kf) {
+  if (!config_.factors.wall.enabled) return 0;
+  int n = 0;
+  for (const auto& o : kf->walls) {
+    if (WallState* w = store_.wall(o.wall)) {
+      n += builder_->AddWallPoints(sink, &kf->state, w, o.points, config_.walls.flatness);
+    }
+  }
+  return n;
+}
+
+std::vector<Estimator::Wall> Estimator::Walls() const {
+  std::map<int, int> seen;
+  auto count = [&](const Keyframe& kf) {
+    for (const auto& o : kf.walls) ++seen[o.wall];
+  };
+  for (const auto& kf : history_) count(*kf);
+  for (const auto& kf : window_) count(*kf);
+  std::vector<Wall> out;
+  for (const auto& [id, ws] : store_.walls()) {
+    out.push_back({id, ws->n(), ws->d(), seen[id]});
+  }
+  return out;
 }
 
 std::vector<TagPose> Estimator::Tags() const {
@@ -562,6 +643,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);
+  if (config_.factors.wall.enabled) rep->wall_points = AttachWalls(processed, fit, T_W_L, kf);
   if (!cameras_.empty()) {
     AttachTagFrames(t_end, rep);
   }
@@ -602,12 +684,7 @@ int Estimator::AddInitialPriors(FactorSink* sink, KeyframeState* first) const {
 }
 
 std::set<int> Estimator::PriorKnotIds() const {
-  std::set<double*> blocks(prior_blocks_.begin(), prior_blocks_.end());
-  std::set<int> ids;
-  for (const auto& [id, ks] : store_.knots()) {
-    if (blocks.count(ks->block)) ids.insert(id);
-  }
-  return ids;
+  return IdsInPrior(prior_blocks_, store_.knots(), [](auto& st) { return st.block; });
 }
 
 void Estimator::SyncMapFromStore() {
@@ -660,8 +737,19 @@ void Estimator::SolveWindow(ScanReport* rep) {
     for (const auto& kf : window_) {
       for (const TagObservation& o : kf->tags) tags.insert(o.tag);
     }
+    std::set<int> walls = PriorWallIds();
+    for (const auto& kf : window_) {
+      for (const auto& o : kf->walls) walls.insert(o.wall);
+    }
     for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (int id : knots) builder_->AddKnotBlock(&problem, store_.knot(id));
+    if (config_.factors.wall.enabled) {
+      // A frozen wall seen again is a fresh variable from its frozen value (like a knot).
+      for (int id : walls) {
+        frozen_walls_.erase(id);
+        builder_->AddWallBlock(&problem, store_.wall(id));
+      }
+    }
     if (config_.factors.tags.enabled) {
       for (int id : tags) builder_->AddTagBlock(&problem, store_.tag(id), frozen_tags_.count(id));
     }
@@ -678,6 +766,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
       }
       if (kf.still) builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
+      AddWallFactors(&sink, &kf);
       if (i == 0) rep->tags_gated = 0;
       const int added = AddTagFactors(&sink, &kf);
       if (config_.factors.tags.enabled) rep->tags_gated += static_cast<int>(kf.tags.size()) - added;
@@ -687,6 +776,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
       if (knots.count(id + 1) && !absorbed_pairs_.count(id)) {
         builder_->AddKnotPair(&sink, store_.knot(id), store_.knot(id + 1), config_.chain);
       }
+
       auto kp = knot_priors_.find(id);
       if (kp != knot_priors_.end() && config_.factors.prior.enabled) {
         sink.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
@@ -819,6 +909,22 @@ void Estimator::Marginalise() {
       if (dropped) tag_drop.insert(id);
       m.AddBlock(store_.tag(id)->pose, 7, builder_->pose_manifold(), dropped);
     }
+    // Walls like knots: variable if the old keyframe or the prior holds them; dropped (then
+    // frozen) when no later window keyframe sees them.
+    std::set<int> wall_later, wall_drop;
+    if (config_.factors.wall.enabled) {
+      std::set<int> wall_variable = PriorWallIds();
+      for (size_t i = 1; i < window_.size(); ++i) {
+        for (const auto& o : window_[i]->walls) wall_later.insert(o.wall);
+      }
+      for (const auto& o : old.walls) wall_variable.insert(o.wall);
+      for (int id : wall_variable) {
+        const bool dropped = !wall_later.count(id);
+        if (dropped) wall_drop.insert(id);
+        m.AddBlock(store_.wall(id)->block, 4, builder_->wall_manifold(), dropped);
+      }
+      AddWallFactors(&m, &old);
+    }
     {
       // Marginalised: detections (>= marginalise_min_area_px) of tags seen by
       // marginalise_min_keyframes keyframes or held by the prior already; the others leave
@@ -888,6 +994,7 @@ void Estimator::Marginalise() {
     prior_blocks_ = blocks;
     frozen_.insert(drop.begin(), drop.end());
     frozen_tags_.insert(tag_drop.begin(), tag_drop.end());
+    frozen_walls_.insert(wall_drop.begin(), wall_drop.end());
     if (map_.size() >= 2) {
       const Pose T = old.state.T_W_B();
       const LocalPosition lp = map_.ToLocal(T.p);
@@ -963,6 +1070,9 @@ Status Estimator::SolveBatch(BatchReport* report) {
     ProblemSink sink(&problem);
     for (Keyframe* kf : kfs) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (KnotState* k : knots) builder_->AddKnotBlock(&problem, k);
+    if (config_.factors.wall.enabled) {
+      for (const auto& [id, ws] : store_.walls()) builder_->AddWallBlock(&problem, ws.get());
+    }
     if (config_.factors.tags.enabled) {
       for (const auto& [id, ts] : store_.tags()) {
         builder_->AddTagBlock(&problem, ts.get(), MapTag(id));  // a registered map: fixed
@@ -991,6 +1101,7 @@ Status Estimator::SolveBatch(BatchReport* report) {
       rep.residuals += (round == 0 ? *first_round : *builder_)
                            .AddCylinder(&sink, &kf.state, kf.points, assoc[i], &store_);
       rep.residuals += AddTagFactors(&sink, &kf);
+      rep.residuals += AddWallFactors(&sink, &kf);
     }
     rep.residuals += builder_->AddKnotChain(&sink, &store_, config_.chain);
     if (config_.factors.prior.enabled) {
@@ -1040,6 +1151,7 @@ Status Estimator::SolveBatch(BatchReport* report) {
   }
   frozen_.clear();
   frozen_tags_.clear();
+  frozen_walls_.clear();
   for (const auto& [id, T] : tag_map_) {
     if (MapTag(id)) frozen_tags_.insert(id);
   }

@@ -35,6 +35,7 @@
 #include "factors/knot_chain_factor.h"
 #include "factors/marginalization_prior_factor.h"
 #include "frontends/imu/static_initializer.h"
+#include "frontends/lidar/end_wall.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
 #include "frontends/tags/tag_detector.h"
@@ -196,6 +197,7 @@ struct EstimatorConfig {
   StaticInitConfig static_init;
   LidarPreprocessConfig lidar;
   KnotFitConfig knots;  // chord taken from map.chord
+  EndWallConfig walls;  // end walls (gates) as axial measurements (factors.wall)
   FactorsConfig factors;
   MapBuilderConfig map_builder;
   WindowConfig window;
@@ -225,7 +227,8 @@ struct ScanReport {
   double frontend_ms = 0, solve_ms = 0, marginalize_ms = 0, total_ms = 0;
   double associate_ms = 0, ceres_ms = 0, observability_ms = 0;  // parts of solve_ms
   int tag_observations = 0, tags_added = 0;  // detections attached to this keyframe, new tags
-  int tags_gated = 0;  // window detections left out of the last solve (max_error_px)
+  int tags_gated = 0;   // window detections left out of the last solve (max_error_px)
+  int wall_points = 0;  // end-wall residuals of this keyframe (0: no wall seen)
   std::optional<Observability> observability;
 };
 
@@ -296,6 +299,14 @@ class Estimator {
   std::optional<Pose> TagMapRegistration() const { return T_W_M_; }
   // The newest keyframe's time when the map was registered (0 before).
   int64_t TagMapRegistrationTime() const { return map_registered_t_ns_; }
+  // End walls (gates) seen so far: the planes n . x = d in W at their current values.
+  struct Wall {
+    int id = 0;
+    Eigen::Vector3d n = Eigen::Vector3d::UnitX();
+    double d = 0;
+    int keyframes = 0;  // keyframes that saw it
+  };
+  std::vector<Wall> Walls() const;
   // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values.
   std::vector<TagPose> Tags() const;
   // Per tag id: how many keyframes saw it (a tag seen by one keyframe is mapped from that
@@ -330,6 +341,12 @@ class Estimator {
   int AddTagFactors(FactorSink* sink, Keyframe* kf,
                     const std::function<bool(const TagObservation&)>& use = {});
   std::set<int> PriorTagIds() const;
+  std::set<int> PriorWallIds() const;
+  // End walls in the scan (factors.wall) attached to the keyframe: matched to known walls or
+  // new ones; returns the residual count.
+  int AttachWalls(const ProcessedScan& scan, const KnotFitResult& fit, const Pose& T_W_L,
+                  Keyframe* kf);
+  int AddWallFactors(FactorSink* sink, Keyframe* kf);
 
   static KeyframeEstimate EstimateOf(const Keyframe& kf);
 
@@ -373,6 +390,7 @@ class Estimator {
   };
   std::deque<TagFrame> tag_frames_;
   std::set<int> frozen_tags_;
+  std::set<int> frozen_walls_;  // walls no window keyframe sees (constants until seen again)
   // The surveyed tag map, its registration, and the keyframe views of its tags before that.
   std::map<int, Pose> tag_map_;
   std::optional<Pose> T_W_M_;

@@ -10,8 +10,10 @@
 #include "factors/gauge_prior_factor.h"
 #include "factors/imu_factor.h"
 #include "factors/keyframe_tag_factor.h"
+#include "factors/knot_bend_change_factor.h"
 #include "factors/knot_manifold.h"
 #include "factors/vector_prior_factor.h"
+#include "factors/wall_point_factor.h"
 
 namespace tunnelsam {
 
@@ -53,7 +55,8 @@ FactorBuilder::FactorBuilder(const FactorsConfig& factors, const ImuNoise& imu_n
       T_B_L_(T_B_L),
       map_(map),
       pose_manifold_(new PoseManifold),
-      knot_manifold_(new KnotManifold) {}
+      knot_manifold_(new KnotManifold),
+      wall_manifold_(new WallManifold) {}
 
 FactorBuilder::~FactorBuilder() = default;
 
@@ -70,6 +73,26 @@ void FactorBuilder::AddKnotBlock(ceres::Problem* problem, KnotState* knot) const
 void FactorBuilder::AddTagBlock(ceres::Problem* problem, TagState* tag, bool constant) const {
   problem->AddParameterBlock(tag->pose, 7, pose_manifold_.get());
   if (constant) problem->SetParameterBlockConstant(tag->pose);
+}
+
+void FactorBuilder::AddWallBlock(ceres::Problem* problem, WallState* wall) const {
+  problem->AddParameterBlock(wall->block, 4, wall_manifold_.get());
+}
+
+int FactorBuilder::AddWallPoints(FactorSink* sink, KeyframeState* kf, WallState* wall,
+                                 const std::vector<ScanPoint>& points, double flatness) const {
+  if (!factors_.wall.enabled) return 0;
+  // The normal in L at the current values, for each point's sigma along it.
+  const Eigen::Vector3d n_L = (kf->T_W_B() * T_B_L_).q.conjugate() * wall->n();
+  int n = 0;
+  for (const ScanPoint& p : points) {
+    const double var = n_L.dot(p.cov * n_L) + flatness * flatness;
+    if (!(var > 0) || !p.p_L.allFinite()) continue;
+    sink->Add(WallPointFactor::Create(p.p_L, T_B_L_, std::sqrt(var)), factors_.wall.MakeLoss(),
+              {kf->pose, wall->block});
+    ++n;
+  }
+  return n;
 }
 
 int FactorBuilder::AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,
@@ -243,12 +266,24 @@ int FactorBuilder::AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
   return 1;
 }
 
+int FactorBuilder::AddKnotTriple(FactorSink* sink, KnotState* a, KnotState* b, KnotState* c,
+                                 const KnotChainSigmas& sigmas) const {
+  if (!factors_.knot_chain.enabled || !(sigmas.curvature_change > 0)) return 0;
+  sink->Add(KnotBendChangeFactor::Create(map_.chord, sigmas.curvature_change),
+            factors_.knot_chain.MakeLoss(), {a->block, b->block, c->block});
+  return 1;
+}
+
 int FactorBuilder::AddKnotChain(FactorSink* sink, StateStore* store,
                                 const KnotChainSigmas& sigmas) const {
   int n = 0;
-  KnotState* prev = nullptr;
+  KnotState *prev = nullptr, *prev2 = nullptr;
   for (const auto& [id, ks] : store->knots()) {
-    if (prev && prev->id + 1 == id) n += AddKnotPair(sink, prev, ks.get(), sigmas);
+    if (prev && prev->id + 1 == id) {
+      n += AddKnotPair(sink, prev, ks.get(), sigmas);
+      if (prev2 && prev2->id + 2 == id) n += AddKnotTriple(sink, prev2, prev, ks.get(), sigmas);
+    }
+    prev2 = prev;
     prev = ks.get();
   }
   return n;

@@ -78,6 +78,7 @@ class FactorBuilder {
   const FactorsConfig& factors() const { return factors_; }
   const ceres::Manifold* pose_manifold() const { return pose_manifold_.get(); }
   const ceres::Manifold* knot_manifold() const { return knot_manifold_.get(); }
+  const ceres::Manifold* wall_manifold() const { return wall_manifold_.get(); }
 
   // Pose (PoseManifold), velocity and bias blocks of a keyframe.
   void AddKeyframeBlocks(ceres::Problem* problem, KeyframeState* kf) const;
@@ -85,6 +86,8 @@ class FactorBuilder {
   void AddKnotBlock(ceres::Problem* problem, KnotState* knot) const;
   // A tag landmark block (PoseManifold), held constant when `constant`.
   void AddTagBlock(ceres::Problem* problem, TagState* tag, bool constant) const;
+  // An end-wall block (WallManifold).
+  void AddWallBlock(ceres::Problem* problem, WallState* wall) const;
 
   // factors.imu: ImuFactor a -> b; factors.bias: the bias random walk over pim.dt().
   int AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,
@@ -134,7 +137,15 @@ class FactorBuilder {
   int AddTagCorners(FactorSink* sink, KeyframeState* kf, TagState* tag, const CameraModel* camera,
                     const Pose& T_B_C, const std::array<Eigen::Vector2d, 4>& corners,
                     double pixel_noise, double max_error_px) const;
-  // AddKnotPair over all consecutive knots of the store.
+  // factors.wall: a WallPointFactor on (keyframe pose, wall) per point; sigma along the
+  // wall's normal from the point's covariance and `flatness` in quadrature.
+  int AddWallPoints(FactorSink* sink, KeyframeState* kf, WallState* wall,
+                    const std::vector<ScanPoint>& points, double flatness) const;
+  // factors.knot_chain: KnotBendChangeFactor on knots a, a + 1, a + 2 (if
+  // sigmas.curvature_change > 0).
+  int AddKnotTriple(FactorSink* sink, KnotState* a, KnotState* b, KnotState* c,
+                    const KnotChainSigmas& sigmas) const;
+  // AddKnotPair (and AddKnotTriple) over all consecutive knots of the store.
   int AddKnotChain(FactorSink* sink, StateStore* store, const KnotChainSigmas& sigmas) const;
 
  private:
@@ -142,7 +153,7 @@ class FactorBuilder {
   ImuNoise noise_;
   Pose T_B_L_;
   MapConfig map_;
-  std::unique_ptr<ceres::Manifold> pose_manifold_, knot_manifold_;
+  std::unique_ptr<ceres::Manifold> pose_manifold_, knot_manifold_, wall_manifold_;
 };
 
 }  // namespace tunnelsam

@@ -49,6 +49,7 @@ struct FactorsConfig {
   FactorFamilyConfig zero_velocity{true, "huber", 3.0};     // v = 0 where the IMU is still
   FactorFamilyConfig flow{false, "huber", 1.0};             // flow speed (issue 6+)
   FactorFamilyConfig tags{true, "huber", 1.5};              // AprilTag corners (KeyframeTagFactor)
+  FactorFamilyConfig wall{true, "huber", 2.0};              // end-wall points (WallPointFactor)
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -63,6 +64,7 @@ struct FactorsConfig {
     v.Section("zero_velocity", zero_velocity);
     v.Section("flow", flow);
     v.Section("tags", tags);
+    v.Section("wall", wall);
   }
 };
 

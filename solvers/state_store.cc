@@ -1,5 +1,7 @@
 #include "solvers/state_store.h"
 
+#include <cmath>
+
 namespace tunnelsam {
 
 Pose KeyframeState::T_W_B() const { return PoseFromBlock(pose); }
@@ -99,6 +101,26 @@ Status StateStore::AddTag(int id, double size, const Pose& T_W_tag, TagState** o
   if (out) *out = t;
   return Status::Ok();
 }
+
+void WallState::Set(const Eigen::Vector3d& n, double d) {
+  const Eigen::Vector3d u = n.normalized();
+  for (int i = 0; i < 3; ++i) block[i] = u[i];
+  block[3] = d;
+}
+
+Status StateStore::AddWall(int id, const Eigen::Vector3d& n, double d, WallState** out) {
+  if (!n.allFinite() || !(n.norm() > 0) || !std::isfinite(d)) {
+    return Status::Error("state store: wall " + std::to_string(id) + " has no finite plane");
+  }
+  WallState* w = Emplace(&walls_, id);
+  if (!w) return Status::Error("state store: wall " + std::to_string(id) + " exists already");
+  w->id = id;
+  w->Set(n, d);
+  if (out) *out = w;
+  return Status::Ok();
+}
+
+WallState* StateStore::wall(int id) { return Find(walls_, id); }
 
 TagState* StateStore::tag(int id) { return Find(tags_, id); }
 const TagState* StateStore::tag(int id) const { return Find(tags_, id); }

@@ -1,8 +1,8 @@
 // The estimator's parameter blocks, with addresses that never move while a ceres::Problem
 // holds them (each block is its own heap object; std::map only links them): keyframe states
 // [pose (7: p, q xyzw, PoseManifold), velocity (3), bias (6: ba, bg)] keyed by time, and
-// knots [r, t, rho] (7, KnotManifold) keyed by their chain id, and tag landmarks [p, q] (7,
-// PoseManifold) keyed by tag id. Removing a block is the
+// knots [r, t, rho] (7, KnotManifold) keyed by their chain id, tag landmarks [p, q] (7,
+// PoseManifold) keyed by tag id, and end walls [n, d] (4, WallManifold). Removing a block is the
 // caller's business to do after removing it from every problem.
 #pragma once
 
@@ -50,6 +50,17 @@ struct TagState {
   void Set(const Pose& T);
 };
 
+// A flat end wall across the tube (gate, bulkhead): the plane n . x = d in W, block
+// [n (unit), d] (WallManifold), keyed by its id.
+struct WallState {
+  int id = 0;
+  double block[4] = {1, 0, 0, 0};
+
+  Eigen::Vector3d n() const { return Eigen::Vector3d(block[0], block[1], block[2]).normalized(); }
+  double d() const { return block[3]; }
+  void Set(const Eigen::Vector3d& n, double d);
+};
+
 class StateStore {
  public:
   // Keyframe times must be unique; any order (windows insert at the end, batch anywhere).
@@ -68,10 +79,15 @@ class StateStore {
   const TagState* tag(int id) const;
   const std::map<int, std::unique_ptr<TagState>>& tags() const { return tags_; }
 
+  Status AddWall(int id, const Eigen::Vector3d& n, double d, WallState** out);
+  WallState* wall(int id);
+  const std::map<int, std::unique_ptr<WallState>>& walls() const { return walls_; }
+
  private:
   std::map<int64_t, std::unique_ptr<KeyframeState>> kf_;
   std::map<int, std::unique_ptr<KnotState>> knots_;
   std::map<int, std::unique_ptr<TagState>> tags_;
+  std::map<int, std::unique_ptr<WallState>> walls_;
 };
 
 }  // namespace tunnelsam

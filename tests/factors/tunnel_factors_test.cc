@@ -1,11 +1,15 @@
+#include <ceres/ceres.h>
 #include <gtest/gtest.h>
 
+#include "core/geometry/manifolds.h"
 #include "core/geometry/so3.h"
 #include "datasets/analytic_spine.h"
 #include "factors/cylinder_point_factor.h"
+#include "factors/knot_bend_change_factor.h"
 #include "factors/knot_chain_factor.h"
 #include "factors/knot_slide_prior.h"
 #include "factors/normal_tangent_factor.h"
+#include "factors/wall_point_factor.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -306,6 +310,136 @@ TEST(KnotSlidePrior, OnlyTheSlideAlongTheFirstTangent) {
   EXPECT_NEAR(r, 0.1 / 0.25, 1e-12);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(J[i], t0[i] / 0.25, 1e-12);
   for (int i = 3; i < 7; ++i) EXPECT_EQ(J[i], 0.0);
+}
+
+}  // namespace
+}  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+TEST(WallPointFactor, SignedDistanceOverSigma) {
+  // The wall x = 10 with its normal into the tube (-x): n . w - d = 10 - w.x.
+  double wall[4] = {-1, 0, 0, -10}, pose[7];
+  const Pose T_B_L(so3::ExpQuat(Eigen::Vector3d(0.1, -0.2, 0.3)), Eigen::Vector3d(0.1, 0, 0.05));
+  const Pose T_W_B(so3::ExpQuat(Eigen::Vector3d(0, 0, 1.2)), Eigen::Vector3d(7, 0.3, -0.2));
+  PoseArray(T_W_B, pose);
+  const Eigen::Vector3d w(9.95, 0.4, 1.0);  // 5 cm in front of the wall
+  std::unique_ptr<ceres::CostFunction> f(
+      WallPointFactor::Create((T_W_B * T_B_L).Inverse() * w, T_B_L, 0.01));
+  EXPECT_NEAR(Eval(f.get(), {pose, wall}), 5.0, 1e-9);
+  // A normal that is not unit changes nothing (the manifold keeps it unit; the factor
+  // normalises anyway).
+  double scaled[4] = {-2, 0, 0, -10};
+  EXPECT_NEAR(Eval(f.get(), {pose, scaled}), 5.0, 1e-9);
+}
+
+// In a straight tube the cylinder points leave the axial position free (their cost is the same
+// after an axial shift); the points of a known wall across it fix it; and from a fixed pose the wall's plane is estimated on its manifold
+// from a rough start (5 deg, 10 cm).
+TEST(WallPointFactor, FixesTheAxialPositionInAStraightTube) {
+  const Knot a{Eigen::Vector3d(-2, 0, 0), Eigen::Vector3d::UnitX(), 1.5};  // long: no end
+  const Knot b{Eigen::Vector3d(2, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
+  const Pose T_true(so3::ExpQuat(Eigen::Vector3d(0.02, -0.01, 0.1)), Eigen::Vector3d(0.25, 0, 0));
+  const double wall_x = 2.5;
+  std::vector<Eigen::Vector3d> cyl, flat;
+  for (int i = 0; i < 40; ++i) {
+    const double th = 2 * M_PI * i / 40, x = 0.05 + 0.4 * (i % 7) / 6.0;
+    cyl.push_back(T_true.Inverse() * Eigen::Vector3d(x, 1.5 * std::cos(th), 1.5 * std::sin(th)));
+    const double r = 0.3 + 0.5 * (i % 3);
+    flat.push_back(T_true.Inverse() *
+                   Eigen::Vector3d(wall_x, r * std::cos(th), 0.5 * r * std::sin(th)));
+  }
+  const double true_wall[4] = {-1, 0, 0, -wall_x};
+  enum Case { kCylinderOnly, kKnownWall, kWallFromFixedPose };
+  for (Case c : {kCylinderOnly, kKnownWall, kWallFromFixedPose}) {
+    double ka[7], kb[7], pose[7], wall[4];
+    KnotArray(a, ka);
+    KnotArray(b, kb);
+    PoseArray(c == kWallFromFixedPose ? T_true
+                                      : Pose(T_true.q, T_true.p + Eigen::Vector3d(-0.3, 0.02, 0)),
+              pose);
+    std::copy(true_wall, true_wall + 4, wall);
+    if (c == kWallFromFixedPose) {
+      const Eigen::Vector3d n0 =
+          so3::ExpQuat(Eigen::Vector3d(0, 0.09, 0)) * -Eigen::Vector3d::UnitX();
+      wall[0] = n0.x(), wall[1] = n0.y(), wall[2] = n0.z(), wall[3] = -wall_x + 0.1;
+    }
+    ceres::Problem problem;
+    problem.AddParameterBlock(pose, 7, new PoseManifold);
+    for (double* k : {ka, kb}) {
+      problem.AddParameterBlock(k, 7);
+      problem.SetParameterBlockConstant(k);
+    }
+    for (const auto& p : cyl) {
+      problem.AddResidualBlock(CylinderPointFactor::Create(p, Pose(), 0.01), nullptr, pose, ka, kb);
+    }
+    if (c != kCylinderOnly) {
+      problem.AddParameterBlock(wall, 4, new WallManifold);
+      for (const auto& p : flat) {
+        problem.AddResidualBlock(WallPointFactor::Create(p, Pose(), 0.01), nullptr, pose, wall);
+      }
+      if (c == kKnownWall) problem.SetParameterBlockConstant(wall);
+      if (c == kWallFromFixedPose) problem.SetParameterBlockConstant(pose);
+    }
+    ceres::Solver::Options so;
+    so.max_num_iterations = 50;
+    ceres::Solver::Summary sum;
+    ceres::Solve(so, &problem, &sum);
+    const Eigen::Vector3d p(pose[0], pose[1], pose[2]);
+    const Eigen::Vector3d n(wall[0], wall[1], wall[2]);
+    std::printf("case %d: axial error %.4f m, lateral %.4f m, wall %.4f deg %.4f m\n", c,
+                p.x() - T_true.p.x(), p.y() - T_true.p.y(),
+                std::acos(std::min(1.0, -n.x() / n.norm())) * 180 / M_PI, wall[3] + wall_x);
+    EXPECT_LT(std::abs(p.y() - T_true.p.y()), 1e-3);  // the cylinder fixes the cross-section
+    if (c == kCylinderOnly) {  // its cost does not change along the axis: nothing fixes it
+      double cost0 = 0, cost1 = 0;
+      problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost0, nullptr, nullptr, nullptr);
+      pose[0] += 0.3;
+      problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost1, nullptr, nullptr, nullptr);
+      EXPECT_NEAR(cost0, cost1, 1e-9 * (1 + cost0));
+    }
+    if (c == kKnownWall) EXPECT_NEAR(p.x(), T_true.p.x(), 1e-6);
+    if (c == kWallFromFixedPose) {
+      EXPECT_NEAR(n.norm(), 1.0, 1e-12);  // stayed on the sphere
+      EXPECT_NEAR(-n.x(), 1.0, 1e-10);
+      EXPECT_NEAR(wall[3], -wall_x, 1e-6);
+    }
+  }
+}
+
+// The bend change is zero along a circular arc (whatever its radius) and along a straight
+// line, and 2 kappa / sigma where the spine zig-zags with curvature +-kappa.
+TEST(KnotBendChangeFactor, ZeroOnArcsLargeOnZigZags) {
+  const double l = 0.5, sigma = 0.1;
+  auto knot_on_arc = [&](double R, int i, double* x) {  // arc of radius R in the x-z plane
+    const double a = i * l / R;
+    const Knot k{Eigen::Vector3d(R * std::sin(a), 0, R * (1 - std::cos(a))),
+                 Eigen::Vector3d(std::cos(a), 0, std::sin(a)), 1.5};
+    KnotArray(k, x);
+  };
+  std::unique_ptr<ceres::CostFunction> f(KnotBendChangeFactor::Create(l, sigma));
+  for (double R : {12.0, 30.0, 1e6}) {
+    double a[7], b[7], c[7], r[3];
+    knot_on_arc(R, 0, a);
+    knot_on_arc(R, 1, b);
+    knot_on_arc(R, 2, c);
+    Eval(f.get(), {a, b, c}, r);
+    EXPECT_LT(Eigen::Vector3d(r[0], r[1], r[2]).norm(), 1e-9) << R;
+  }
+  // Tangents alternating by +-theta about the x axis: curvature +kappa then -kappa.
+  const double theta = 0.01, kappa = std::sin(2 * theta) / l;  // |t_a x t_b| / l
+  double a[7], b[7], c[7], r[3];
+  const Knot ka{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(std::cos(theta), 0, -std::sin(theta)),
+                1.5};
+  const Knot kb{Eigen::Vector3d(l, 0, 0), Eigen::Vector3d(std::cos(theta), 0, std::sin(theta)),
+                1.5};
+  KnotArray(ka, a);
+  KnotArray(kb, b);
+  KnotArray(ka, c);
+  c[0] = 2 * l;
+  Eval(f.get(), {a, b, c}, r);
+  EXPECT_NEAR(Eigen::Vector3d(r[0], r[1], r[2]).norm(), 2 * kappa / sigma, 1e-6);
 }
 
 }  // namespace

@@ -16,6 +16,7 @@
 #include "datasets/scene.h"
 #include "datasets/simulator.h"
 #include "factors/cylinder_point_factor.h"
+#include "frontends/lidar/end_wall.h"
 #include "tests/sim_flight.h"
 #include "tests/test_util.h"
 
@@ -208,6 +209,60 @@ TEST(KnotFitter, ChainStopsAtTheGate) {
     }
   }
   EXPECT_LT(worst_knots, worst_segments);
+}
+
+// The gate as an end wall (frontends/lidar/end_wall.h): on the approach and the hover the
+// plane beyond the chain end is the true gate (median normal error under 1 deg, the inliers'
+// centroid within 1 cm of it, on noisy scans); in the level section, 20 m and more from it
+// (standing people beyond the chain's end), no wall is found.
+TEST(EndWall, GateIsFoundAndNothingElse) {
+  const auto f = MakeFlight("center-hill", 60);
+  const KnotChain& truth = f->scene.spine();
+  const Knot& end = truth.knots().back();
+  int found = 0, tried = 0, false_walls = 0, far_scans = 0;
+  double worst_angle = 0, worst_offset = 0;
+  std::vector<double> angles;
+  for (double t = 2; t < 58; t += 0.5) {
+    const double to_gate = truth.s_back() - truth.ClosestPoint(f->traj->At(t).T_W_B.p).s;
+    const bool near = to_gate<4.5, far = to_gate> 20.0;
+    if (!near && !far) continue;
+    const ScanFit s = FitAt(*f, t, KnotFitConfig(), 11 + static_cast<uint64_t>(4 * t));
+    if (s.fit.knots.empty()) continue;
+    std::vector<EndWall> walls;
+    ASSERT_TRUE(DetectEndWalls(s.scan, s.fit, EndWallConfig(), &walls).ok());
+    if (far) {
+      ++far_scans;
+      false_walls += static_cast<int>(walls.size());
+      continue;
+    }
+    ++tried;
+    for (const EndWall& w : walls) {
+      const Eigen::Vector3d n_W = s.T_W_L.q * w.n;
+      const double d_W = w.d + n_W.dot(s.T_W_L.p);
+      const double angle = std::acos(std::min(1.0, n_W.dot(-end.t))) * 180 / M_PI;
+      // At the inliers' centroid (the plane's tilt is noisier: ~0.8 deg from 3 cm range noise
+      // over a fan 0.5 m high).
+      const double offset = std::abs(end.t.dot(s.T_W_L * w.centroid - end.r));
+      angles.push_back(angle);
+      (void)d_W;
+      worst_angle = std::max(worst_angle, angle);
+      worst_offset = std::max(worst_offset, offset);
+      ++found;
+      EXPECT_GE(w.inliers.size(), 30u);
+      EXPECT_LT(w.rms, 0.05);  // range noise ~3 cm
+    }
+  }
+  std::printf(
+      "gate within 4.5 m: %d of %d scans found it, median %.2f deg, worst %.2f deg / %.1f mm; "
+      "%d walls in %d far scans\n",
+      found, tried, Median(angles), worst_angle, 1e3 * worst_offset, false_walls, far_scans);
+  ASSERT_GE(tried, 10);
+  EXPECT_GE(found, tried * 9 / 10);
+  EXPECT_LT(Median(angles), 1.0);
+  EXPECT_LT(worst_angle, 4.0);
+  EXPECT_LT(worst_offset, 0.01);
+  ASSERT_GE(far_scans, 20);
+  EXPECT_EQ(false_walls, 0);
 }
 
 // People and scaffolding (more than 15 cm off the true wall) are labelled obstacles; wall
