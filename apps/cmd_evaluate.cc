@@ -159,6 +159,46 @@ Status EvaluateTags(const EvaluateOptions& o, const Dataset& d, const Trajectory
   return Status::Ok();
 }
 
+// End walls (when the output has walls.csv): on every keyframe with wall residuals
+// (timing.csv), the estimated distance from the body to the nearest estimated wall against
+// the true distance to the nearer end of the true tube (the simulator's gate closes the far
+// end). Alignment-free: the axial position where the wall is in view.
+Status EvaluateWalls(const EvaluateOptions& o, const Dataset& d, const KnotChain& truth,
+                     const std::vector<StampedPose>& est, nlohmann::json* j) {
+  const std::string walls = o.out + "/walls.csv", timing = o.out + "/timing.csv";
+  if (!std::filesystem::exists(walls) || !std::filesystem::exists(timing)) return Status::Ok();
+  std::vector<std::vector<double>> w, t;
+  TS_RETURN_IF_ERROR(ReadCsvColumns(walls, {"nx", "ny", "nz", "d"}, {}, &w));
+  TS_RETURN_IF_ERROR(ReadCsvColumns(timing, {"t_ns", "wall_points"}, {}, &t));
+  std::map<int64_t, Pose> at;  // estimate by time [us]
+  for (const StampedPose& p : est) at[std::llround(p.t * 1e6)] = p.T_W_B;
+  const Knot ends[2] = {truth.knot(truth.front_id()), truth.knot(truth.back_id())};
+  std::vector<double> err;
+  for (size_t i = 0; i < t[0].size(); ++i) {
+    if (!(t[1][i] > 0)) continue;
+    const int64_t t_ns = std::llround(t[0][i]);
+    auto it = at.find(std::llround(t_ns * 1e-3));
+    Pose T_true;
+    if (it == at.end() || !InterpolateGroundTruth(d.groundtruth, t_ns, &T_true)) continue;
+    double est_dist = 1e300;
+    for (size_t k = 0; k < w[0].size(); ++k) {
+      const Eigen::Vector3d n = Eigen::Vector3d(w[0][k], w[1][k], w[2][k]).normalized();
+      const double dist = n.dot(it->second.p) - w[3][k];
+      if (std::abs(dist) < std::abs(est_dist)) est_dist = dist;
+    }
+    double true_dist = 1e300;
+    for (int e = 0; e < 2; ++e) {  // into the tube: +t at the front end, -t at the back end
+      const double dist = (e == 0 ? 1.0 : -1.0) * ends[e].t.dot(T_true.p - ends[e].r);
+      if (std::abs(dist) < std::abs(true_dist)) true_dist = dist;
+    }
+    err.push_back(est_dist - true_dist);
+  }
+  (*j)["walls"] = {{"walls", w[0].size()},
+                   {"keyframes_with_wall", err.size()},
+                   {"distance_error_m", QJson(Summarise(err))}};
+  return Status::Ok();
+}
+
 int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   EvaluationConfig ec;
   if (Status st = ParseAlignment(o.align, &ec.tunnel_alignment); !st.ok()) {
@@ -259,6 +299,9 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   if (Status st = EvaluateTags(o, d, ev, intrinsic, &j); !st.ok()) {
     return spdlog::error("{}", st.message()), 2;
   }
+  if (Status st = EvaluateWalls(o, d, truth, est, &j); !st.ok()) {
+    return spdlog::error("{}", st.message()), 2;
+  }
   const std::string timing = o.out + "/timing.csv";
   if (std::filesystem::exists(timing)) {
     std::vector<std::vector<double>> cols;
@@ -344,6 +387,15 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
           intrinsic.with_sigma, intrinsic.axial_nees, 100 * intrinsic.within_3sigma);
     }
     report += ".\n";
+  }
+  if (j.contains("walls") && j["walls"]["keyframes_with_wall"].get<size_t>() > 0) {
+    const nlohmann::json& w = j["walls"];
+    report += fmt::format(
+        "\nEnd walls: {} estimated; on the {} keyframes that measured one, the distance to it "
+        "is off the true distance to the tube's end by RMSE {:.1f} cm, max {:.1f} cm.\n",
+        w["walls"].get<size_t>(), w["keyframes_with_wall"].get<size_t>(),
+        100 * w["distance_error_m"]["rmse"].get<double>(),
+        100 * w["distance_error_m"]["max"].get<double>());
   }
   if (j.contains("tags")) {
     const nlohmann::json& t = j["tags"];

@@ -83,6 +83,12 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
       EXPECT_LE(own[k]["rmse"].get<double>(), 0.03) << k;
       EXPECT_LE((*j)[k]["rmse"].get<double>(), 0.03) << k;
     }
+    // The gate (an end wall): found once, and where it is in view the estimated distance to it
+    // is the true one (batch 0.8 cm RMSE, window 4.7 cm measured).
+    ASSERT_TRUE(j->contains("walls")) << j->dump();
+    EXPECT_EQ((*j)["walls"]["walls"].get<int>(), 1);
+    EXPECT_GT((*j)["walls"]["keyframes_with_wall"].get<int>(), 30);
+    EXPECT_LE((*j)["walls"]["distance_error_m"]["rmse"].get<double>(), is_batch ? 0.02 : 0.07);
     if (is_batch) {
       EXPECT_LE((*j)["pitch_deg"]["rmse"].get<double>(), 0.3);
       EXPECT_LE((*j)["yaw_deg"]["rmse"].get<double>(), 0.7);
