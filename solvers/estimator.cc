@@ -744,11 +744,9 @@ void Estimator::SolveWindow(ScanReport* rep) {
     for (const auto& kf : window_) builder_->AddKeyframeBlocks(&problem, &kf->state);
     for (int id : knots) builder_->AddKnotBlock(&problem, store_.knot(id));
     if (config_.factors.wall.enabled) {
-      // A frozen wall seen again is a fresh variable from its frozen value (like a knot).
-      for (int id : walls) {
-        frozen_walls_.erase(id);
-        builder_->AddWallBlock(&problem, store_.wall(id));
-      }
+      // A wall marginalised out of the prior and seen again is a fresh variable from its last
+      // value, without its old information (like a revisited knot).
+      for (int id : walls) builder_->AddWallBlock(&problem, store_.wall(id));
     }
     if (config_.factors.tags.enabled) {
       for (int id : tags) builder_->AddTagBlock(&problem, store_.tag(id), frozen_tags_.count(id));
@@ -776,7 +774,6 @@ void Estimator::SolveWindow(ScanReport* rep) {
       if (knots.count(id + 1) && !absorbed_pairs_.count(id)) {
         builder_->AddKnotPair(&sink, store_.knot(id), store_.knot(id + 1), config_.chain);
       }
-
       auto kp = knot_priors_.find(id);
       if (kp != knot_priors_.end() && config_.factors.prior.enabled) {
         sink.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
@@ -909,19 +906,17 @@ void Estimator::Marginalise() {
       if (dropped) tag_drop.insert(id);
       m.AddBlock(store_.tag(id)->pose, 7, builder_->pose_manifold(), dropped);
     }
-    // Walls like knots: variable if the old keyframe or the prior holds them; dropped (then
-    // frozen) when no later window keyframe sees them.
-    std::set<int> wall_later, wall_drop;
+    // Walls like knots: variable if the old keyframe or the prior holds them; dropped (out of
+    // the prior, their values kept) when no later window keyframe sees them.
     if (config_.factors.wall.enabled) {
+      std::set<int> wall_later;
       std::set<int> wall_variable = PriorWallIds();
       for (size_t i = 1; i < window_.size(); ++i) {
         for (const auto& o : window_[i]->walls) wall_later.insert(o.wall);
       }
       for (const auto& o : old.walls) wall_variable.insert(o.wall);
       for (int id : wall_variable) {
-        const bool dropped = !wall_later.count(id);
-        if (dropped) wall_drop.insert(id);
-        m.AddBlock(store_.wall(id)->block, 4, builder_->wall_manifold(), dropped);
+        m.AddBlock(store_.wall(id)->block, 4, builder_->wall_manifold(), !wall_later.count(id));
       }
       AddWallFactors(&m, &old);
     }
@@ -994,7 +989,6 @@ void Estimator::Marginalise() {
     prior_blocks_ = blocks;
     frozen_.insert(drop.begin(), drop.end());
     frozen_tags_.insert(tag_drop.begin(), tag_drop.end());
-    frozen_walls_.insert(wall_drop.begin(), wall_drop.end());
     if (map_.size() >= 2) {
       const Pose T = old.state.T_W_B();
       const LocalPosition lp = map_.ToLocal(T.p);
@@ -1151,7 +1145,6 @@ Status Estimator::SolveBatch(BatchReport* report) {
   }
   frozen_.clear();
   frozen_tags_.clear();
-  frozen_walls_.clear();
   for (const auto& [id, T] : tag_map_) {
     if (MapTag(id)) frozen_tags_.insert(id);
   }

@@ -390,7 +390,6 @@ class Estimator {
   };
   std::deque<TagFrame> tag_frames_;
   std::set<int> frozen_tags_;
-  std::set<int> frozen_walls_;  // walls no window keyframe sees (constants until seen again)
   // The surveyed tag map, its registration, and the keyframe views of its tags before that.
   std::map<int, Pose> tag_map_;
   std::optional<Pose> T_W_M_;
