@@ -335,8 +335,8 @@ TEST(WallPointFactor, SignedDistanceOverSigma) {
 }
 
 // In a straight tube the cylinder points leave the axial position free (their cost is the same
-// after an axial shift); the points of a known wall across it fix it; and from a fixed pose the wall's plane is estimated on its manifold
-// from a rough start (5 deg, 10 cm).
+// after an axial shift); the points of a known wall across it fix it; and from a fixed pose the
+// wall's plane is estimated on its manifold from a rough start (5 deg, 10 cm).
 TEST(WallPointFactor, FixesTheAxialPositionInAStraightTube) {
   const Knot a{Eigen::Vector3d(-2, 0, 0), Eigen::Vector3d::UnitX(), 1.5};  // long: no end
   const Knot b{Eigen::Vector3d(2, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
