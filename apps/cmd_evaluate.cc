@@ -159,41 +159,55 @@ Status EvaluateTags(const EvaluateOptions& o, const Dataset& d, const Trajectory
   return Status::Ok();
 }
 
-// End walls (when the output has walls.csv): on every keyframe with wall residuals
-// (timing.csv), the estimated distance from the body to the nearest estimated wall against
-// the true distance to the nearer end of the true tube (the simulator's gate closes the far
-// end). Alignment-free: the axial position where the wall is in view.
+// End walls (when the output has walls.csv): on every keyframe that measured one (timing.csv's
+// wall_id), the estimated distance from the body to that wall against the true distance to
+// the nearer end of the true tube (the simulator's gate closes the far end). Alignment-free:
+// the axial position where the wall is in view. Walls measured by a single keyframe (a flat
+// patch seen once: it tells the estimate nothing) are counted but not scored.
 Status EvaluateWalls(const EvaluateOptions& o, const Dataset& d, const KnotChain& truth,
                      const std::vector<StampedPose>& est, nlohmann::json* j) {
   const std::string walls = o.out + "/walls.csv", timing = o.out + "/timing.csv";
   if (!std::filesystem::exists(walls) || !std::filesystem::exists(timing)) return Status::Ok();
+  {
+    std::ifstream f(timing);
+    std::string header;
+    std::getline(f, header);
+    if (header.find("wall_id") == std::string::npos) {
+      spdlog::warn("{}: no wall_id column (an older output): end walls not scored", timing);
+      return Status::Ok();
+    }
+  }
   std::vector<std::vector<double>> w, t;
-  TS_RETURN_IF_ERROR(ReadCsvColumns(walls, {"nx", "ny", "nz", "d"}, {}, &w));
-  TS_RETURN_IF_ERROR(ReadCsvColumns(timing, {"t_ns", "wall_points"}, {}, &t));
+  TS_RETURN_IF_ERROR(
+      ReadCsvColumns(walls, {"wall_id", "nx", "ny", "nz", "d", "keyframes"}, {}, &w));
+  TS_RETURN_IF_ERROR(ReadCsvColumns(timing, {"t_ns", "wall_id"}, {}, &t));
+  std::map<int, size_t> row;  // wall id -> walls.csv row
+  for (size_t k = 0; k < w[0].size(); ++k) row[static_cast<int>(w[0][k])] = k;
   std::map<int64_t, Pose> at;  // estimate by time [us]
   for (const StampedPose& p : est) at[std::llround(p.t * 1e6)] = p.T_W_B;
   const Knot ends[2] = {truth.knot(truth.front_id()), truth.knot(truth.back_id())};
   std::vector<double> err;
+  std::set<int> scored;
   for (size_t i = 0; i < t[0].size(); ++i) {
-    if (!(t[1][i] > 0)) continue;
+    auto r = row.find(static_cast<int>(t[1][i]));
+    if (r == row.end() || w[5][r->second] < 2) continue;
     const int64_t t_ns = std::llround(t[0][i]);
     auto it = at.find(std::llround(t_ns * 1e-3));
     Pose T_true;
     if (it == at.end() || !InterpolateGroundTruth(d.groundtruth, t_ns, &T_true)) continue;
-    double est_dist = 1e300;
-    for (size_t k = 0; k < w[0].size(); ++k) {
-      const Eigen::Vector3d n = Eigen::Vector3d(w[0][k], w[1][k], w[2][k]).normalized();
-      const double dist = n.dot(it->second.p) - w[3][k];
-      if (std::abs(dist) < std::abs(est_dist)) est_dist = dist;
-    }
+    const size_t k = r->second;
+    const Eigen::Vector3d n = Eigen::Vector3d(w[1][k], w[2][k], w[3][k]).normalized();
+    const double est_dist = n.dot(it->second.p) - w[4][k];
     double true_dist = 1e300;
     for (int e = 0; e < 2; ++e) {  // into the tube: +t at the front end, -t at the back end
       const double dist = (e == 0 ? 1.0 : -1.0) * ends[e].t.dot(T_true.p - ends[e].r);
       if (std::abs(dist) < std::abs(true_dist)) true_dist = dist;
     }
     err.push_back(est_dist - true_dist);
+    scored.insert(r->first);
   }
   (*j)["walls"] = {{"walls", w[0].size()},
+                   {"walls_scored", scored.size()},
                    {"keyframes_with_wall", err.size()},
                    {"distance_error_m", QJson(Summarise(err))}};
   return Status::Ok();
@@ -391,10 +405,11 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   if (j.contains("walls") && j["walls"]["keyframes_with_wall"].get<size_t>() > 0) {
     const nlohmann::json& w = j["walls"];
     report += fmt::format(
-        "\nEnd walls: {} estimated; on the {} keyframes that measured one, the distance to it "
-        "is off the true distance to the tube's end by RMSE {:.1f} cm, max {:.1f} cm.\n",
-        w["walls"].get<size_t>(), w["keyframes_with_wall"].get<size_t>(),
-        100 * w["distance_error_m"]["rmse"].get<double>(),
+        "\nEnd walls: {} estimated ({} seen from more than one keyframe); on the {} keyframes "
+        "that measured those, the distance to the wall is off the true distance to the tube's "
+        "end by RMSE {:.1f} cm, max {:.1f} cm.\n",
+        w["walls"].get<size_t>(), w["walls_scored"].get<size_t>(),
+        w["keyframes_with_wall"].get<size_t>(), 100 * w["distance_error_m"]["rmse"].get<double>(),
         100 * w["distance_error_m"]["max"].get<double>());
   }
   if (j.contains("tags")) {

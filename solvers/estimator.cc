@@ -643,7 +643,10 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);
-  if (config_.factors.wall.enabled) rep->wall_points = AttachWalls(processed, fit, T_W_L, kf);
+  if (config_.factors.wall.enabled) {
+    rep->wall_points = AttachWalls(processed, fit, T_W_L, kf);
+    if (!kf->walls.empty()) rep->wall_id = kf->walls.front().wall;
+  }
   if (!cameras_.empty()) {
     AttachTagFrames(t_end, rep);
   }

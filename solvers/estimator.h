@@ -229,6 +229,7 @@ struct ScanReport {
   int tag_observations = 0, tags_added = 0;  // detections attached to this keyframe, new tags
   int tags_gated = 0;   // window detections left out of the last solve (max_error_px)
   int wall_points = 0;  // end-wall residuals of this keyframe (0: no wall seen)
+  int wall_id = -1;     // the (first) wall it measured, -1 none
   std::optional<Observability> observability;
 };
 
