@@ -399,7 +399,9 @@ TEST(WallPointFactor, FixesTheAxialPositionInAStraightTube) {
       problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost1, nullptr, nullptr, nullptr);
       EXPECT_NEAR(cost0, cost1, 1e-9 * (1 + cost0));
     }
-    if (c == kKnownWall) EXPECT_NEAR(p.x(), T_true.p.x(), 1e-6);
+    if (c == kKnownWall) {
+      EXPECT_NEAR(p.x(), T_true.p.x(), 1e-6);
+    }
     if (c == kWallFromFixedPose) {
       EXPECT_NEAR(n.norm(), 1.0, 1e-12);  // stayed on the sphere
       EXPECT_NEAR(-n.x(), 1.0, 1e-10);
