@@ -58,7 +58,7 @@ EstimatorConfig ToEstimatorConfig(const Config& c) {
 }
 
 struct RunStats {
-  size_t scans = 0, keyframes = 0, skipped = 0, imu_errors = 0;
+  size_t scans = 0, keyframes = 0, skipped = 0, imu_errors = 0, not_circular = 0;
   size_t images = 0, image_errors = 0, detections = 0;
   std::vector<double> detect_ms;  // per image
   bool interrupted = false;
@@ -154,6 +154,7 @@ Status RunWindow(const Dataset& ds, const OdometryOptions& o, Estimator* est,
         ++stats->keyframes;
       } else {
         ++stats->skipped;
+        stats->not_circular += r.not_circular;
         spdlog::info("scan at {:.3f} s skipped: {}", r.t_ns * 1e-9, r.skipped);
       }
       reports->push_back(std::move(r));
@@ -385,11 +386,17 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
                ds.lidar_scans.size(), ds.imu.size(),
                images ? fmt::format(", {} images for tags", n_images) : std::string(), o.out);
   RunWindow(ds, o, &est, &reports, &stats, images.get());
-  nlohmann::json summary = {{"dataset", o.dataset},           {"mode", batch ? "batch" : "window"},
-                            {"scans", stats.scans},           {"keyframes", stats.keyframes},
-                            {"skipped_scans", stats.skipped}, {"imu_errors", stats.imu_errors},
-                            {"map_knots", est.map().size()},  {"interrupted", stats.interrupted},
-                            {"window_wall_s", stats.wall_s},  {"latency", Latency(reports)}};
+  nlohmann::json summary = {{"dataset", o.dataset},
+                            {"mode", batch ? "batch" : "window"},
+                            {"scans", stats.scans},
+                            {"keyframes", stats.keyframes},
+                            {"skipped_scans", stats.skipped},
+                            {"not_circular_scans", stats.not_circular},
+                            {"imu_errors", stats.imu_errors},
+                            {"map_knots", est.map().size()},
+                            {"interrupted", stats.interrupted},
+                            {"window_wall_s", stats.wall_s},
+                            {"latency", Latency(reports)}};
   if (images) {
     int observations = 0;
     for (const ScanReport& r : reports) observations += r.tag_observations;
@@ -459,6 +466,15 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
   if (stats.keyframes == 0) {
     spdlog::error("no keyframe: the estimator never initialised (see the skipped scans)");
     return 1;
+  }
+  if (stats.not_circular > stats.scans / 10) {
+    // What the estimator models (a generalized cylinder) is not what the scans show: the
+    // outputs are written, but saying nothing would be a silent wrong answer.
+    spdlog::error(
+        "{}: {} of {} scans do not show a circular tube (window.min_knot_inlier_fraction): the "
+        "cylinder model does not hold, the estimate in {} is not trustworthy",
+        o.dataset, stats.not_circular, stats.scans, o.out);
+    return 3;
   }
   return stats.interrupted ? 130 : 0;
 }

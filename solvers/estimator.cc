@@ -53,11 +53,12 @@ bool WindowConfig::IsValid(std::string* why) const {
   if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
       max_points_per_scan < 1 || observability_every < 0 || !(init_velocity_sigma > 0) ||
       !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) || !(knot_prior_sigma > 0) ||
-      !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0)) {
+      !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
+      !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
-          "max_solve_time and sigmas > 0, max_span >= 0";
+          "max_solve_time and sigmas > 0, max_span >= 0, min_knot_inlier_fraction in [0, 1]";
     }
     return false;
   }
@@ -617,6 +618,17 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     return reject("no tunnel in the scan (" + (st.ok() ? fit.failure : st.message()) + ")");
   }
   rep->knots_fitted = static_cast<int>(fit.knots.size());
+  {
+    std::vector<double> f;
+    for (const FittedKnot& k : fit.knots) f.push_back(k.inlier_fraction);
+    std::nth_element(f.begin(), f.begin() + f.size() / 2, f.end());
+    if (f[f.size() / 2] < config_.window.min_knot_inlier_fraction) {
+      rep->not_circular = true;
+      return reject(fmt::format(
+          "the tunnel in the scan is not circular (median knot inlier fraction {:.2f} < {:.2f})",
+          f[f.size() / 2], config_.window.min_knot_inlier_fraction));
+    }
+  }
   const int before = static_cast<int>(map_.size());
   MapUpdate upd;
   if (Status st = ExtendMap(fit, T_W_L, config_.map_builder, &map_, &upd); !st.ok()) {

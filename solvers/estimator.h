@@ -73,6 +73,11 @@ struct WindowConfig {
   double zupt_sigma = 0.01;     // [m/s]
   double zupt_max_speed = 1.0;  // [m/s]
   int observability_every = 5;  // marginal information of the newest pose every n-th scan (0 off)
+  // A scan whose fitted knots have a median radial inlier fraction below this does not show
+  // a circular tube (the model every factor assumes): a logged skip, not a wrong estimate.
+  // Measured medians: 1.0 on center-hill, glen-canyon and straight (10th percentile 1.0), 0.51
+  // in the rectangular corridor.
+  double min_knot_inlier_fraction = 0.7;
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -90,6 +95,8 @@ struct WindowConfig {
     v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
     v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
     v("zupt_max_speed", zupt_max_speed, "zero velocity: not above this predicted speed [m/s]");
+    v("min_knot_inlier_fraction", min_knot_inlier_fraction,
+      "skip scans whose knots' median radial inlier fraction is below this (not circular)");
     v("observability_every", observability_every,
       "newest pose's marginal information every n-th keyframe (0: off; costs a Jacobian)");
   }
@@ -219,8 +226,9 @@ struct Observability {
 struct ScanReport {
   int64_t t_ns = 0;
   bool keyframe = false;
-  bool still = false;   // zero-velocity update at this keyframe
-  std::string skipped;  // why the scan was not used, if so
+  bool still = false;         // zero-velocity update at this keyframe
+  std::string skipped;        // why the scan was not used, if so
+  bool not_circular = false;  // skipped: its tunnel is not circular (min_knot_inlier_fraction)
   int knots_fitted = 0, knots_added = 0, map_knots = 0;
   ScanAssociationStats association;
   int iterations = 0;

@@ -152,6 +152,24 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
   EXPECT_NE(r.out.find("4000000000.pcd"), std::string::npos) << r.out;
 }
 
+// A tunnel that is not circular (the rectangular corridor preset): the scans that show it are
+// logged skips and the run ends with an error saying the model does not hold (exit code 3),
+// its outputs written — not a silent wrong answer.
+TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
+  namespace fs = std::filesystem;
+  const std::string top = tunnelsam::test::TempDir("odometry_corridor");
+  const std::string ds = top + "/flight";
+  RunResult r = Exec("simulate --preset corridor --duration 17 --cameras 0 --out " + ds);
+  ASSERT_EQ(r.code, 0) << r.out;
+  r = Exec("odometry " + ds + " --out " + top + "/est --max-duration 8");
+  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_NE(r.out.find("not circular"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("cylinder model does not hold"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(top + "/est/summary.json"));
+  const auto sum = ReadJson(top + "/est/summary.json");
+  EXPECT_GT(sum["not_circular_scans"].get<int>(), 10) << sum.dump();
+}
+
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off
 // under the start of the ceiling tag line; `batch` detects the tags in the images
 // (libapriltag), maps them and writes tags.yaml, tag_views.csv and tag_keyframes.csv;
