@@ -3,7 +3,9 @@
 # acceptance flight (lidar + IMU) with seeds 1..N (different sensor noise, IMU biases,
 # passers-by), `tunnelsam odometry` and `evaluate` on each, one line per seed. Seed 1 is the
 # flight bench/estimator_bench.sh measures in detail; the others show whether its figures
-# carry over. Two flights run at a time (2 cores), so no latency is reported here.
+# carry over; the last column is `evaluate`'s end-wall score (distance to the gate while it
+# is in view against the truth). Two flights run at a time (2 cores), so no latency is
+# reported here.
 # Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
 set -euo pipefail
 cd "$(dirname "$0")/.."
