@@ -68,8 +68,9 @@ bool FitWall(const ProcessedScan& scan, const KnotFitResult& fit, const Knot& k,
       inl.indices.size() < c.min_inlier_fraction * index.size()) {
     return false;
   }
-  // Least-squares plane of the inliers (PCL's refinement fits it too, but without the angle
-  // constraint; check it again).
+  // PCL's refinement re-selected the inliers around its least-squares plane, without the
+  // angle constraint; the plane is refitted here to check the angle, orient the normal into
+  // the tube and get the in-plane directions for the checks below.
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
   for (int j : inl.indices) mean += scan.points[index[j]].p.cast<double>();
   mean /= inl.indices.size();
