@@ -39,7 +39,7 @@ namespace {
 struct BenchmarkOptions {
   std::string dataset, out;
   double max_duration = 0;
-  bool reuse = false, plots = true;
+  bool reuse = false, plots = true, realtime = false;
 };
 
 using Series = std::vector<StampedPose>;
@@ -152,6 +152,7 @@ int RunBenchmark(const BenchmarkOptions& o, const Config& cfg) {
     oo.dataset = o.dataset;
     oo.out = lidar;
     oo.max_duration = o.max_duration;
+    oo.realtime = o.realtime;
     spdlog::info("benchmark 1/3: lidar window and batch -> {}", lidar);
     const int rc = RunOdometry(oo, lc, true);
     if (rc == 130) {
@@ -562,6 +563,7 @@ void RegisterBenchmark(CLI::App& app, GlobalOptions& g) {
   cmd->add_option("--out", o->out, "output directory")->required();
   cmd->add_option("--max-duration", o->max_duration, "use only the first S seconds");
   cmd->add_flag("--reuse", o->reuse, "keep an existing DIR/lidar run");
+  cmd->add_flag("--realtime", o->realtime, "pace the lidar run's window at sensor time");
   cmd->add_flag("!--no-plots", o->plots, "skip the PNG plots");
   cmd->callback([o, &g] { g.exit_code = RunBenchmark(*o, g.config); });
 }

@@ -15,11 +15,18 @@
 namespace tunnelsam {
 namespace {
 
-// The lower triangle of J^T J for a Jacobian in Ceres' CRS form (Gustavson's column-by-column
-// sparse product over J's columns). Written here because neither Eigen nor Ceres' public API
-// has a sparse J^T J that forms only one triangle: Eigen's `J.transpose() * J` forms both
-// (0.73 s of the 1.65 s covariance step on TagSLAM's test_14, 3.5 M Jacobian entries; this
-// takes about a third of that), and everything downstream reads the lower triangle only.
+// The lower triangle of J^T J for a Jacobian in Ceres' CRS form. Written here because neither
+// Eigen nor Ceres' public API has a sparse J^T J that forms only one triangle: Eigen's
+// `J.transpose() * J` forms both (0.73 s of the 1.65 s covariance step on TagSLAM's test_14,
+// 3.5 M Jacobian entries; this takes about a third of that), and everything downstream reads
+// the lower triangle only. Sparse rows go through Gustavson's column-by-column product; runs
+// of at least kDenseRun consecutive rows over one column pattern (one residual block: Ceres
+// writes all of a block's Jacobian entries) through one dense product A^T A (Eigen's GEMM):
+// the window's marginalisation prior, ~150 x 150, made 80 % of the scattered product's time.
+constexpr int kDenseRun = 8;
+// Problems up to this many tangent dimensions are factorised densely.
+constexpr int kDenseDim = 600;
+
 Eigen::SparseMatrix<double> LowerGram(ceres::CRSMatrix* jacobian, int dim) {
   ceres::CRSMatrix& J = *jacobian;
   // Rows with their columns ascending (Ceres writes them so; kept cheap to check).
@@ -31,15 +38,43 @@ Eigen::SparseMatrix<double> LowerGram(ceres::CRSMatrix* jacobian, int dim) {
     std::sort(row.begin(), row.end());
     for (int i = b; i < e; ++i) std::tie(J.cols[i], J.values[i]) = row[i - b];
   }
+  // Dense runs: [first row, end row) over the first row's columns.
+  std::vector<char> dense_row(J.num_rows, 0);
+  std::vector<Eigen::Triplet<double>> dense_terms;
+  for (int r0 = 0; r0 < J.num_rows;) {
+    const int m = J.rows[r0 + 1] - J.rows[r0];
+    int r1 = r0 + 1;
+    while (r1 < J.num_rows && J.rows[r1 + 1] - J.rows[r1] == m &&
+           std::equal(J.cols.begin() + J.rows[r1], J.cols.begin() + J.rows[r1 + 1],
+                      J.cols.begin() + J.rows[r0])) {
+      ++r1;
+    }
+    if (r1 - r0 >= kDenseRun && m >= kDenseRun) {
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
+          A(&J.values[J.rows[r0]], r1 - r0, m);
+      Eigen::MatrixXd G = Eigen::MatrixXd::Zero(m, m);
+      G.selfadjointView<Eigen::Lower>().rankUpdate(A.transpose());
+      const int* c = &J.cols[J.rows[r0]];
+      for (int j = 0; j < m; ++j) {
+        for (int i = j; i < m; ++i) dense_terms.emplace_back(c[i], c[j], G(i, j));
+      }
+      std::fill(dense_row.begin() + r0, dense_row.begin() + r1, 1);
+    }
+    r0 = r1;
+  }
   // J's columns (J^T's rows): row indices and values per column, rows ascending.
   std::vector<int> col_start(dim + 1, 0);
-  for (int c : J.cols) ++col_start[c + 1];
+  for (int r = 0; r < J.num_rows; ++r) {
+    if (dense_row[r]) continue;
+    for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) ++col_start[J.cols[i] + 1];
+  }
   for (int c = 0; c < dim; ++c) col_start[c + 1] += col_start[c];
-  std::vector<int> col_rows(J.cols.size());
-  std::vector<double> col_vals(J.cols.size());
+  std::vector<int> col_rows(col_start[dim]);
+  std::vector<double> col_vals(col_start[dim]);
   {
     std::vector<int> next(col_start.begin(), col_start.end() - 1);
     for (int r = 0; r < J.num_rows; ++r) {
+      if (dense_row[r]) continue;
       for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) {
         const int k = next[J.cols[i]]++;
         col_rows[k] = r;
@@ -83,7 +118,10 @@ Eigen::SparseMatrix<double> LowerGram(ceres::CRSMatrix* jacobian, int dim) {
   std::copy(outer.begin(), outer.end(), H.outerIndexPtr());
   std::copy(inner.begin(), inner.end(), H.innerIndexPtr());
   std::copy(values.begin(), values.end(), H.valuePtr());
-  return H;
+  if (dense_terms.empty()) return H;
+  Eigen::SparseMatrix<double> D(dim, dim);
+  D.setFromTriplets(dense_terms.begin(), dense_terms.end());
+  return H + D;
 }
 
 }  // namespace
@@ -171,12 +209,40 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   for (int c = 0; c < dim; ++c) perm.indices()[c] = new_index[c];
   Eigen::SparseMatrix<double> Hp(dim, dim);
   Hp.selfadjointView<Eigen::Lower>() = H.selfadjointView<Eigen::Lower>().twistedBy(perm);
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>>
-      ldlt(Hp);
-  if (ldlt.info() != Eigen::Success) {
-    return Status::Error("marginal covariance: the information matrix could not be factorised");
+  // P H P^T = L D L^T with unit-lower L; kept: D and the wanted blocks' trailing part of L.
+  Eigen::VectorXd D;
+  Eigen::MatrixXd Lkk = Eigen::MatrixXd::Identity(nk, nk);
+  bool factorised = false;
+  if (dim <= kDenseDim) {
+    // Small (the window: ~300): dense Cholesky, several times faster than the simplicial
+    // LDL^T of a matrix the dense marginalisation prior fills half of; L_dense = L D^(1/2).
+    // It fails where rounding leaves a free direction's pivot <= 0 (the LDL^T does not).
+    const Eigen::MatrixXd Hd(Hp);  // lower triangle (all the LLT reads)
+    const Eigen::LLT<Eigen::MatrixXd> llt(Hd);
+    if (llt.info() == Eigen::Success) {
+      const Eigen::MatrixXd& L = llt.matrixLLT();
+      D = L.diagonal().array().square();
+      for (int c = 0; c < nk; ++c) {
+        for (int r = c + 1; r < nk; ++r) Lkk(r, c) = L(nr + r, nr + c) / L(nr + c, nr + c);
+      }
+      factorised = true;
+    }
   }
-  const Eigen::VectorXd D = ldlt.vectorD();
+  if (!factorised) {
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>>
+        ldlt(Hp);
+    if (ldlt.info() != Eigen::Success) {
+      return Status::Error("marginal covariance: the information matrix could not be factorised");
+    }
+    D = ldlt.vectorD();
+    // The trailing columns of the sparse unit-lower factor (rows below the diagonal).
+    const Eigen::SparseMatrix<double>& L = ldlt.matrixL().nestedExpression();
+    for (int c = nr; c < dim; ++c) {
+      for (Eigen::SparseMatrix<double>::InnerIterator it(L, c); it; ++it) {
+        if (it.row() > c) Lkk(it.row() - nr, c - nr) = it.value();
+      }
+    }
+  }
 
   // Pivots: directions nothing determines.
   bool first = true;
@@ -199,14 +265,6 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
 
   // The wanted blocks' joint marginal: (L_kk D_k L_kk^T)^-1.
   if (nk > 0) {
-    // The trailing columns of the sparse unit-lower factor (rows below the diagonal).
-    const Eigen::SparseMatrix<double>& L = ldlt.matrixL().nestedExpression();
-    Eigen::MatrixXd Lkk = Eigen::MatrixXd::Identity(nk, nk);
-    for (int c = nr; c < dim; ++c) {
-      for (Eigen::SparseMatrix<double>::InnerIterator it(L, c); it; ++it) {
-        if (it.row() > c) Lkk(it.row() - nr, c - nr) = it.value();
-      }
-    }
     const Eigen::MatrixXd Linv =
         Lkk.triangularView<Eigen::UnitLower>().solve(Eigen::MatrixXd::Identity(nk, nk));
     const Eigen::MatrixXd C = Linv.transpose() * D.tail(nk).cwiseInverse().asDiagonal() * Linv;

@@ -25,7 +25,11 @@ class CellTable {
  public:
   explicit CellTable(size_t expected) {
     size_t n = 16;
-    while (n < 2 * expected) n <<= 1;
+    shift_ = 60;
+    while (n < 2 * expected) {
+      n <<= 1;
+      --shift_;
+    }
     keys_.assign(n, kEmpty);
     values_.assign(n, -1);
     mask_ = n - 1;
@@ -45,10 +49,13 @@ class CellTable {
 
  private:
   static constexpr uint64_t kEmpty = ~uint64_t(0);
-  size_t Slot(uint64_t key) const { return (key * 0x9E3779B97F4A7C15ull >> 20) & mask_; }
+  // The top bits of the product: its low bits depend only on the key's low bits (z and
+  // part of y), so they put every cell of a line along x into one probe chain.
+  size_t Slot(uint64_t key) const { return (key * 0x9E3779B97F4A7C15ull) >> shift_; }
   std::vector<uint64_t> keys_;
   std::vector<int> values_;
   size_t mask_ = 0;
+  int shift_ = 60;
 };
 
 double Ms(std::chrono::steady_clock::time_point a) {

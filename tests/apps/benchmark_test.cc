@@ -93,8 +93,9 @@ TEST(Benchmark, TagsAgainstLidarOnASimulatedFlight) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("reusing"), std::string::npos) << r.out;
   EXPECT_EQ(before, fs::last_write_time(b + "/lidar/trajectory.tum"));
-  // Ctrl-C during the lidar run stops the benchmark (exit 130) with that run's outputs.
-  r = RunCli("benchmark " + ds + " --out " + top + "/interrupted --no-plots",
+  // Ctrl-C during the lidar run (paced at sensor time: 12 s) stops the benchmark (exit 130)
+  // with that run's outputs.
+  r = RunCli("benchmark " + ds + " --out " + top + "/interrupted --no-plots --realtime",
              "timeout --preserve-status -s INT 3 ");
   EXPECT_EQ(r.code, 130) << r.out;
   EXPECT_TRUE(fs::exists(top + "/interrupted/lidar/trajectory.tum"));

@@ -106,6 +106,77 @@ TEST(MarginalCovariance, JointMarginalsMatchTheDenseInverse) {
   EXPECT_GT(m.weakest_pivot, 1e-3);
 }
 
+// r = sum_i A_i x_i - c over any number of 3-D blocks, like a marginalisation prior.
+class LinearDense final : public ceres::CostFunction {
+ public:
+  LinearDense(int rows, int blocks) : A_(Eigen::MatrixXd::Random(rows, 3 * blocks)) {
+    set_num_residuals(rows);
+    for (int i = 0; i < blocks; ++i) mutable_parameter_block_sizes()->push_back(3);
+  }
+  const Eigen::MatrixXd& A() const { return A_; }
+  bool Evaluate(double const* const* x, double* r, double** jac) const override {
+    Eigen::Map<Eigen::VectorXd> res(r, num_residuals());
+    res.setConstant(-0.5);
+    for (int i = 0; i < A_.cols() / 3; ++i) {
+      res += A_.middleCols(3 * i, 3) * Eigen::Map<const Eigen::Vector3d>(x[i]);
+      if (jac && jac[i]) {
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(
+            jac[i], num_residuals(), 3) = A_.middleCols(3 * i, 3);
+      }
+    }
+    return true;
+  }
+
+ private:
+  Eigen::MatrixXd A_;
+};
+
+TEST(MarginalCovariance, DenseResidualBlocksBothFactorisations) {
+  // A chain of 3-D blocks with a dense 40-row residual over eight of them (the product's
+  // dense path), once below and once above the size where the factorisation turns sparse.
+  for (int n : {40, 240}) {
+    std::srand(11);
+    std::vector<Eigen::Vector3d> x(n, Eigen::Vector3d::Zero());
+    ceres::Problem p;
+    Eigen::MatrixXd Jd = Eigen::MatrixXd::Zero(3 * n + 40, 3 * n);  // the rows, densely
+    int row = 0;
+    for (int i = 0; i + 1 < n; ++i) {
+      // Well-conditioned links (a random product chain would make the far end's
+      // covariance grow exponentially).
+      const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+      auto* f = new Linear3{3 * I + 0.5 * Eigen::Matrix3d::Random(),
+                            -3 * I + 0.5 * Eigen::Matrix3d::Random(), Eigen::Vector3d::Random()};
+      Jd.block(row, 3 * i, 3, 3) += f->A;
+      Jd.block(row, 3 * i + 3, 3, 3) += f->B;
+      row += 3;
+      p.AddResidualBlock(new ceres::AutoDiffCostFunction<Linear3, 3, 3, 3>(f), nullptr, x[i].data(),
+                         x[i + 1].data());
+    }
+    auto* anchor = new LinearDense(3, 1);  // fixes the chain's gauge
+    p.AddResidualBlock(anchor, nullptr, x[0].data());
+    Jd.block(row, 0, 3, 3) = anchor->A();
+    row += 3;
+    auto* dense = new LinearDense(40, 8);
+    std::vector<double*> on;
+    for (int k = 0; k < 8; ++k) {
+      const int b = (k * n) / 8;
+      on.push_back(x[b].data());
+      Jd.block(row, 3 * b, 40, 3) += dense->A().middleCols(3 * k, 3);
+    }
+    p.AddResidualBlock(dense, nullptr, on);
+    const Eigen::MatrixXd Cd = (Jd.transpose() * Jd).inverse();
+    MarginalCovariances m;
+    ASSERT_TRUE(ComputeMarginalCovariances(&p, {x[n - 1].data(), x[n / 2 + 1].data()}, &m).ok());
+    ASSERT_EQ(m.covariance.size(), 2u);
+    const int want[2] = {n - 1, n / 2 + 1};
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Matrix3d ref = Cd.block(3 * want[k], 3 * want[k], 3, 3);
+      EXPECT_LT((m.covariance[k] - ref).norm(), 1e-6 * ref.norm()) << n << " block " << want[k];
+    }
+    EXPECT_EQ(m.weak_directions, 0) << n;
+  }
+}
+
 TEST(MarginalCovariance, FreeGaugeGivesAHugeFiniteVariance) {
   // Only a relative measurement: a common shift of a and b is unobserved.
   double a = 0, b = 1;
