@@ -71,7 +71,10 @@ struct WindowConfig {
   // featureless tube that it is not sliding along the axis.
   double zupt_window = 0.5;     // [s]
   double zupt_sigma = 0.01;     // [m/s]
-  double zupt_max_speed = 1.0;  // [m/s]
+  // A multirotor cruising at constant velocity is as still to the IMU as one at rest: with
+  // 1 m/s the 60 s flights took updates at up to 0.95 m/s (seed 4 tore its map after them);
+  // 0.1 refused the final rest once the velocity had drifted to 0.11 m/s (seed 6).
+  double zupt_max_speed = 0.3;  // [m/s]
   int observability_every = 5;  // marginal information of the newest pose every n-th scan (0 off)
   // A scan whose fitted knots have a median radial inlier fraction below this does not show
   // a circular tube (the model every factor assumes): a logged skip, not a wrong estimate.

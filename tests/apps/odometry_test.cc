@@ -6,7 +6,7 @@
 //   its own map), roll/pitch <= 0.3 deg, yaw <= 0.7 deg, radius <= 1 %, inclination <= 0.5;
 // - window: cross-section <= 3 cm, roll <= 0.3 deg, radius <= 1 %;
 // - the axial error does not jump between consecutive keyframes (<= 3 cm);
-// - zero-velocity updates at the rest before take-off.
+// - zero-velocity updates at the rest before take-off, and none while the robot moves.
 // NOT met, only printed (issue 6 notes): the axial error within 3 reported sigmas (NEES far
 // above 1), the window within 20 % of the batch on cross-section.
 // Ctrl-C (SIGINT) writes what was computed; a corrupt scan is a logged skip naming the file.
@@ -22,6 +22,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "tests/apps/run_cli.h"
 #include "tests/test_util.h"
@@ -132,9 +134,38 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     };
     int k = 0;  // the `still` column
     for (std::stringstream hs(line); std::getline(hs, line, ',') && line != "still";) ++k;
+    // The true speed at each keyframe time (nearest ground-truth sample, 200 Hz).
+    std::vector<std::pair<int64_t, double>> speed;
+    {
+      std::ifstream g(ds + "/mav0/state_groundtruth_estimate0/data.csv");
+      std::string row;
+      std::getline(g, row);
+      while (std::getline(g, row)) {
+        std::array<double, 11> c{};
+        long long t_ns = 0;
+        if (std::sscanf(row.c_str(), "%lld,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf,%lf", &t_ns, &c[0],
+                        &c[1], &c[2], &c[3], &c[4], &c[5], &c[6], &c[7], &c[8], &c[9]) == 11) {
+          speed.emplace_back(t_ns, std::sqrt(c[7] * c[7] + c[8] * c[8] + c[9] * c[9]));
+        }
+      }
+    }
+    ASSERT_GT(speed.size(), 1000u);
     int still = 0;
-    while (std::getline(t, line)) still += column(line, k) == "1";
+    double fastest_still = 0;
+    while (std::getline(t, line)) {
+      if (column(line, k) != "1") continue;
+      ++still;
+      const int64_t t_ns = std::stoll(column(line, 0));
+      auto it = std::lower_bound(speed.begin(), speed.end(), std::make_pair(t_ns, -1.0));
+      ASSERT_NE(it, speed.end());
+      fastest_still = std::max(fastest_still, it->second);
+    }
     EXPECT_GE(still, 8);
+    // A drone cruising at constant velocity is as still to the IMU as one at rest; a zero-
+    // velocity update then pins a moving robot (the 60 s flights had them at 0.9 m/s).
+    EXPECT_LT(fastest_still, 0.3);
+    std::printf("zero-velocity keyframes: %d, fastest true speed among them %.3f m/s\n", still,
+                fastest_still);
   }
   // Ctrl-C after two seconds: results so far are written, exit code 130.
   r = Exec("odometry " + ds + " --out " + top + "/interrupted --realtime",
