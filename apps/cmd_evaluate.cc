@@ -258,14 +258,20 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   j["yaw_deg"] = QJson(ev.yaw_deg);
   const std::string map_path = o.out + "/map.yaml";
   IntrinsicEvaluation intrinsic;
+  std::vector<MapEvaluation::KnotError> knot_errors;
   if (std::filesystem::exists(map_path)) {
     MapFile mf;
     if (Status st = ReadMapYaml(map_path, &mf); !st.ok()) {
       return spdlog::error("{}", st.message()), 2;
     }
     std::vector<Knot> knots;
-    for (const MapKnotRecord& k : mf.knots) knots.push_back(k.knot);
-    const MapEvaluation me = EvaluateMap(knots, ev.alignment, truth);
+    std::vector<double> knot_s;
+    for (const MapKnotRecord& k : mf.knots) {
+      knots.push_back(k.knot);
+      knot_s.push_back(k.s);
+    }
+    const MapEvaluation me = EvaluateMap(knots, knot_s, ev.alignment, truth);
+    knot_errors = me.per_knot;
     // Against the estimate's own tunnel frame (alignment-free): trajectory_local.csv when
     // written (the window's is in the map as it was at each pose), else the poses projected
     // onto map.yaml.
@@ -342,6 +348,15 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
                          e.pitch * 180 / M_PI, e.yaw * 180 / M_PI, e.position);
     }
     if (!csv) return spdlog::error("{}/errors.csv: write failed", dir), 2;
+  }
+  if (!knot_errors.empty()) {
+    std::ofstream csv(dir + "/map_errors.csv");
+    csv << "s,s_true,radius_pct,spine_distance,inclination_deg\n";
+    for (const MapEvaluation::KnotError& k : knot_errors) {
+      csv << fmt::format("{:.4f},{:.4f},{:.4f},{:.5f},{:.4f}\n", k.s, k.s_true, k.radius_pct,
+                         k.distance, k.inclination_deg);
+    }
+    if (!csv) return spdlog::error("{}/map_errors.csv: write failed", dir), 2;
   }
   if (intrinsic.valid) {
     std::ofstream csv(dir + "/own_map_errors.csv");

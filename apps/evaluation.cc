@@ -249,11 +249,13 @@ Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,
   return Status::Ok();
 }
 
-MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& A, const KnotChain& truth) {
+MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const std::vector<double>& s,
+                          const Pose& A, const KnotChain& truth) {
   MapEvaluation m;
   m.knots = knots.size();
   std::vector<double> rad, dist, inc;
-  for (const Knot& k : knots) {
+  for (size_t i = 0; i < knots.size(); ++i) {
+    const Knot& k = knots[i];
     const Eigen::Vector3d r = A * k.r, t = (A.q * k.t).normalized();
     const SpinePoint sp = truth.ClosestPoint(r);
     if (sp.beyond_end) {
@@ -265,6 +267,7 @@ MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& A, const K
     const double sign = t.dot(sp.tangent) < 0 ? -1.0 : 1.0;  // a knot may point backwards
     inc.push_back(Deg(std::asin(std::clamp(sign * t.z(), -1.0, 1.0)) -
                       std::asin(std::clamp(sp.tangent.z(), -1.0, 1.0))));
+    m.per_knot.push_back({i < s.size() ? s[i] : NAN, sp.s, rad.back(), dist.back(), inc.back()});
   }
   m.radius_pct = Summarise(rad);
   m.spine_distance = Summarise(dist);

@@ -72,6 +72,11 @@ struct TrajectoryEvaluation {
 struct MapEvaluation {
   size_t knots = 0, outside = 0;  // outside: beyond the true map's ends
   Quantiles radius_pct, spine_distance, inclination_deg;
+  struct KnotError {
+    double s = 0;  // the knot's arc length in the estimated map [m]
+    double s_true = 0, radius_pct = 0, distance = 0, inclination_deg = 0;
+  };
+  std::vector<KnotError> per_knot;  // the knots within the true map's span, in map order
 };
 
 struct EvaluationConfig {
@@ -102,7 +107,8 @@ Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,
                          const std::vector<GroundTruthState>& truth, const KnotChain& true_map,
                          IntrinsicEvaluation* out);
 
-MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const Pose& alignment,
-                          const KnotChain& truth);
+// `s`: the knots' arc lengths in their map (per_knot's s; may be empty).
+MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const std::vector<double>& s,
+                          const Pose& alignment, const KnotChain& truth);
 
 }  // namespace tunnelsam::app

@@ -162,10 +162,15 @@ TEST(Evaluation, RpeOfAYawDriftAndMapErrors) {
     const Eigen::Vector3d side = k.t.cross(Eigen::Vector3d::UnitZ()).normalized();
     k.r += 0.01 * side;
   }
-  const MapEvaluation me = EvaluateMap(knots, Pose(), f.scene.spine());
+  const MapEvaluation me = EvaluateMap(knots, {}, Pose(), f.scene.spine());
   EXPECT_NEAR(me.radius_pct.median, 2.0, 0.01);
   EXPECT_NEAR(me.spine_distance.median, 0.01, 1e-4);
   EXPECT_LT(me.inclination_deg.max, 0.05);
+  ASSERT_EQ(me.per_knot.size(), knots.size() - me.outside);
+  for (const MapEvaluation::KnotError& k : me.per_knot) {
+    EXPECT_NEAR(k.radius_pct, 2.0, 1e-6);
+    EXPECT_NEAR(k.distance, 0.01, 1e-4);
+  }
 }
 
 TEST(Evaluation, BadInput) {

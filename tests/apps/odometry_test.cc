@@ -56,6 +56,9 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     }
     r = Exec("evaluate " + d + " --gt " + ds + " --no-plots");
     ASSERT_EQ(r.code, 0) << r.out;
+    for (const char* f : {"errors.csv", "own_map_errors.csv", "map_errors.csv"}) {
+      EXPECT_TRUE(fs::exists(d + "/evaluation/" + f)) << d << " " << f;
+    }
   }
   const auto win = ReadJson(top + "/batch/window/evaluation/summary.json");
   const auto bat = ReadJson(top + "/batch/evaluation/summary.json");
