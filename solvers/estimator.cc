@@ -51,9 +51,9 @@ ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
 
 bool WindowConfig::IsValid(std::string* why) const {
   if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
-      max_points_per_scan < 1 || observability_every < 0 || !(init_velocity_sigma > 0) ||
-      !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) || !(knot_prior_sigma > 0) ||
-      !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
+      !(max_initial_trust_region > 0) || max_points_per_scan < 1 || observability_every < 0 ||
+      !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) ||
+      !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
       !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
     if (why) {
       *why =
@@ -812,6 +812,19 @@ void Estimator::SolveWindow(ScanReport* rep) {
     so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
     so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
     so.max_num_iterations = config_.window.max_iterations;
+    if (config_.window.carry_trust_region && trust_region_ > 0) {
+      // Ceres restarts every Solve at a radius of 1e4, i.e. a damping of 1e-4 x diag(J^T J):
+      // directions the data determine weakly (the knots' tangent zig-zag, the map's tilt) then
+      // move by a fraction of their Gauss-Newton step per iteration and never converge in 4;
+      // the warm-started window continues one optimisation from scan to scan, so its trust
+      // region continues too (a persistent Levenberg-Marquardt).
+      // Never below Ceres' default start (a solve that ended on rejected steps must not leave
+      // the next one crawling), never above the cap (1e12 let single steps overshoot: seeds
+      // 1 and 5 of the 60 s flight got worse).
+      const double lo = so.initial_trust_region_radius;
+      so.initial_trust_region_radius =
+          std::clamp(trust_region_, lo, std::max(lo, config_.window.max_initial_trust_region));
+    }
     so.max_solver_time_in_seconds = config_.window.max_solve_time;
     so.num_threads = 1;
     so.logging_type = ceres::SILENT;
@@ -819,6 +832,7 @@ void Estimator::SolveWindow(ScanReport* rep) {
     const auto tc = Clock::now();
     ceres::Solve(so, &problem, &sum);
     rep->ceres_ms += Ms(tc, Clock::now());
+    if (!sum.iterations.empty()) trust_region_ = sum.iterations.back().trust_region_radius;
     rep->iterations += static_cast<int>(sum.iterations.size()) - 1;
     const int every = config_.window.observability_every;
     if (round + 1 == config_.window.rounds && every > 0 && ++solves_ % every == 0) {

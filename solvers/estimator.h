@@ -51,9 +51,16 @@ class Problem;
 namespace tunnelsam {
 
 struct WindowConfig {
-  int keyframes = 8;             // window length [keyframes]
-  double max_span = 0;           // and at most this long [s] (0: no limit)
-  int max_iterations = 4;        // per solve round
+  int keyframes = 8;       // window length [keyframes]
+  double max_span = 0;     // and at most this long [s] (0: no limit)
+  int max_iterations = 4;  // per solve round
+  // Start each solve's Levenberg-Marquardt trust region where the previous solve's ended
+  // (capped) instead of at Ceres' 1e4. Off: on the 60 s flights it removes the map tears and
+  // halves the arc-length error (12 seeds), but on the 20 s flight the window's axial
+  // position then jumps by up to 8.5 cm between keyframes at the gate and the tags test
+  // misses its 5 cm (docs/ESTIMATOR.md, "Solver options measured").
+  bool carry_trust_region = false;
+  double max_initial_trust_region = 1e8;
   double max_solve_time = 1.0;   // per solve round [s]: only a safety bound; max_iterations
                                  // ends a solve (a binding time limit makes results load-dependent)
   int rounds = 1;                // solve rounds per scan, re-associating points between them
@@ -69,8 +76,8 @@ struct WindowConfig {
   // [t - zupt_window, sweep end] (static_init's thresholds) and whose predicted speed is
   // below zupt_max_speed gets v = 0 (sigma zupt_sigma). Only these tell a robot at rest in a
   // featureless tube that it is not sliding along the axis.
-  double zupt_window = 0.5;     // [s]
-  double zupt_sigma = 0.01;     // [m/s]
+  double zupt_window = 0.5;  // [s]
+  double zupt_sigma = 0.01;  // [m/s]
   // A multirotor cruising at constant velocity is as still to the IMU as one at rest: with
   // 1 m/s the 60 s flights took updates at up to 0.95 m/s (seed 4 tore its map after them);
   // 0.1 refused the final rest once the velocity had drifted to 0.11 m/s (seed 6).
@@ -88,6 +95,10 @@ struct WindowConfig {
     v("keyframes", keyframes, "window length [keyframes]");
     v("max_span", max_span, "window length limit [s], 0 = none");
     v("max_iterations", max_iterations, "Ceres iterations per solve round");
+    v("carry_trust_region", carry_trust_region,
+      "start each solve's trust region where the previous one ended (capped)");
+    v("max_initial_trust_region", max_initial_trust_region,
+      "cap on the carried initial trust region radius");
     v("max_solve_time", max_solve_time, "Ceres time limit per solve round [s]");
     v("rounds", rounds, "solve rounds per scan (points re-associated between rounds)");
     v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
@@ -387,6 +398,7 @@ class Estimator {
   ImuBias b0_;                                    // bias means
   std::map<int, Knot> knot_initial_;  // every knot's initial value (the batch's knot priors)
   std::unique_ptr<MarginalizationPriorFactor> prior_;
+  double trust_region_ = 0;  // the last window solve's final trust region radius (0: none)
   std::vector<double*> prior_blocks_;
   std::vector<Observability> observability_;
   int64_t solves_ = 0;
