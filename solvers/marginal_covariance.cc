@@ -23,7 +23,9 @@ namespace {
 // of at least kDenseRun consecutive rows over one column pattern (one residual block: Ceres
 // writes all of a block's Jacobian entries) through one dense product A^T A (Eigen's GEMM):
 // the window's marginalisation prior, ~150 x 150, made 80 % of the scattered product's time.
-constexpr int kDenseRun = 8;
+// Small blocks stay scattered: with runs of 8 (TagSLAM's 8 x 18 corner blocks) test_14's
+// covariances took 0.94 s instead of 0.65 s (the triplets cost more than the GEMMs save).
+constexpr int kDenseRun = 32;
 // Problems up to this many tangent dimensions are factorised densely.
 constexpr int kDenseDim = 600;
 
