@@ -58,7 +58,8 @@ bool WindowConfig::IsValid(std::string* why) const {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
-          "max_solve_time and sigmas > 0, max_span >= 0, min_knot_inlier_fraction in [0, 1]";
+          "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
+          "min_knot_inlier_fraction in [0, 1]";
     }
     return false;
   }
