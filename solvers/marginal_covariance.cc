@@ -22,7 +22,9 @@ namespace {
 // the lower triangle only. Sparse rows go through Gustavson's column-by-column product; runs
 // of at least kDenseRun consecutive rows over one column pattern (one residual block: Ceres
 // writes all of a block's Jacobian entries) through one dense product A^T A (Eigen's GEMM):
-// the window's marginalisation prior, ~150 x 150, made 80 % of the scattered product's time.
+// the window's marginalisation prior (~152 x 158) made the scattered product 2.8 ms of the
+// observability report's 5.9 ms; with the dense factorisation below the report fell to 3.1 ms
+// at p90 (from 5.6).
 // Small blocks stay scattered: with runs of 8 (TagSLAM's 8 x 18 corner blocks) test_14's
 // covariances took 0.94 s instead of 0.65 s (the triplets cost more than the GEMMs save).
 constexpr int kDenseRun = 32;
