@@ -10,6 +10,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <opencv2/calib3d.hpp>
 #include <random>
 
 #include "core/geometry/so3.h"
@@ -61,6 +62,71 @@ TEST(TagViewPose, RecoversThePoseAndMeasuresTheViewingAngle) {
   for (auto& p : bad) p = Eigen::Vector2d(-1e7, 0);
   TagViewPose v;
   EXPECT_FALSE(EstimateTagViewPose(cam, l, bad, &v).ok());
+}
+
+// The hand-written refinement of the best IPPE solution against OpenCV's solvePnPRefineLM
+// (which it replaced) on noisy corners: both minimise the same reprojection error in
+// normalised coordinates, so they must reach the same pose.
+TEST(TagViewPose, RefinementMatchesOpenCvsOnNoisyCorners) {
+  const CameraModel cam = Fisheye();
+  const double l = 0.2;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> px(0, 0.5);
+  int n = 0;
+  for (double tilt_deg : {0.0, 5.0, 20.0, 45.0, 70.0}) {
+    for (double dist : {0.6, 1.5, 4.0}) {
+      const Pose T(Eigen::Quaterniond(Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX())) *
+                       Eigen::Quaterniond(Eigen::AngleAxisd(
+                           tilt_deg * M_PI / 180, Eigen::Vector3d(1, 0.3, 0).normalized())),
+                   Eigen::Vector3d(0.2, -0.1, dist));
+      std::array<Eigen::Vector2d, 4> uv;
+      std::vector<cv::Point3d> obj;
+      std::vector<cv::Point2d> img;
+      for (int k = 0; k < 4; ++k) {
+        ASSERT_TRUE(cam.Project(T * TagCornerFactor::Corner(k, l), &uv[k]));
+        uv[k] += Eigen::Vector2d(px(rng), px(rng));
+        Eigen::Vector3d ray;
+        ASSERT_TRUE(cam.Unproject(uv[k], &ray));
+        const Eigen::Vector3d c = TagCornerFactor::Corner(k, l);
+        obj.emplace_back(c.x(), c.y(), c.z());
+        img.emplace_back(ray.x() / ray.z(), ray.y() / ray.z());
+      }
+      TagViewPose v;
+      ASSERT_TRUE(EstimateTagViewPose(cam, l, uv, &v).ok());
+      // The previous implementation: OpenCV's IPPE, its best solution refined by OpenCV,
+      // then the better of the two by reprojection error.
+      std::vector<cv::Mat> rvecs, tvecs;
+      ASSERT_EQ(cv::solvePnPGeneric(obj, img, cv::Matx33d::eye(), cv::noArray(), rvecs, tvecs,
+                                    false, cv::SOLVEPNP_IPPE),
+                2);
+      cv::solvePnPRefineLM(obj, img, cv::Matx33d::eye(), cv::noArray(), rvecs[0], tvecs[0]);
+      Pose ref;
+      double best = 1e300;
+      for (int i = 0; i < 2; ++i) {
+        cv::Matx33d Rcv;
+        cv::Rodrigues(rvecs[i], Rcv);
+        Eigen::Matrix3d R;
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) R(r, c) = Rcv(r, c);
+        const Pose Ti(R, Eigen::Vector3d(tvecs[i].at<double>(0), tvecs[i].at<double>(1),
+                                         tvecs[i].at<double>(2)));
+        double ss = 0;
+        for (int k = 0; k < 4; ++k) {
+          const Eigen::Vector3d P = Ti * TagCornerFactor::Corner(k, l);
+          ss += (P.head<2>() / P.z() - Eigen::Vector2d(img[k].x, img[k].y)).squaredNorm();
+        }
+        if (ss < best) {
+          best = ss;
+          ref = Ti;
+        }
+      }
+      EXPECT_LT((v.T_cam_tag.p - ref.p).norm(), 1e-6 * dist) << tilt_deg << " " << dist;
+      EXPECT_LT(so3::LogQuat(Eigen::Quaterniond(v.T_cam_tag.q.conjugate() * ref.q)).norm(), 1e-6)
+          << tilt_deg << " " << dist;
+      ++n;
+    }
+  }
+  EXPECT_EQ(n, 15);
 }
 
 struct Agreement {
