@@ -52,6 +52,7 @@ ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
 bool WindowConfig::IsValid(std::string* why) const {
   if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
       !(max_initial_trust_region > 0) || max_points_per_scan < 1 || observability_every < 0 ||
+      (trust_region_strategy != "levenberg_marquardt" && trust_region_strategy != "dogleg") ||
       !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
       !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
@@ -59,6 +60,7 @@ bool WindowConfig::IsValid(std::string* why) const {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
           "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
+          "trust_region_strategy levenberg_marquardt or dogleg, "
           "min_knot_inlier_fraction in [0, 1]";
     }
     return false;
@@ -813,6 +815,9 @@ void Estimator::SolveWindow(ScanReport* rep) {
     so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
     so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
     so.max_num_iterations = config_.window.max_iterations;
+    if (config_.window.trust_region_strategy == "dogleg") {
+      so.trust_region_strategy_type = ceres::DOGLEG;
+    }
     if (config_.window.carry_trust_region && trust_region_ > 0) {
       // Ceres restarts every Solve at a radius of 1e4, i.e. a damping of 1e-4 x diag(J^T J):
       // directions the data determine weakly (the knots' tangent zig-zag, the map's tilt) then

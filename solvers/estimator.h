@@ -61,6 +61,9 @@ struct WindowConfig {
   // misses its 5 cm (docs/ESTIMATOR.md, "Solver options measured").
   bool carry_trust_region = false;
   double max_initial_trust_region = 1e8;
+  // Ceres' trust region strategy: "levenberg_marquardt" or "dogleg" (Powell's dogleg takes the
+  // Gauss-Newton step whenever it fits inside the radius).
+  std::string trust_region_strategy = "levenberg_marquardt";
   double max_solve_time = 1.0;   // per solve round [s]: only a safety bound; max_iterations
                                  // ends a solve (a binding time limit makes results load-dependent)
   int rounds = 1;                // solve rounds per scan, re-associating points between them
@@ -99,6 +102,7 @@ struct WindowConfig {
       "start each solve's trust region where the previous one ended (capped)");
     v("max_initial_trust_region", max_initial_trust_region,
       "cap on the carried initial trust region radius");
+    v("trust_region_strategy", trust_region_strategy, "levenberg_marquardt or dogleg");
     v("max_solve_time", max_solve_time, "Ceres time limit per solve round [s]");
     v("rounds", rounds, "solve rounds per scan (points re-associated between rounds)");
     v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");

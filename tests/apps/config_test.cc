@@ -51,6 +51,8 @@ TEST(Config, RejectsBadInput) {
   ExpectConfigError("map:\n  chord: -1\n", "c.yaml", "map.chord must be > 0");
   ExpectConfigError("map:\n  chord: [1, 2\n", "c.yaml:", "YAML parse error");
   ExpectConfigError("info:\n  gap_factor: 0.5\n", "c.yaml", "info.gap_factor");
+  ExpectConfigError("window:\n  trust_region_strategy: newton\n", "c.yaml",
+                    "trust_region_strategy levenberg_marquardt or dogleg");
   Config c;
   const Status st = LoadConfig("/nonexistent/c.yaml", &c);
   EXPECT_NE(st.message().find("/nonexistent/c.yaml"), std::string::npos);
