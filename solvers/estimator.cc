@@ -51,7 +51,8 @@ ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
 
 bool WindowConfig::IsValid(std::string* why) const {
   if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
-      !(max_initial_trust_region > 0) || max_points_per_scan < 1 || observability_every < 0 ||
+      !(max_initial_trust_region > 0) || !(max_trust_region >= 0) || max_points_per_scan < 1 ||
+      observability_every < 0 ||
       (trust_region_strategy != "levenberg_marquardt" && trust_region_strategy != "dogleg") ||
       !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
@@ -60,7 +61,7 @@ bool WindowConfig::IsValid(std::string* why) const {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
           "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
-          "trust_region_strategy levenberg_marquardt or dogleg, "
+          "trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
           "min_knot_inlier_fraction in [0, 1]";
     }
     return false;
@@ -830,6 +831,11 @@ void Estimator::SolveWindow(ScanReport* rep) {
       const double lo = so.initial_trust_region_radius;
       so.initial_trust_region_radius =
           std::clamp(trust_region_, lo, std::max(lo, config_.window.max_initial_trust_region));
+    }
+    if (config_.window.max_trust_region > 0) {
+      so.max_trust_region_radius = config_.window.max_trust_region;
+      so.initial_trust_region_radius =
+          std::min(so.initial_trust_region_radius, so.max_trust_region_radius);
     }
     so.max_solver_time_in_seconds = config_.window.max_solve_time;
     so.num_threads = 1;

@@ -62,8 +62,11 @@ struct WindowConfig {
   bool carry_trust_region = false;
   double max_initial_trust_region = 1e8;
   // Ceres' trust region strategy: "levenberg_marquardt" or "dogleg" (Powell's dogleg takes the
-  // Gauss-Newton step whenever it fits inside the radius).
+  // Gauss-Newton step whenever it fits inside the radius). Dogleg: no tear on the 12 seeds of
+  // the 60 s flight, but axial steps of 10 cm on the 20 s flight (docs/ESTIMATOR.md).
   std::string trust_region_strategy = "levenberg_marquardt";
+  // Ceres' max_trust_region_radius, also capping the initial radius (0: Ceres' default).
+  double max_trust_region = 0;
   double max_solve_time = 1.0;   // per solve round [s]: only a safety bound; max_iterations
                                  // ends a solve (a binding time limit makes results load-dependent)
   int rounds = 1;                // solve rounds per scan, re-associating points between them
@@ -103,6 +106,8 @@ struct WindowConfig {
     v("max_initial_trust_region", max_initial_trust_region,
       "cap on the carried initial trust region radius");
     v("trust_region_strategy", trust_region_strategy, "levenberg_marquardt or dogleg");
+    v("max_trust_region", max_trust_region,
+      "Ceres' max_trust_region_radius, also caps the initial radius (0: Ceres' default)");
     v("max_solve_time", max_solve_time, "Ceres time limit per solve round [s]");
     v("rounds", rounds, "solve rounds per scan (points re-associated between rounds)");
     v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");

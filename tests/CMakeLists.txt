@@ -38,6 +38,7 @@ tunnelsam_test(tag_detector_test frontends/tag_detector_test.cc
 tunnelsam_test(imu_preintegration_test core/imu_preintegration_test.cc LIBS tunnelsam::core)
 tunnelsam_test(imu_factor_test factors/imu_factor_test.cc LIBS tunnelsam::factors tunnelsam::datasets)
 tunnelsam_test(static_initializer_test frontends/static_initializer_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
+tunnelsam_test(scan_preprocessor_test frontends/scan_preprocessor_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(knot_fitter_test frontends/knot_fitter_test.cc LIBS tunnelsam::frontends tunnelsam::datasets)
 tunnelsam_test(state_store_test solvers/state_store_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(factor_builder_test solvers/factor_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
@@ -53,11 +54,6 @@ find_package(PCL 1.10 REQUIRED COMPONENTS common search segmentation sample_cons
 tunnelsam_test(mug_cylinder_test frontends/mug_cylinder_test.cc
   LIBS tunnelsam::frontends ${PCL_LIBRARIES})
 target_include_directories(mug_cylinder_test SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
-# PCL's VoxelGrid as the reference for the grid path's own fine voxel filter.
-find_package(PCL 1.10 REQUIRED COMPONENTS common filters)
-tunnelsam_test(scan_preprocessor_test frontends/scan_preprocessor_test.cc
-  LIBS tunnelsam::frontends tunnelsam::datasets ${PCL_LIBRARIES})
-target_include_directories(scan_preprocessor_test SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 tunnelsam_test(odometry_test apps/odometry_test.cc LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)
 target_compile_definitions(odometry_test PRIVATE TUNNELSAM_BIN="$<TARGET_FILE:tunnelsam>")
 add_dependencies(odometry_test tunnelsam)

@@ -128,10 +128,13 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
     return Status::Ok();
   }
   t0 = std::chrono::steady_clock::now();
-  auto key = [](int64_t x, int64_t y, int64_t z) {
-    return (uint64_t(x + (1 << 20)) << 42) | (uint64_t(y + (1 << 20)) << 21) |
-           uint64_t(z + (1 << 20));
-  };
+  pcl::PointCloud<pcl::PointXYZ>::Ptr filtered(new pcl::PointCloud<pcl::PointXYZ>);
+  pcl::VoxelGrid<pcl::PointXYZ> voxel;
+  voxel.setInputCloud(cloud);
+  voxel.setLeafSize(c.voxel, c.voxel, c.voxel);
+  voxel.filter(*filtered);
+  st.after_voxel = filtered->size();
+  const size_t n_fine = filtered->size();
   // One output point with its normal from a neighbourhood scatter S (normalised by its k
   // points, mean removed).
   // V, ev: S's eigenvectors and ascending eigenvalues (pcl::eigen33).
@@ -152,36 +155,6 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
     res.points.push_back(q);
   };
   if (c.normal_method == "grid" || calib.rings <= 1) {
-    // The fine voxel filter: each voxel's centroid, as pcl::VoxelGrid computes it, but in one
-    // hashed pass. VoxelGrid sorts the whole cloud by voxel index: 1.5 of the 4.7 ms of
-    // preprocessing a 28 k point scan (lidar_bench), against ~0.4 ms here. (The kNN branch
-    // below needs a PCL cloud for its kd-tree and keeps VoxelGrid.)
-    std::vector<Eigen::Vector3d> fine;
-    {
-      struct Sum {
-        Eigen::Vector3d s = Eigen::Vector3d::Zero();
-        int n = 0;
-      };
-      CellTable voxel_of(cloud->size());
-      std::vector<Sum> sums;
-      sums.reserve(cloud->size() / 2);
-      const double inv = 1 / c.voxel;
-      for (const pcl::PointXYZ& cp : cloud->points) {
-        const Eigen::Vector3d q(cp.x, cp.y, cp.z);
-        const Eigen::Vector3i vi((q * inv).array().floor().cast<int>());
-        int& slot = voxel_of.FindOrInsert(key(vi.x(), vi.y(), vi.z()));
-        if (slot < 0) {
-          slot = static_cast<int>(sums.size());
-          sums.emplace_back();
-        }
-        sums[slot].s += q;
-        ++sums[slot].n;
-      }
-      fine.reserve(sums.size());
-      for (const Sum& v : sums) fine.push_back(v.s / v.n);
-    }
-    st.after_voxel = fine.size();
-    const size_t n_fine = fine.size();
     // Moment grid: count, sum and outer-product sum of the fine points per feature voxel;
     // a feature point is its voxel's centroid, its normal the PCA of the 3x3x3 voxels
     // around it (5x5x5 if those hold fewer than grid_min_points). PCL has this only for
@@ -194,10 +167,15 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
       Eigen::Vector3d s = Eigen::Vector3d::Zero();
       Eigen::Matrix3d ss = Eigen::Matrix3d::Zero();
     };
+    auto key = [](int64_t x, int64_t y, int64_t z) {
+      return (uint64_t(x + (1 << 20)) << 42) | (uint64_t(y + (1 << 20)) << 21) |
+             uint64_t(z + (1 << 20));
+    };
     CellTable cell_of(n_fine);
     std::vector<Moments> cells;
     std::vector<Eigen::Vector3i> coords;
-    for (const Eigen::Vector3d& q : fine) {
+    for (const pcl::PointXYZ& fp : filtered->points) {
+      const Eigen::Vector3d q(fp.x, fp.y, fp.z);
       const Eigen::Vector3i ci((q / fv).array().floor().cast<int>());
       int& slot = cell_of.FindOrInsert(key(ci.x(), ci.y(), ci.z()));
       if (slot < 0) {
@@ -254,6 +232,7 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
         // Widen when the block holds too few points or only one ring (a line: its normal
         // is free to spin about the ring), which kNN avoids by reaching further.
         if (sum.n < c.grid_min_points) continue;
+        // With the vectors: the block's decomposition is then not repeated for its normal.
         pcl::eigen33(Eigen::Matrix3f(S.cast<float>()), V, ev);
         if (ev[1] >= kMinSpread * ev[2]) break;
       }
@@ -269,13 +248,6 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
     // kNN: normals at the points of a coarser feature voxel grid, each from its k nearest
     // neighbours in the fine cloud (PCL kd-tree and covariance, as pcl::NormalEstimation
     // does; looped here because the normal sigma needs all three eigenvalues).
-    pcl::PointCloud<pcl::PointXYZ>::Ptr filtered(new pcl::PointCloud<pcl::PointXYZ>);
-    pcl::VoxelGrid<pcl::PointXYZ> voxel;
-    voxel.setInputCloud(cloud);
-    voxel.setLeafSize(c.voxel, c.voxel, c.voxel);
-    voxel.filter(*filtered);
-    st.after_voxel = filtered->size();
-    const size_t n_fine = filtered->size();
     pcl::PointCloud<pcl::PointXYZ>::Ptr features = filtered;
     if (c.feature_voxel > c.voxel) {
       features.reset(new pcl::PointCloud<pcl::PointXYZ>);

@@ -53,6 +53,7 @@ TEST(Config, RejectsBadInput) {
   ExpectConfigError("info:\n  gap_factor: 0.5\n", "c.yaml", "info.gap_factor");
   ExpectConfigError("window:\n  trust_region_strategy: newton\n", "c.yaml",
                     "trust_region_strategy levenberg_marquardt or dogleg");
+  ExpectConfigError("window:\n  max_trust_region: -1\n", "c.yaml", "max_trust_region >= 0");
   Config c;
   const Status st = LoadConfig("/nonexistent/c.yaml", &c);
   EXPECT_NE(st.message().find("/nonexistent/c.yaml"), std::string::npos);

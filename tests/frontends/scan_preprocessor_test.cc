@@ -1,12 +1,8 @@
 #include "frontends/lidar/scan_preprocessor.h"
 
 #include <gtest/gtest.h>
-#include <pcl/filters/voxel_grid.h>
-#include <pcl/point_types.h>
 
 #include <Eigen/Eigenvalues>
-#include <array>
-#include <map>
 #include <random>
 
 #include "core/geometry/so3.h"
@@ -40,54 +36,6 @@ double WallDistance(const SimSetup& s, double t, const Eigen::Vector3f& p) {
   const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
   const SpinePoint c = s.scene.spine().ClosestPoint(T_W_L * p.cast<double>());
   return std::abs(c.distance - c.radius);
-}
-
-// The grid path's hashed fine voxel filter against pcl::VoxelGrid on the same points: with
-// feature_voxel <= voxel every output point is one fine voxel's centroid, so each must be
-// one of VoxelGrid's centroids, and every VoxelGrid centroid is accounted for (an output
-// point, no normal, or beyond max_range).
-TEST(ScanPreprocessor, GridFineVoxelsAreVoxelGridCentroids) {
-  const SimSetup s = Make();
-  const LidarScan scan =
-      SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), 6.4, 0, 1);
-  LidarPreprocessConfig cfg;
-  cfg.feature_voxel = 0;
-  cfg.deskew = false;
-  ProcessedScan out;
-  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, nullptr, &out).ok());
-  pcl::PointCloud<pcl::PointXYZ>::Ptr in(new pcl::PointCloud<pcl::PointXYZ>);
-  for (const LidarPoint& lp : scan.points) {
-    const double r = lp.p.norm();
-    if (lp.p.allFinite() && r >= cfg.min_range && r <= cfg.max_range + 1.0) {
-      in->push_back(pcl::PointXYZ(lp.p.x(), lp.p.y(), lp.p.z()));
-    }
-  }
-  pcl::PointCloud<pcl::PointXYZ> ref;
-  pcl::VoxelGrid<pcl::PointXYZ> vg;
-  vg.setInputCloud(in);
-  vg.setLeafSize(cfg.voxel, cfg.voxel, cfg.voxel);
-  vg.filter(ref);
-  EXPECT_EQ(out.stats.after_voxel, ref.size());
-  // Index the reference by voxel; a centroid lies inside its voxel.
-  std::map<std::array<int, 3>, Eigen::Vector3f> by_voxel;
-  for (const pcl::PointXYZ& p : ref) {
-    const Eigen::Vector3f q = p.getVector3fMap();
-    by_voxel[{int(std::floor(q.x() / cfg.voxel)), int(std::floor(q.y() / cfg.voxel)),
-              int(std::floor(q.z() / cfg.voxel))}] = q;
-  }
-  size_t matched = 0;
-  for (const ProcessedPoint& p : out.points) {
-    auto it =
-        by_voxel.find({int(std::floor(p.p.x() / cfg.voxel)), int(std::floor(p.p.y() / cfg.voxel)),
-                       int(std::floor(p.p.z() / cfg.voxel))});
-    ASSERT_NE(it, by_voxel.end()) << p.p.transpose();
-    EXPECT_LT((it->second - p.p).norm(), 1e-5) << p.p.transpose();
-    ++matched;
-  }
-  ASSERT_GT(matched, 2000u);
-  size_t beyond = 0;
-  for (const pcl::PointXYZ& p : ref) beyond += p.getVector3fMap().norm() > cfg.max_range;
-  EXPECT_EQ(out.points.size() + out.stats.no_normal + beyond, ref.size());
 }
 
 TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
