@@ -15,9 +15,10 @@ namespace {
 // Levenberg-Marquardt on the pose of four points in normalised image coordinates (8
 // residuals, 6 unknowns, left rotation perturbation). By hand because OpenCV's
 // solvePnPRefineLM, which does the same, goes through cv::Mat and projectPoints' generic
-// Jacobians for every iteration: it was 14 % of test_13's whole run (12.8 k detections),
-// ~40 us per call against ~2 us here. Same termination idea as OpenCV's (20 iterations,
-// step below float epsilon).
+// Jacobians for every iteration: it was 14 % of test_13's whole run (12.8 k detections; the
+// single-view poses went from 22.8 to 9.1 % of it, perf, most of the rest being IPPE). Same
+// termination idea as OpenCV's (20 iterations, step below float epsilon); the tag_slam test
+// checks the result against OpenCV's refinement.
 void RefinePose(const std::array<Eigen::Vector3d, 4>& X, const std::array<Eigen::Vector2d, 4>& m,
                 Eigen::Matrix3d* R, Eigen::Vector3d* t) {
   auto cost = [&](const Eigen::Matrix3d& Rc, const Eigen::Vector3d& tc) {
