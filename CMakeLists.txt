@@ -37,7 +37,7 @@ find_package(BZip2 REQUIRED)
 find_path(TUNNELSAM_ROSBAG_INCLUDE rosbag/bag.h REQUIRED)
 set(TUNNELSAM_ROSBAG_INCLUDE_DIRS /usr/include/pluginlib /usr/include/class_loader
     /usr/include/rcpputils /usr/include/rcutils /usr/include/ament_index_cpp)
-set(TUNNELSAM_ROSBAG_LIBRARIES rosbag_storage roscpp_serialization rostime console_bridge
+set(TUNNELSAM_ROSBAG_LIBRARIES rosbag_storage roscpp_serialization rostime cpp_common console_bridge
     class_loader rcpputils rcutils ament_index_cpp boost_filesystem BZip2::BZip2)
 
 set(TUNNELSAM_VERSION_STRING ${PROJECT_VERSION})

@@ -24,6 +24,7 @@
 
 #include "apps/app_util.h"
 #include "apps/benchmark.h"
+#include "apps/cmd_tagslam.h"
 #include "apps/commands.h"
 #include "apps/config_yaml.h"
 #include "apps/evaluation.h"
@@ -189,7 +190,8 @@ int RunBenchmark(const BenchmarkOptions& o, const Config& cfg) {
   const double tags_wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_tags).count();
   fs::create_directories(o.out + "/tagslam", ec);
-  if (Status w = WriteTagsOutputs(o.out + "/tagslam", in, *slam, rep, cfg, tags_wall); !w.ok()) {
+  if (Status w = WriteTagsOutputs(o.out + "/tagslam", in, *slam, rep, ConfigToYaml(cfg), tags_wall);
+      !w.ok()) {
     spdlog::error("benchmark: {}", w.message());
     return 2;
   }

@@ -6,15 +6,11 @@
 #include <string>
 
 #include "apps/app_config.h"
+#include "apps/cli_main.h"
 
 namespace tunnelsam::app {
 
-struct GlobalOptions {
-  std::string config_path;  // --config
-  bool verbose = false;     // --verbose
-  Config config;            // loaded before any command runs
-  int exit_code = 0;
-};
+using GlobalOptions = CliGlobals<Config>;
 
 void RegisterInfo(CLI::App& app, GlobalOptions& g);
 void RegisterSimulate(CLI::App& app, GlobalOptions& g);

@@ -5,12 +5,12 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <fstream>
 #include <set>
 #include <sstream>
 #include <string>
 #include <vector>
 
-#include "apps/app_config.h"
 #include "core/common/status.h"
 
 namespace tunnelsam::app {
@@ -119,7 +119,46 @@ class YamlConfigWriter {
   std::ostringstream os_;
 };
 
-// Reads `path` over the defaults in *config and validates the result.
+// Reads `path` over the values in *config and validates the result (C: a struct of
+// sections with Visit and IsValid, e.g. app::Config).
+template <class C>
+Status LoadConfigFile(const std::string& path, C* config) {
+  std::ifstream f(path);
+  if (!f) return Status::Error(path + ": cannot open config (missing or unreadable)");
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const YAML::Exception& e) {
+    return Status::Error(Where(path, e.mark.line + 1, "YAML parse error: " + e.msg));
+  }
+  if (root.IsNull()) return Status::Ok();  // empty file: defaults
+  if (!root.IsMap()) return Status::Error(path + ": config must be a YAML mapping");
+  C c = *config;
+  try {
+    YamlConfigReader r(path, root);
+    c.Visit(r);
+    r.CheckUnknown();
+    TS_RETURN_IF_ERROR(r.status());
+  } catch (const YAML::Exception& e) {
+    return Status::Error(Where(path, e.mark.line + 1, "malformed YAML: " + e.msg));
+  }
+  std::string why;
+  if (!c.IsValid(&why)) return Status::Error(path + ": invalid configuration: " + why);
+  *config = c;
+  return Status::Ok();
+}
+
+// The configuration as YAML, each field with its comment (readable by LoadConfigFile).
+template <class C>
+std::string ConfigYaml(const C& config) {
+  C c = config;
+  YamlConfigWriter w;
+  c.Visit(w);
+  return w.str();
+}
+
+struct Config;
+// The whole CLI configuration (apps/app_config.h).
 Status LoadConfig(const std::string& path, Config* config);
 std::string ConfigToYaml(const Config& config);
 

@@ -5,9 +5,6 @@
 #include <string>
 
 #include "apps/app_config.h"
-#include "core/common/status.h"
-#include "core/io/tagslam_io.h"
-#include "solvers/tag_slam.h"
 
 namespace tunnelsam::app {
 
@@ -20,9 +17,6 @@ struct OdometryOptions {
 // `tunnelsam odometry` (batch false) or `tunnelsam batch`: the exit code.
 int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch);
 
-// `tunnelsam tags`' outputs: solution.csv, poses.yaml, camera_poses.yaml,
-// trajectory_<body>.tum, tag_corners.txt, summary.json, config.yaml.
-Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
-                        const TagSlamReport& rep, const Config& cfg, double wall_s);
+// `tunnelsam tags`' outputs: WriteTagsOutputs in apps/cmd_tagslam.h.
 
 }  // namespace tunnelsam::app

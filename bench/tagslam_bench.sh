@@ -27,8 +27,9 @@ for n in $CASES; do
       echo "$c: compare failed (see $W/$c.compare.log)" >&2
   fi
 done
-# Process start alone (loading the shared libraries): the floor under every case's wall time.
-for i in 1 2 3; do /usr/bin/time -f "%e" -a -o "$W/start.time" "$T" --version > /dev/null; done
+# Process start alone (loading the shared libraries of the tag binary, apps/main.cc): the
+# floor under every case's wall time.
+for i in 1 2 3; do /usr/bin/time -f "%e" -a -o "$W/start.time" "$T" tags --help > /dev/null; done
 /usr/bin/python3 - "$W" $CASES <<'PY'
 import json, os, sys
 w, cases = sys.argv[1], sys.argv[2:]
@@ -37,7 +38,7 @@ tagslam = {1: (0.7, 98), 2: (4.5, 206), 3: (73.8, 235), 4: (1.2, 98), 11: (23.7,
 cpu = open('/proc/cpuinfo').read().split('model name')[1].split(':')[1].splitlines()[0].strip()
 print(f"machine: {cpu}, {os.cpu_count()} cores; one thread")
 starts = sorted(float(x) for x in open(f"{w}/start.time").read().split())
-print(f"process start (`tunnelsam --version`, median of {len(starts)}): {starts[len(starts) // 2]:.2f} s\n")
+print(f"process start (`tunnelsam tags --help`, median of {len(starts)}): {starts[len(starts) // 2]:.2f} s\n")
 print("| case | frames | detections used | rig frames (ours/TagSLAM) | rig mean diff [cm] / [deg] | same, frames in >= 2 detections (n) | "
       "tags mean diff [cm] / [deg] | extrinsics [cm] / [deg] | corner RMS ours / TagSLAM [px] | "
       "wall [s] (final batch) | TagSLAM wall [s] | speed-up | peak RSS [MB] (TagSLAM) |")

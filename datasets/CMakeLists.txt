@@ -1,7 +1,7 @@
 # Synthetic penstock flights (scene, trajectory, sensors); depends on core only.
 tunnelsam_library(datasets
   SOURCES analytic_spine.cc camera_renderer.cc trajectory.cc imu_simulator.cc scene.cc lidar_simulator.cc simulator.cc
-  PUBLIC_DEPS tunnelsam::core
+  PUBLIC_DEPS tunnelsam::sensor_data
   PRIVATE_DEPS apriltag apriltag-utils)
 find_package(Threads REQUIRED)
 target_link_libraries(tunnelsam_datasets PRIVATE Threads::Threads)

@@ -236,4 +236,61 @@ TEST(Cli, TagsAndCompare) {
   EXPECT_NE(r.out.find("/nonexistent/case"), std::string::npos) << r.out;
 }
 
+// `tunnelsam tags` runs in the binary without PCL and image codecs (apps/main.cc) unless the
+// config has sections only the full configuration knows; both give the same solution, and
+// config errors are reported either way.
+TEST(Cli, TagsRunWithoutPclAndAgreeWithTheFullBinary) {
+  const std::string dir = tunnelsam::test::SharedDataDir() + "/tagslam_test/test_1";
+  if (tunnelsam::test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
+    GTEST_SKIP() << "tagslam_test data not found";
+  }
+  const std::string top = tunnelsam::test::TempDir("cli_tags_lean");
+  auto slurp = [](const std::string& path) {
+    std::ifstream f(path);
+    return std::string(std::istreambuf_iterator<char>(f), {});
+  };
+  std::ofstream(top + "/tags.yaml") << "tagslam:\n  max_iterations: 60\n";
+  std::ofstream(top + "/full.yaml") << "tagslam:\n  max_iterations: 60\nmap:\n  chord: 0.5\n";
+  // LD_DEBUG=libs lists every shared library the dynamic loader looks up.
+  auto r = test::RunCli("--config " + top + "/tags.yaml tags " + dir + " --out " + top + "/lean",
+                        "LD_DEBUG=libs ");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(r.out.find("libpcl_"), std::string::npos);
+  EXPECT_EQ(r.out.find("libopencv_imgcodecs"), std::string::npos);
+  EXPECT_NE(r.out.find("libtunnelsam_solvers_tags"), std::string::npos) << "LD_DEBUG had no effect";
+  r = test::RunCli("--config " + top + "/full.yaml tags " + dir + " --out " + top + "/full",
+                   "LD_DEBUG=libs ");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("libpcl_"), std::string::npos);  // the full binary did the run
+  const std::string lean_cfg = slurp(top + "/lean/config.yaml");
+  const std::string full_cfg = slurp(top + "/full/config.yaml");
+  EXPECT_NE(lean_cfg.find("max_iterations: 60"), std::string::npos) << lean_cfg;
+  EXPECT_EQ(lean_cfg.find("map:"), std::string::npos) << lean_cfg;
+  EXPECT_NE(full_cfg.find("map:"), std::string::npos);
+  EXPECT_NE(full_cfg.find(lean_cfg), std::string::npos) << "the tagslam section differs";
+  const std::string lean_sol = slurp(top + "/lean/solution.csv");
+  EXPECT_GT(lean_sol.size(), 1000u);
+  EXPECT_EQ(lean_sol, slurp(top + "/full/solution.csv"));
+  EXPECT_EQ(slurp(top + "/lean/tag_corners.txt"), slurp(top + "/full/tag_corners.txt"));
+  // Config errors name the key in both binaries.
+  std::ofstream(top + "/bad_tags.yaml") << "tagslam:\n  bogus: 1\n";
+  r = test::RunCli("--config " + top + "/bad_tags.yaml tags " + dir + " --out " + top + "/x");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("unknown key 'tagslam.bogus'"), std::string::npos) << r.out;
+  std::ofstream(top + "/bad_top.yaml") << "bogus: 1\n";
+  r = test::RunCli("--config " + top + "/bad_top.yaml tags " + dir + " --out " + top + "/x");
+  EXPECT_NE(r.code, 0);
+  EXPECT_NE(r.out.find("unknown key 'bogus'"), std::string::npos) << r.out;
+  // Without tunnelsam-full next to it, commands it would run are a clear error.
+  const std::string alone = top + "/alone";
+  std::filesystem::create_directories(alone);
+  std::filesystem::copy_file(TUNNELSAM_BIN, alone + "/tunnelsam");
+  FILE* p = popen((alone + "/tunnelsam --version 2>&1").c_str(), "r");
+  std::string out(256, '\0');
+  out.resize(fread(out.data(), 1, out.size(), p));
+  const int status = pclose(p);
+  EXPECT_EQ(WEXITSTATUS(status), 3) << out;
+  EXPECT_NE(out.find("cannot run " + alone + "/tunnelsam-full"), std::string::npos) << out;
+}
+
 }  // namespace tunnelsam

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <fstream>
 
+#include "apps/app_config.h"
 #include "apps/config_yaml.h"
 #include "tests/test_util.h"
 
