@@ -124,6 +124,8 @@ Status MakeTagSlamInputs(const std::vector<CameraCalibration>& cameras,
   std::stable_sort(
       out->bag.tag_arrays.begin(), out->bag.tag_arrays.end(),
       [](const BagTagArray& a, const BagTagArray& b) { return a.stamp_ns < b.stamp_ns; });
+  // Arrival order for the approximate sync: as a recorder would have received them.
+  for (size_t i = 0; i < out->bag.tag_arrays.size(); ++i) out->bag.tag_arrays[i].sequence = i;
   return Status::Ok();
 }
 

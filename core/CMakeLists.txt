@@ -21,6 +21,7 @@ tunnelsam_library(core
     io/tag_poses.cc
     io/tagslam_io.cc
     io/ros_bag.cc
+    io/approximate_sync.cc
     imu/preintegration.cc
   PUBLIC_DEPS Eigen3::Eigen Ceres::ceres
   PRIVATE_DEPS yaml-cpp nlohmann_json::nlohmann_json ${TUNNELSAM_ROSBAG_LIBRARIES})

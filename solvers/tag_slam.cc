@@ -13,6 +13,7 @@
 #include "core/common/progress.h"
 #include "core/geometry/manifolds.h"
 #include "core/geometry/so3.h"
+#include "core/io/approximate_sync.h"
 #include "factors/pose_prior_factor.h"
 #include "factors/relative_pose_factor.h"
 #include "factors/tag_coordinate_factor.h"
@@ -315,44 +316,92 @@ Status TagSlam::Impl::Setup() {
     }
     default_body = it->second;
   }
-  // Frames: detections grouped by header stamp (TagSLAM's bags are exactly synchronised).
-  // Frame stamp of each detection array: its header stamp, or with use_approximate_sync the
-  // nearest stamp of the first camera within half its median period (message_filters'
-  // ApproximateTime pairs messages similarly, without a fixed bound).
-  std::vector<int64_t> pivot;
-  for (const BagTagArray& a : in.bag.tag_arrays) {
-    if (!cams.empty() && a.topic == in.cameras[0].tagtopic) pivot.push_back(a.stamp_ns);
-  }
-  std::sort(pivot.begin(), pivot.end());
-  int64_t period = 100'000'000;
-  if (pivot.size() > 1) {
-    std::vector<int64_t> d;
-    for (size_t i = 1; i < pivot.size(); ++i) d.push_back(pivot[i] - pivot[i - 1]);
-    std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
-    period = std::max<int64_t>(d[d.size() / 2], 1);
-  }
-  auto nearest = [](const std::vector<int64_t>& v, int64_t t, int64_t tol, int64_t* out) {
-    auto it = std::lower_bound(v.begin(), v.end(), t);
-    int64_t best = -1, bd = INT64_MAX;
-    if (it != v.end()) best = *it, bd = *it - t;
-    if (it != v.begin() && t - *std::prev(it) < bd) best = *std::prev(it), bd = t - best;
-    if (best < 0 || bd > tol) return false;
-    *out = best;
-    return true;
+  // Odometry messages per body with an odom topic (sorted by stamp).
+  struct OdomMsg {
+    int64_t stamp, sequence;
+    Pose pose;
   };
+  std::map<int, std::vector<OdomMsg>> odom_msgs;
+  for (size_t b = 0; b < bodies.size() && cfg.odometry; ++b) {
+    const TagslamBody& cb = *bodies[b].cfg;
+    if (cb.is_static || cb.odom_topic.empty()) continue;
+    auto& v = odom_msgs[static_cast<int>(b)];
+    for (const BagOdometry& o : in.bag.odometry) {
+      if (o.topic == cb.odom_topic) v.push_back({o.stamp_ns, o.sequence, o.pose});
+    }
+    std::stable_sort(v.begin(), v.end(),
+                     [](const OdomMsg& x, const OdomMsg& y) { return x.stamp < y.stamp; });
+    if (v.empty()) {
+      spdlog::warn("{}: body {} has odom_topic {}, but the bag has no messages on it; no odometry",
+                   in.dir, cb.name, cb.odom_topic);
+      odom_msgs.erase(static_cast<int>(b));
+    }
+  }
+  // Frames. Exact sync (TagSLAM's default): a frame is a header stamp at which every camera's
+  // detection topic and every odometry topic has a message. With use_approximate_sync the
+  // frames are the sets of message_filters' ApproximateTime policy over the same topics, fed
+  // in bag order (core/io/approximate_sync.h; TagSLAM's flex_sync is a port of it): one
+  // message per topic and set, each message in at most one set; the frame's stamp is the
+  // first camera's. (Pairing each message with the nearest stamp instead gave two frames the
+  // same odometry message on test_22, whose odometry is stamped up to 0.4 s off its frames:
+  // rig 2.9 cm / 0.96 deg from TagSLAM over all frames, 0.5 cm / 0.06 deg with the sets.)
+  std::vector<int64_t> array_key(in.bag.tag_arrays.size(), -1);
+  std::map<int64_t, std::map<int, Pose>> odom_at_frame;
+  if (c.use_approximate_sync && !cams.empty()) {
+    struct In {
+      int64_t sequence, stamp;
+      int topic, id;
+    };
+    std::vector<In> msgs;
+    const int n_cams = static_cast<int>(cams.size());
+    for (size_t i = 0; i < in.bag.tag_arrays.size(); ++i) {
+      const BagTagArray& a = in.bag.tag_arrays[i];
+      auto ci = cam_of_topic.find(a.topic);
+      if (ci != cam_of_topic.end()) {
+        msgs.push_back({a.sequence, a.stamp_ns, ci->second, static_cast<int>(i)});
+      }
+    }
+    std::vector<int> odom_body;
+    for (const auto& [b, v] : odom_msgs) {
+      const int topic = n_cams + static_cast<int>(odom_body.size());
+      odom_body.push_back(b);
+      for (size_t k = 0; k < v.size(); ++k) {
+        msgs.push_back({v[k].sequence, v[k].stamp, topic, static_cast<int>(k)});
+      }
+    }
+    std::stable_sort(msgs.begin(), msgs.end(),
+                     [](const In& x, const In& y) { return x.sequence < y.sequence; });
+    ApproximateSyncOptions so;
+    so.queue_size = static_cast<size_t>(c.sync_queue_size);
+    ApproximateTimeSync sync(n_cams + static_cast<int>(odom_body.size()), so);
+    for (const In& m : msgs) sync.Add(m.topic, m.stamp, m.id);
+    for (const std::vector<int>& set : sync.sets()) {
+      const int64_t key = in.bag.tag_arrays[set[0]].stamp_ns;
+      if (odom_at_frame.count(key)) continue;  // a second set at the same stamp: not a frame
+      for (int k = 0; k < n_cams; ++k) array_key[set[k]] = key;
+      auto& od = odom_at_frame[key];
+      for (size_t j = 0; j < odom_body.size(); ++j) {
+        od[odom_body[j]] = odom_msgs[odom_body[j]][set[n_cams + j]].pose;
+      }
+    }
+    if (sync.dropped() > 0) {
+      spdlog::warn("{}: the approximate sync dropped {} messages (sync_queue_size {})", in.dir,
+                   sync.dropped(), c.sync_queue_size);
+    }
+  }
   std::map<int64_t, Frame> by_time;
   std::set<std::string> unknown_topics;
   std::set<int> warned;
   std::map<int64_t, std::set<int>> cams_at;
-  for (const BagTagArray& a : in.bag.tag_arrays) {
+  for (size_t ai = 0; ai < in.bag.tag_arrays.size(); ++ai) {
+    const BagTagArray& a = in.bag.tag_arrays[ai];
     auto ci = cam_of_topic.find(a.topic);
     if (ci == cam_of_topic.end()) {
       unknown_topics.insert(a.topic);
       continue;
     }
-    int64_t key = a.stamp_ns;
-    if (c.use_approximate_sync && ci->second != 0 &&
-        !nearest(pivot, a.stamp_ns, period / 2, &key)) {
+    const int64_t key = c.use_approximate_sync ? array_key[ai] : a.stamp_ns;
+    if (key < 0) {
       rejected["unsynchronised"] += static_cast<int>(a.tags.size());
       continue;
     }
@@ -428,43 +477,30 @@ Status TagSlam::Impl::Setup() {
     spdlog::warn("{}: detections on topic {} belong to no camera in cameras.yaml; skipped", in.dir,
                  t);
   }
-  // TagSLAM synchronises the cameras' detection topics exactly (message_filters): a stamp
-  // is a frame only when every camera has a message at it.
-  // Odometry topics are part of the synchronisation (exact, or the nearest message within
-  // the first camera's median period with use_approximate_sync).
-  std::map<int, std::vector<std::pair<int64_t, Pose>>> odom_msgs;
-  for (size_t b = 0; b < bodies.size() && cfg.odometry; ++b) {
-    const TagslamBody& cb = *bodies[b].cfg;
-    if (cb.is_static || cb.odom_topic.empty()) continue;
-    auto& v = odom_msgs[static_cast<int>(b)];
-    for (const BagOdometry& o : in.bag.odometry) {
-      if (o.topic == cb.odom_topic) v.push_back({o.stamp_ns, o.pose});
-    }
-    std::sort(v.begin(), v.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
-    if (v.empty()) {
-      spdlog::warn("{}: body {} has odom_topic {}, but the bag has no messages on it; no odometry",
-                   in.dir, cb.name, cb.odom_topic);
-      odom_msgs.erase(static_cast<int>(b));
-    }
-  }
-  auto odom_at = [&](const std::vector<std::pair<int64_t, Pose>>& v, int64_t t) -> const Pose* {
+  auto odom_exact = [](const std::vector<OdomMsg>& v, int64_t t) -> const Pose* {
     auto it = std::lower_bound(v.begin(), v.end(), t,
-                               [](const auto& x, int64_t y) { return x.first < y; });
-    if (!c.use_approximate_sync) return it != v.end() && it->first == t ? &it->second : nullptr;
-    const std::pair<int64_t, Pose>* best = nullptr;
-    if (it != v.end()) best = &*it;
-    if (it != v.begin() && (!best || t - std::prev(it)->first < best->first - t))
-      best = &*std::prev(it);
-    return best && std::abs(best->first - t) <= period ? &best->second : nullptr;
+                               [](const OdomMsg& x, int64_t y) { return x.stamp < y; });
+    return it != v.end() && it->stamp == t ? &it->pose : nullptr;
   };
   for (auto& [t, fr] : by_time) {
     bool synced = cams_at[t].size() >= cams.size();
-    for (const auto& [b, v] : odom_msgs) synced = synced && odom_at(v, t);
+    std::map<int, Pose> od;
+    if (c.use_approximate_sync) {
+      auto it = odom_at_frame.find(t);
+      synced = synced && it != odom_at_frame.end();
+      if (synced) od = it->second;
+    } else {
+      for (const auto& [b, v] : odom_msgs) {
+        const Pose* p = odom_exact(v, t);
+        synced = synced && p;
+        if (p) od[b] = *p;
+      }
+    }
     if (!synced) {
       rejected["unsynchronised"] += static_cast<int>(fr.obs.size());
       continue;
     }
-    for (const auto& [b, v] : odom_msgs) bodies[b].odom.push_back(*odom_at(v, t));
+    for (const auto& [b, p] : od) bodies[b].odom.push_back(p);
     frames.push_back(std::move(fr));
   }
   SetupOdometry();

@@ -18,6 +18,7 @@ tunnelsam_test(camera_test core/camera_test.cc LIBS tunnelsam::core opencv_core 
 tunnelsam_test(io_test core/io_test.cc LIBS tunnelsam::sensor_data)
 tunnelsam_test(tagslam_io_test core/tagslam_io_test.cc LIBS tunnelsam::core)
 tunnelsam_test(ros_bag_test core/ros_bag_test.cc LIBS tunnelsam::core)
+tunnelsam_test(approximate_sync_test core/approximate_sync_test.cc LIBS tunnelsam::core)
 tunnelsam_test(pose_factors_test factors/pose_factors_test.cc LIBS tunnelsam::factors)
 tunnelsam_test(tag_slam_test solvers/tag_slam_test.cc LIBS tunnelsam::solvers_tags opencv_core opencv_calib3d)
 tunnelsam_test(config_test apps/config_test.cc LIBS tunnelsam_app_lib)

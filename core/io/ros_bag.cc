@@ -155,11 +155,13 @@ Status ReadRosBag(const std::string& path, BagContents* out) {
         if (type == "apriltag_msgs/ApriltagArrayStamped") {
           BagTagArray a;
           a.topic = m.getTopic();
+          a.sequence = static_cast<int64_t>(index);
           ParseTags(s, &a);
           out->tag_arrays.push_back(std::move(a));
         } else if (type == "nav_msgs/Odometry") {
           BagOdometry o;
           o.topic = m.getTopic();
+          o.sequence = static_cast<int64_t>(index);
           ParseOdometry(s, &o);
           out->odometry.push_back(std::move(o));
         } else {

@@ -29,13 +29,15 @@ struct BagTag {
 struct BagTagArray {
   std::string topic, frame_id;
   int64_t stamp_ns = 0;  // header stamp
+  int64_t sequence = 0;  // position in the bag's time order over all topics (arrival order)
   std::vector<BagTag> tags;
 };
 
 struct BagOdometry {
   std::string topic, frame_id, child_frame_id;
   int64_t stamp_ns = 0;
-  Pose pose;  // T_frame_child
+  int64_t sequence = 0;  // as BagTagArray::sequence
+  Pose pose;             // T_frame_child
   Eigen::Matrix<double, 6, 6> pose_covariance = Eigen::Matrix<double, 6, 6>::Zero();  // as stored
   Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero();  // linear, angular
 };

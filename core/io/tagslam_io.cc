@@ -298,6 +298,12 @@ Status ReadTagslamConfig(const std::string& path, TagslamConfig* out,
       TS_RETURN_IF_ERROR(yaml_util::GetInt(path, p, "max_num_incremental_opt",
                                            &out->max_num_incremental_opt, false));
       TS_RETURN_IF_ERROR(GetBool(path, p, "use_approximate_sync", &out->use_approximate_sync));
+      TS_RETURN_IF_ERROR(
+          yaml_util::GetInt(path, p, "sync_queue_size", &out->sync_queue_size, false));
+      if (out->sync_queue_size < 1) {
+        return Status::Error(
+            Where(path, Line(p["sync_queue_size"]), "sync_queue_size must be >= 1"));
+      }
       TS_RETURN_IF_ERROR(GetBool(path, p, "amnesia", &out->amnesia));
       TS_RETURN_IF_ERROR(GetBool(path, p, "warn_unknown_tags", &out->warn_unknown_tags));
       if (!(out->pixel_noise > 0)) {
@@ -307,8 +313,8 @@ Status ReadTagslamConfig(const std::string& path, TagslamConfig* out,
           path, p,
           {"optimizer_mode", "minimum_viewing_angle", "pixel_noise", "max_subgraph_error",
            "subgraph_abs_prior_position_noise", "subgraph_abs_prior_rotation_noise",
-           "minimum_tag_area", "max_num_incremental_opt", "use_approximate_sync", "amnesia",
-           "warn_unknown_tags"},
+           "minimum_tag_area", "max_num_incremental_opt", "use_approximate_sync", "sync_queue_size",
+           "amnesia", "warn_unknown_tags"},
           warnings);
     }
     if (const YAML::Node d = root["body_defaults"]) {

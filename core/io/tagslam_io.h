@@ -112,6 +112,7 @@ struct TagslamConfig {
   double minimum_tag_area = 0;
   int max_num_incremental_opt = 0;
   bool use_approximate_sync = false, amnesia = false, warn_unknown_tags = true;
+  int sync_queue_size = 100;  // per-topic queue of the approximate sync (TagSLAM's default)
   double body_default_position_noise = 0, body_default_rotation_noise = 0;
   std::string default_body;
   std::vector<TagslamBody> bodies;
