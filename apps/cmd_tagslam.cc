@@ -208,6 +208,19 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
   crow("TagSLAM (per-frame cameras re-fitted if wiggle)", at_ref);
   crow("ours, static extrinsics", at_ours_static);
   crow("TagSLAM, static extrinsics", at_ref_static);
+  // The whole graph's cost at both solutions: a lower corner RMS at TagSLAM's is only a
+  // better optimum if the odometry, priors and measurements do not pay more for it.
+  int kept = 0;
+  const double cost_ours = slam->TotalCost(ours);
+  const double cost_ref = slam->TotalCost(ref, &kept);
+  j["total_cost"] = {{"ours", cost_ours}, {"reference", cost_ref}, {"reference_kept", kept}};
+  char cost_line[256];
+  std::snprintf(cost_line, sizeof cost_line,
+                "\nTotal cost of our graph (corners, odometry, priors, measurements; Ceres' 0.5 "
+                "sum of squares): at ours %.6g, at TagSLAM's %.6g (%d variables TagSLAM's "
+                "solution lacks kept at ours)\n",
+                cost_ours, cost_ref, kept);
+  md += cost_line;
   if (!plotted.empty() && RunPlotScript("plot_tags_compare.py", o.dir)) {
     md += "\n";
     for (const std::string& b : plotted) md += "![" + b + "](compare_" + b + ".png)\n";

@@ -188,7 +188,10 @@ struct TagSlam::Impl {
   }
   void AddCorner(ceres::Problem* p, const CornerFac& c, std::set<Var*>* used) const;
   Status FinalBatch(TagSlamReport* rep);
-  int BuildProblem(ceres::Problem* p, int* n_prior, int* n_meas);
+  // Adds every factor over the established variables; `drop_unprojectable` first removes
+  // detections that do not project at the current values (counted as rejected).
+  int BuildProblem(ceres::Problem* p, int* n_prior, int* n_meas, bool drop_unprojectable = true);
+  double TotalCost(const TagSlamSolution& s, int* kept);
   void Refine(int iterations);
   void Covariances(ceres::Problem* p, bool want_sigmas, TagSlamReport* rep);
   void FillSolution();
@@ -975,12 +978,15 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
 }
 
 // Every accepted factor over the established values; returns the number of variables.
-int TagSlam::Impl::BuildProblem(ceres::Problem* p, int* n_prior_out, int* n_meas_out) {
+int TagSlam::Impl::BuildProblem(ceres::Problem* p, int* n_prior_out, int* n_meas_out,
+                                bool drop_unprojectable) {
   std::set<Var*> used;
   const size_t before = corners.size();
-  corners.erase(std::remove_if(corners.begin(), corners.end(),
-                               [&](const CornerFac& cf) { return !CornerProjects(cf); }),
-                corners.end());
+  if (drop_unprojectable) {
+    corners.erase(std::remove_if(corners.begin(), corners.end(),
+                                 [&](const CornerFac& cf) { return !CornerProjects(cf); }),
+                  corners.end());
+  }
   if (corners.size() < before) {
     rejected["no_projection"] += static_cast<int>(before - corners.size());
     spdlog::warn("tags: {} detections do not project at the initial values; left out",
@@ -1201,6 +1207,53 @@ void TagSlam::Impl::Covariances(ceres::Problem* p, bool want_sigmas, TagSlamRepo
   }
 }
 
+// The final batch's cost (0.5 sum of squared whitened residuals, as Ceres reports it) with
+// the variables at s; variables s lacks keep their values (counted in *kept).
+double TagSlam::Impl::TotalCost(const TagSlamSolution& s, int* kept) {
+  std::vector<std::array<double, 7>> saved;
+  for (const Var& v : vars) saved.push_back(v.x);
+  int keep = 0;
+  auto put = [&](Var* v, const auto& m, const auto& key) {
+    if (!v || !v->known) return;
+    auto it = m.find(key);
+    if (it == m.end()) {
+      ++keep;
+      return;
+    }
+    Set(v, it->second);
+  };
+  for (size_t b = 0; b < bodies.size(); ++b) {
+    const std::string& name = bodies[b].cfg->name;
+    if (static_body_var[b]) {
+      put(static_body_var[b], s.static_bodies, name);
+      continue;
+    }
+    static const std::map<int64_t, Pose> kNone;
+    auto it = s.dynamic_bodies.find(name);
+    const auto& m = it != s.dynamic_bodies.end() ? it->second : kNone;
+    for (const auto& [f, v] : dyn_var[b]) put(v, m, frames[f].t_ns);
+  }
+  for (const auto& [id, v] : tag_var) put(v, s.tags, id);
+  for (size_t c = 0; c < cams.size(); ++c) {
+    put(cam_var[c], s.cameras, cams[c].name);
+    static const std::map<int64_t, Pose> kNone;
+    auto it = s.camera_frames.find(cams[c].name);
+    const auto& m = it != s.camera_frames.end() ? it->second : kNone;
+    for (const auto& [f, v] : cam_frame_var[c]) put(v, m, frames[f].t_ns);
+  }
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  double cost = 0;
+  if (BuildProblem(&p, nullptr, nullptr, false) > 0) {
+    p.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
+  }
+  size_t i = 0;
+  for (Var& v : vars) v.x = saved[i++];
+  if (kept) *kept = keep;
+  return cost;
+}
+
 void TagSlam::Impl::FillSolution() {
   solution = TagSlamSolution();
   for (size_t b = 0; b < bodies.size(); ++b) {
@@ -1409,6 +1462,8 @@ const TagSlamSigmas& TagSlam::sigmas() const { return impl_->sigmas; }
 CornerStats TagSlam::EvaluateCorners(const TagSlamSolution& s, bool complete_wiggle) const {
   return impl_->Evaluate(s, complete_wiggle);
 }
+
+double TagSlam::TotalCost(const TagSlamSolution& s, int* kept) { return impl_->TotalCost(s, kept); }
 
 std::vector<TagSlam::CornerRecord> TagSlam::AcceptedDetections() const {
   std::vector<CornerRecord> out;

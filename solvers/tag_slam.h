@@ -147,6 +147,11 @@ class TagSlam {
   // held at `s` (what TagSLAM's reference.bag does not store); otherwise the static
   // extrinsics are used.
   CornerStats EvaluateCorners(const TagSlamSolution& s, bool complete_wiggle) const;
+  // The final batch's total cost (Ceres' 0.5 sum of squared whitened residuals: corners,
+  // odometry, priors, measurements) with the variables at s, e.g. TagSLAM's solution; the
+  // variables s does not have keep this run's values and are counted in *kept. (Whether a
+  // solution with lower corner residuals is a better optimum of the whole graph.)
+  double TotalCost(const TagSlamSolution& s, int* kept = nullptr);
   // Accepted corner observations (for tag_corners.txt).
   struct CornerRecord {
     int64_t t_ns;

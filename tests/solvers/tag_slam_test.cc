@@ -191,6 +191,19 @@ void RunCase(const std::string& name, int min_frames_both, double max_pos, doubl
   const CornerStats at_ref = slam->EvaluateCorners(ref, true);
   EXPECT_EQ(at_ours.corners, 4 * rep.accepted);
   EXPECT_LE(at_ours.rms_px, at_ref.rms_px + max_rms_excess_px) << name;
+  // Our solution is at least as good an optimum of the whole graph (corners, odometry,
+  // priors) as TagSLAM's: a lower corner RMS there is paid for elsewhere.
+  int kept = -1;
+  const double cost_ours = slam->TotalCost(slam->solution());
+  const double cost_ref = slam->TotalCost(ref, &kept);
+  EXPECT_EQ(kept, 0) << name;
+  EXPECT_LE(cost_ours, cost_ref * (1 + 1e-6)) << name;
+  EXPECT_NEAR(cost_ours, rep.final_cost, 1e-6 * rep.final_cost) << name;
+  TagSlamSolution moved = slam->solution();  // the cost is the given solution's
+  ASSERT_FALSE(moved.dynamic_bodies.empty()) << name;
+  Pose& some_frame = moved.dynamic_bodies.begin()->second.begin()->second;
+  some_frame.p.x() += 0.1;
+  EXPECT_GT(slam->TotalCost(moved), cost_ours + 1) << name;
   EXPECT_LT(at_ours.rms_px, 0.6) << name;  // TAGSLAM.md: 0.51 px on test_1
   // The extrinsics TagSLAM calibrated (test_21: cameras 1-3).
   for (const auto& [cam, T] : ref.cameras) {
@@ -214,8 +227,8 @@ TEST(TagSlam, ReproducesTagslamTest21) { RunCase("test_21", 430, 0.01, 0.2); }
 // approximate sync (core/io/approximate_sync.h): all 112 of TagSLAM's frames, rig 0.15 cm /
 // 0.017 deg from TagSLAM's on average (2.9 cm / 0.96 deg when each detection took the nearest
 // odometry message). Our corner RMS is 0.3785 px against 0.3777 at TagSLAM's solution (0.2 %
-// higher; not explained — TagSLAM may stop short of the joint optimum); allowed
-// here, reported in docs/TAGS.md.
+// higher), but the whole graph's cost is lower at ours (298.696 against 298.731: TagSLAM buys
+// its corner residuals with odometry residuals), which RunCase checks; allowed here.
 TEST(TagSlam, ReproducesTagslamTest22) { RunCase("test_22", 112, 0.01, 0.2, 1e-3); }
 
 TEST(TagSlam, BadInputsAreErrorsNamingTheFile) {
