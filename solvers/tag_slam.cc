@@ -347,7 +347,7 @@ Status TagSlam::Impl::Setup() {
   // message per topic and set, each message in at most one set; the frame's stamp is the
   // first camera's. (Pairing each message with the nearest stamp instead gave two frames the
   // same odometry message on test_22, whose odometry is stamped up to 0.4 s off its frames:
-  // rig 2.9 cm / 0.96 deg from TagSLAM over all frames, 0.5 cm / 0.06 deg with the sets.)
+  // rig 2.9 cm / 0.96 deg from TagSLAM over all frames, 0.15 cm / 0.02 deg with the sets.)
   std::vector<int64_t> array_key(in.bag.tag_arrays.size(), -1);
   std::map<int64_t, std::map<int, Pose>> odom_at_frame;
   if (c.use_approximate_sync && !cams.empty()) {

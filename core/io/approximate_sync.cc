@@ -7,7 +7,7 @@
 namespace tunnelsam {
 
 ApproximateTimeSync::ApproximateTimeSync(int topics, ApproximateSyncOptions options)
-    : o_(options), t_(std::max(topics, 1)), candidate_(t_.size()) {}
+    : o_(options), t_(std::max(topics, 0)), candidate_(t_.size()) {}
 
 int64_t ApproximateTimeSync::Penalised(int64_t end) const {
   return std::llround(static_cast<double>(end - candidate_end_) * (1 + o_.age_penalty));
