@@ -181,6 +181,42 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
         << '\n';
     }
     plotted.push_back(name);
+    // The differences in units of TagSLAM's own marginal sigma (its odometry messages'
+    // covariance, [rot, pos], GTSAM's tangent space: position in the body frame), along each
+    // frame's difference: whether we differ by more than the data determine the pose.
+    std::vector<double> z, sig;
+    const std::string topic = "/tagslam/odom/body_" + name;
+    for (const BagOdometry& od : ref_bag.odometry) {
+      if (od.topic != topic) continue;
+      const auto jt = mine.find(od.stamp_ns);
+      const Eigen::Matrix3d S = od.pose_covariance.bottomRightCorner<3, 3>();
+      if (jt == mine.end() || !(S.trace() > 0)) continue;
+      const Eigen::Vector3d d = od.pose.q.inverse() * (jt->second.p - od.pose.p);
+      sig.push_back(std::sqrt(S.trace() / 3));
+      if (d.norm() < 1e-12) {
+        z.push_back(0);
+        continue;
+      }
+      const Eigen::Vector3d u = d.normalized();
+      z.push_back(d.norm() / std::sqrt(std::max(u.dot(S * u), 1e-30)));
+    }
+    if (!z.empty()) {
+      std::sort(z.begin(), z.end());
+      std::sort(sig.begin(), sig.end());
+      const auto q = [&](double f) { return z[std::min(z.size() - 1, size_t(f * z.size()))]; };
+      const double sig_median = sig[sig.size() / 2];
+      j["bodies_in_reference_sigmas"][name] = {{"frames", z.size()},
+                                               {"median", q(0.5)},
+                                               {"p95", q(0.95)},
+                                               {"max", z.back()},
+                                               {"reference_sigma_median_m", sig_median}};
+      char line[320];
+      std::snprintf(line, sizeof line,
+                    "| %s: position diff / TagSLAM's own sigma along it (its sigma median %.2f "
+                    "cm) | %zu frames | median %.3f | p95 %.3f | max %.3f | |\n",
+                    name.c_str(), 100 * sig_median, z.size(), q(0.5), q(0.95), z.back());
+      md += line;
+    }
   }
   diffs(ours.tags, ref.tags, &j["tags"], "tags (T_body_tag)");
   diffs(ours.cameras, ref.cameras, &j["cameras"], "cameras (T_rig_cam)");
@@ -221,6 +257,39 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
                 "solution lacks kept at ours)\n",
                 cost_ours, cost_ref, kept);
   md += cost_line;
+  // Our final batch started at TagSLAM's solution: if it ends at ours, TagSLAM's poses are
+  // not a stationary point of this graph (its solver stopped short of the optimum) rather
+  // than a second optimum of it.
+  TagSlamSolution from_ref;
+  double cost_from_ref = 0;
+  int it_from_ref = 0;
+  if (Status s2 = slam->SolveFrom(ref, &from_ref, &cost_from_ref, &it_from_ref); s2.ok()) {
+    std::snprintf(cost_line, sizeof cost_line,
+                  "\nOur final batch started at TagSLAM's solution: %d iterations, cost %.6g; "
+                  "where it ends:\n\n",
+                  it_from_ref, cost_from_ref);
+    md += cost_line;
+    md +=
+        "| solution | poses (ours / TagSLAM / both) | mean position diff [cm] | max [cm] | mean "
+        "rotation diff [deg] | max [deg] |\n|---|---|---|---|---|---|\n";
+    j["from_reference"] = {{"iterations", it_from_ref}, {"cost", cost_from_ref}};
+    static const std::map<int64_t, Pose> kNone;
+    for (const auto& [name, m] : from_ref.dynamic_bodies) {
+      const auto io = ours.dynamic_bodies.find(name);
+      const auto ir = ref.dynamic_bodies.find(name);
+      diffs(io != ours.dynamic_bodies.end() ? io->second : kNone, m,
+            &j["from_reference"]["bodies_vs_ours"][name], name + ": ours vs from TagSLAM's");
+      diffs(ir != ref.dynamic_bodies.end() ? ir->second : kNone, m,
+            &j["from_reference"]["bodies_vs_reference"][name],
+            name + ": TagSLAM's vs from TagSLAM's");
+    }
+    diffs(ours.tags, from_ref.tags, &j["from_reference"]["tags_vs_ours"],
+          "tags: ours vs from TagSLAM's");
+    diffs(ref.tags, from_ref.tags, &j["from_reference"]["tags_vs_reference"],
+          "tags: TagSLAM's vs from TagSLAM's");
+  } else {
+    md += "\nOur final batch started at TagSLAM's solution: " + s2.message() + "\n";
+  }
   if (!plotted.empty() && RunPlotScript("plot_tags_compare.py", o.dir)) {
     md += "\n";
     for (const std::string& b : plotted) md += "![" + b + "](compare_" + b + ".png)\n";

@@ -30,7 +30,7 @@ int main() {
         SimulateLidarScan(scene, *traj, rig.lidar, LidarSimConfig(), 10.0 + 2.0 * i, 0, i));
   }
   std::vector<double> total, voxel, normals, deskew, watson, knots, labels, fit_total, frontend;
-  std::vector<double> nknots;
+  std::vector<double> nknots, knot_cov, solves;
   size_t in = 0, out = 0;
   // Preprocesses one scan (constant 1.5 m/s de-skew) and returns the wall time [ms].
   auto preprocess = [&](const LidarScan& s, const LidarPreprocessConfig& cfg, ProcessedScan* p) {
@@ -53,6 +53,8 @@ int main() {
       frontend.push_back(std::chrono::duration<double, std::milli>(t2 - t0).count());
       watson.push_back(r.stats.ms_watson);
       knots.push_back(r.stats.ms_knots);
+      knot_cov.push_back(r.stats.ms_covariance);
+      solves.push_back(r.stats.solves);
       labels.push_back(r.stats.ms_labels);
       nknots.push_back(static_cast<double>(r.knots.size()));
       deskew.push_back(p.stats.ms_deskew);
@@ -88,10 +90,13 @@ int main() {
   report("knot fit total", fit_total);
   report("  watson (girdle fits)", watson);
   report("  knots (Ceres solves + covariances)", knots);
+  report("    of which covariances", knot_cov);
   report("  point labels", labels);
   report("preprocess total, normal_method knn", knn_pre);
   report("  normals (kNN, k = 40)", knn_normals);
   std::sort(nknots.begin(), nknots.end());
-  std::printf("knots per scan: median %.0f\n", nknots[nknots.size() / 2]);
+  std::sort(solves.begin(), solves.end());
+  std::printf("knots per scan: median %.0f; knot solves per scan: median %.0f\n",
+              nknots[nknots.size() / 2], solves[solves.size() / 2]);
   return 0;
 }

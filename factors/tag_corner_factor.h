@@ -50,6 +50,11 @@ class TagCornerFactor final : public ceres::SizedCostFunction<8, 7, 7, 7, 7> {
                           Rt = q[2].toRotationMatrix(), Rc = q[3].toRotationMatrix();
     const Eigen::Matrix3d RcT = Rc.transpose(), RcT_RrT = RcT * Rr.transpose();
     const Eigen::Matrix3d M_body = RcT_RrT * Rb;  // d X_cam / d (point in the body)
+    const Eigen::Matrix3d* R[4] = {&Rr, &Rb, &Rt, &Rc};
+    Eigen::Matrix<double, 4, 3, Eigen::RowMajor> Q[4];
+    for (int b = 0; jacobians && b < 4; ++b) {
+      if (jacobians[b]) Q[b] = QuatPlusJacobian(q[b]);
+    }
     for (int k = 0; k < 4; ++k) {
       const Eigen::Vector3d c = Corner(k, 2 * half_);
       const Eigen::Vector3d a = Rt * c + p[2];                // in the body
@@ -72,13 +77,12 @@ class TagCornerFactor final : public ceres::SizedCostFunction<8, 7, 7, 7, 7> {
       JX[0] << RcT * so3::Hat<double>(g), -RcT;
       JX[1] << -M_body * so3::Hat<double>(a), M_body;
       JX[2] << -M_body * Rt * so3::Hat<double>(c), M_body * Rt;
-      const Eigen::Matrix3d* R[4] = {&Rr, &Rb, &Rt, &Rc};
       for (int b = 0; b < 4; ++b) {
         if (!jacobians[b]) continue;
         const Eigen::Matrix<double, 2, 6> Jt = Js * JX[b];
         Eigen::Map<Eigen::Matrix<double, 8, 7, Eigen::RowMajor>> Jb(jacobians[b]);
         Jb.block<2, 3>(2 * k, 0) = Jt.rightCols<3>() * R[b]->transpose();
-        Jb.block<2, 4>(2 * k, 3) = 4.0 * Jt.leftCols<3>() * QuatPlusJacobian(q[b]).transpose();
+        Jb.block<2, 4>(2 * k, 3) = 4.0 * Jt.leftCols<3>() * Q[b].transpose();
       }
     }
     return true;

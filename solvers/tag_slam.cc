@@ -192,6 +192,9 @@ struct TagSlam::Impl {
   // detections that do not project at the current values (counted as rejected).
   int BuildProblem(ceres::Problem* p, int* n_prior, int* n_meas, bool drop_unprojectable = true);
   double TotalCost(const TagSlamSolution& s, int* kept);
+  // Sets every established variable that `s` has to its value there; counts the others.
+  int SetFrom(const TagSlamSolution& s);
+  ceres::Solver::Options FinalSolverOptions() const;
   void Refine(int iterations);
   void Covariances(ceres::Problem* p, bool want_sigmas, TagSlamReport* rep);
   void FillSolution();
@@ -1058,6 +1061,29 @@ void TagSlam::Impl::Refine(int iterations) {
   ceres::Solve(so, &p, &sum);
 }
 
+ceres::Solver::Options TagSlam::Impl::FinalSolverOptions() const {
+  ceres::Solver::Options so;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type =
+      cfg.trust_region == "dogleg" ? ceres::DOGLEG : ceres::LEVENBERG_MARQUARDT;
+  // Sparse Schur (Ceres picks the eliminated independent set, mostly per-frame poses): on
+  // test_14 0.44 s per iteration against 0.57 s for sparse normal Cholesky; iterative
+  // Schur took 2.6 s. (test_13, 2026-12-20: linear solver 0.38 s over 8 iterations against
+  // 0.35 s for dense Schur and 0.48 s for sparse normal Cholesky; dense Schur took 2.4 s
+  // on test_2.)
+  so.linear_solver_type = ceres::SPARSE_SCHUR;
+  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  so.max_num_iterations = cfg.max_iterations;
+  so.function_tolerance = cfg.function_tolerance;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-12;
+  so.use_nonmonotonic_steps = cfg.nonmonotonic_steps;
+  so.initial_trust_region_radius = cfg.initial_trust_region;
+  so.num_threads = cfg.threads;
+  so.logging_type = ceres::SILENT;
+  return so;
+}
+
 Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -1077,23 +1103,7 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
                          ")");
   }
 
-  ceres::Solver::Options so;
-  so.minimizer_type = ceres::TRUST_REGION;
-  so.trust_region_strategy_type =
-      cfg.trust_region == "dogleg" ? ceres::DOGLEG : ceres::LEVENBERG_MARQUARDT;
-  // Sparse Schur (Ceres picks the eliminated independent set, mostly per-frame poses): on
-  // test_14 0.44 s per iteration against 0.57 s for sparse normal Cholesky; iterative
-  // Schur took 2.6 s.
-  so.linear_solver_type = ceres::SPARSE_SCHUR;
-  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  so.max_num_iterations = cfg.max_iterations;
-  so.function_tolerance = cfg.function_tolerance;
-  so.gradient_tolerance = 1e-12;
-  so.parameter_tolerance = 1e-12;
-  so.use_nonmonotonic_steps = cfg.nonmonotonic_steps;
-  so.initial_trust_region_radius = cfg.initial_trust_region;
-  so.num_threads = cfg.threads;
-  so.logging_type = ceres::SILENT;
+  const ceres::Solver::Options so = FinalSolverOptions();
   ceres::Solver::Summary sum;
   const auto t0 = std::chrono::steady_clock::now();
   ceres::Solve(so, &p, &sum);
@@ -1209,9 +1219,7 @@ void TagSlam::Impl::Covariances(ceres::Problem* p, bool want_sigmas, TagSlamRepo
 
 // The final batch's cost (0.5 sum of squared whitened residuals, as Ceres reports it) with
 // the variables at s; variables s lacks keep their values (counted in *kept).
-double TagSlam::Impl::TotalCost(const TagSlamSolution& s, int* kept) {
-  std::vector<std::array<double, 7>> saved;
-  for (const Var& v : vars) saved.push_back(v.x);
+int TagSlam::Impl::SetFrom(const TagSlamSolution& s) {
   int keep = 0;
   auto put = [&](Var* v, const auto& m, const auto& key) {
     if (!v || !v->known) return;
@@ -1241,6 +1249,13 @@ double TagSlam::Impl::TotalCost(const TagSlamSolution& s, int* kept) {
     const auto& m = it != s.camera_frames.end() ? it->second : kNone;
     for (const auto& [f, v] : cam_frame_var[c]) put(v, m, frames[f].t_ns);
   }
+  return keep;
+}
+
+double TagSlam::Impl::TotalCost(const TagSlamSolution& s, int* kept) {
+  std::vector<std::array<double, 7>> saved;
+  for (const Var& v : vars) saved.push_back(v.x);
+  const int keep = SetFrom(s);
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem p(po);
@@ -1464,6 +1479,37 @@ CornerStats TagSlam::EvaluateCorners(const TagSlamSolution& s, bool complete_wig
 }
 
 double TagSlam::TotalCost(const TagSlamSolution& s, int* kept) { return impl_->TotalCost(s, kept); }
+
+Status TagSlam::SolveFrom(const TagSlamSolution& start, TagSlamSolution* out, double* final_cost,
+                          int* iterations) {
+  Impl& m = *impl_;
+  std::vector<std::array<double, 7>> saved;
+  for (const Impl::Var& v : m.vars) saved.push_back(v.x);
+  m.SetFrom(start);
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  Status st = Status::Ok();
+  if (m.BuildProblem(&p, nullptr, nullptr, false) == 0) {
+    st = Status::Error("no variables to solve");
+  } else {
+    ceres::Solver::Summary sum;
+    ceres::Solve(m.FinalSolverOptions(), &p, &sum);
+    if (!sum.IsSolutionUsable()) {
+      st = Status::Error("the solve from the given start failed: " + sum.message);
+    } else {
+      if (final_cost) *final_cost = sum.final_cost;
+      if (iterations) *iterations = static_cast<int>(sum.iterations.size()) - 1;
+      TagSlamSolution own = std::move(m.solution);
+      m.FillSolution();
+      *out = std::move(m.solution);
+      m.solution = std::move(own);
+    }
+  }
+  size_t i = 0;
+  for (Impl::Var& v : m.vars) v.x = saved[i++];
+  return st;
+}
 
 std::vector<TagSlam::CornerRecord> TagSlam::AcceptedDetections() const {
   std::vector<CornerRecord> out;

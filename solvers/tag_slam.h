@@ -152,6 +152,12 @@ class TagSlam {
   // variables s does not have keep this run's values and are counted in *kept. (Whether a
   // solution with lower corner residuals is a better optimum of the whole graph.)
   double TotalCost(const TagSlamSolution& s, int* kept = nullptr);
+  // The final batch's solve (same factors, same solver options) started at `start` instead
+  // of this run's initialisation, e.g. at TagSLAM's solution: where this graph's optimiser
+  // goes from there tells whether `start` is a stationary point of this graph. Variables
+  // `start` lacks start at this run's values. This run's own solution is left unchanged.
+  Status SolveFrom(const TagSlamSolution& start, TagSlamSolution* out, double* final_cost,
+                   int* iterations = nullptr);
   // Accepted corner observations (for tag_corners.txt).
   struct CornerRecord {
     int64_t t_ns;

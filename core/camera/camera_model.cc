@@ -102,6 +102,21 @@ bool CameraModel::Project(const Eigen::Vector3d& p, Eigen::Vector2d* uv,
   if (!J_uv_p && !J_params) {
     return ProjectPoint(model_, intr_, dist_, p.data(), uv->data());
   }
+  if (!J_params) {
+    // Only d uv / d p: a 3-wide Jet (the 12-wide one below was 8 % of a tag batch; the
+    // first three derivative components are the same arithmetic either way).
+    using Jet3 = ceres::Jet<double, 3>;
+    Jet3 pj[3], ij[4], dj[5], out[2];
+    for (int i = 0; i < 3; ++i) pj[i] = Jet3(p[i], i);
+    for (int i = 0; i < 4; ++i) ij[i] = Jet3(intr_[i]);
+    for (int i = 0; i < 5; ++i) dj[i] = Jet3(dist_[i]);
+    if (!ProjectPoint(model_, ij, dj, pj, out)) return false;
+    for (int r = 0; r < 2; ++r) {
+      (*uv)[r] = out[r].a;
+      (*J_uv_p).row(r) = out[r].v.transpose();
+    }
+    return true;
+  }
   using Jet = ceres::Jet<double, 3 + kNumParams>;
   Jet pj[3], ij[4], dj[5], out[2];
   for (int i = 0; i < 3; ++i) pj[i] = Jet(p[i], i);

@@ -230,6 +230,16 @@ TEST(Cli, TagsAndCompare) {
   EXPECT_LT(j["bodies"]["rig"]["mean_rotation_diff_deg"].get<double>(), 0.01);
   EXPECT_LE(j["corners"]["ours"]["rms_px"].get<double>(),
             j["corners"]["reference"]["rms_px"].get<double>() + 1e-4);
+  // Our solver started at TagSLAM's solution ends at ours, at our cost.
+  EXPECT_LT(j["from_reference"]["bodies_vs_ours"]["rig"]["mean_position_diff_m"].get<double>(),
+            1e-5);
+  EXPECT_EQ(j["from_reference"]["bodies_vs_ours"]["rig"]["both"].get<int>(), 228);
+  EXPECT_NEAR(j["from_reference"]["cost"].get<double>(), j["total_cost"]["ours"].get<double>(),
+              1e-6 * j["total_cost"]["ours"].get<double>());
+  // Differences in units of TagSLAM's own marginal sigmas (from its odometry covariances).
+  EXPECT_EQ(j["bodies_in_reference_sigmas"]["rig"]["frames"].get<int>(), 228);
+  EXPECT_LT(j["bodies_in_reference_sigmas"]["rig"]["max"].get<double>(), 0.1);
+  EXPECT_GT(j["bodies_in_reference_sigmas"]["rig"]["reference_sigma_median_m"].get<double>(), 0);
   // A case folder without the inputs: an error naming it.
   r = test::RunCli("tags /nonexistent/case --out " + out + "_x");
   EXPECT_NE(r.code, 0);

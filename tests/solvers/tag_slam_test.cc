@@ -163,24 +163,57 @@ Agreement Compare(const TagSlamSolution& ours, const TagSlamSolution& ref) {
   return a;
 }
 
-void RunCase(const std::string& name, int min_frames_both, double max_pos, double max_rot_deg,
-             double max_rms_excess_px = 1e-4) {
+// SolveFrom(TagSLAM's solution) ends within `max_pos` [m] (mean rig position) of our own
+// solution at our final cost, and leaves our solution as it was.
+void ExpectSolveFromReferenceEndsAtOurs(TagSlam* slam, const TagSlamSolution& ref,
+                                        const TagSlamReport& rep, double max_pos,
+                                        const std::string& name) {
+  const TagSlamSolution before = slam->solution();
+  TagSlamSolution from_ref;
+  double cost = 0;
+  int iterations = -1;
+  ASSERT_TRUE(slam->SolveFrom(ref, &from_ref, &cost, &iterations).ok()) << name;
+  EXPECT_GE(iterations, 0) << name;
+  const Agreement a = Compare(from_ref, slam->solution());
+  EXPECT_EQ(a.frames_both, a.frames_ours) << name;
+  EXPECT_LT(a.rig_pos, max_pos) << name;
+  EXPECT_LT(a.tag_pos, max_pos) << name;
+  EXPECT_NEAR(cost, rep.final_cost, 1e-6 * rep.final_cost) << name;
+  EXPECT_LT(Compare(before, slam->solution()).rig_pos, 1e-15) << name;
+}
+
+// A tagslam_test case solved with the defaults, and TagSLAM's solution from its reference.bag.
+struct SolvedCase {
+  TagSlamInputs in;
+  std::unique_ptr<TagSlam> slam;
+  TagSlamReport rep;
+  TagSlamSolution ref;
+};
+
+// Skips the test without the shared data; callers return on IsSkipped() / HasFatalFailure().
+void SolveCase(const std::string& name, SolvedCase* c) {
   const std::string dir = test::SharedDataDir() + "/tagslam_test/" + name;
   if (test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
     GTEST_SKIP() << "tagslam_test data not found";
   }
-  TagSlamInputs in;
-  ASSERT_TRUE(LoadTagslamCase(dir, &in).ok());
-  std::unique_ptr<TagSlam> slam;
-  ASSERT_TRUE(TagSlam::Create(in, TagSlamConfig(), &slam).ok());
-  TagSlamReport rep;
-  ASSERT_TRUE(slam->Run(&rep).ok());
-  EXPECT_TRUE(rep.converged);
-  EXPECT_TRUE(rep.unconstrained.empty());
+  ASSERT_TRUE(LoadTagslamCase(dir, &c->in).ok());
+  ASSERT_TRUE(TagSlam::Create(c->in, TagSlamConfig(), &c->slam).ok());
+  ASSERT_TRUE(c->slam->Run(&c->rep).ok());
   BagContents bag;
   ASSERT_TRUE(ReadRosBag(dir + "/reference.bag.bz2", &bag).ok());
-  TagSlamSolution ref;
-  ASSERT_TRUE(SolutionFromReferenceBag(bag, in, &ref).ok());
+  ASSERT_TRUE(SolutionFromReferenceBag(bag, c->in, &c->ref).ok());
+}
+
+void RunCase(const std::string& name, int min_frames_both, double max_pos, double max_rot_deg,
+             double max_rms_excess_px = 1e-4) {
+  SolvedCase c;
+  SolveCase(name, &c);
+  if (testing::Test::IsSkipped() || testing::Test::HasFatalFailure()) return;
+  TagSlam* slam = c.slam.get();
+  const TagSlamReport& rep = c.rep;
+  const TagSlamSolution& ref = c.ref;
+  EXPECT_TRUE(rep.converged);
+  EXPECT_TRUE(rep.unconstrained.empty());
   const Agreement a = Compare(slam->solution(), ref);
   EXPECT_GE(a.frames_both, min_frames_both) << name;
   EXPECT_LT(a.rig_pos, max_pos) << name;
@@ -204,6 +237,8 @@ void RunCase(const std::string& name, int min_frames_both, double max_pos, doubl
   Pose& some_frame = moved.dynamic_bodies.begin()->second.begin()->second;
   some_frame.p.x() += 0.1;
   EXPECT_GT(slam->TotalCost(moved), cost_ours + 1) << name;
+  // Started at TagSLAM's solution, our final batch comes back to ours: one optimum.
+  ExpectSolveFromReferenceEndsAtOurs(slam, ref, rep, 1e-4, name);
   EXPECT_LT(at_ours.rms_px, 0.6) << name;  // TAGSLAM.md: 0.51 px on test_1
   // The extrinsics TagSLAM calibrated (test_21: cameras 1-3).
   for (const auto& [cam, T] : ref.cameras) {
@@ -230,6 +265,22 @@ TEST(TagSlam, ReproducesTagslamTest21) { RunCase("test_21", 430, 0.01, 0.2); }
 // higher), but the whole graph's cost is lower at ours (298.696 against 298.731: TagSLAM buys
 // its corner residuals with odometry residuals), which RunCase checks; allowed here.
 TEST(TagSlam, ReproducesTagslamTest22) { RunCase("test_22", 112, 0.01, 0.2, 1e-3); }
+
+// test_12 (odometry, adaptive noise, one fixed tag) is where we differ from TagSLAM most
+// (rig 1.8 cm mean over all frames, up to 7.6 cm while only odometry holds the rig): our
+// graph's cost is lower at our solution than at TagSLAM's, and our final batch started at
+// TagSLAM's solution goes back to ours (0.003 cm) in a few iterations — TagSLAM's poses are
+// not a stationary point of this graph, so the difference is where its solver stopped.
+TEST(TagSlam, Test12DifferenceFromTagslamIsNotASecondOptimum) {
+  SolvedCase c;
+  SolveCase("test_12", &c);
+  if (IsSkipped() || HasFatalFailure()) return;
+  const Agreement a = Compare(c.slam->solution(), c.ref);
+  EXPECT_EQ(a.frames_both, 4500);
+  EXPECT_GT(a.rig_pos, 0.01);  // the difference this test is about (1.76 cm)
+  EXPECT_LT(c.rep.final_cost, c.slam->TotalCost(c.ref) - 1);  // 1415.29 against 1424.78
+  ExpectSolveFromReferenceEndsAtOurs(c.slam.get(), c.ref, c.rep, 2e-4, "test_12");
+}
 
 TEST(TagSlam, BadInputsAreErrorsNamingTheFile) {
   TagSlamInputs in;
