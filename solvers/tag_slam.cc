@@ -332,8 +332,21 @@ Status TagSlam::Impl::Setup() {
     const TagslamBody& cb = *bodies[b].cfg;
     if (cb.is_static || cb.odom_topic.empty()) continue;
     auto& v = odom_msgs[static_cast<int>(b)];
+    int unusable = 0;  // non-finite pose or a zero quaternion: its frame goes unsynchronised
     for (const BagOdometry& o : in.bag.odometry) {
-      if (o.topic == cb.odom_topic) v.push_back({o.stamp_ns, o.sequence, o.pose});
+      if (o.topic != cb.odom_topic) continue;
+      if (!o.pose.p.allFinite() || !o.pose.q.coeffs().allFinite() ||
+          std::abs(o.pose.q.norm() - 1) > 1e-6) {
+        ++unusable;
+        continue;
+      }
+      v.push_back({o.stamp_ns, o.sequence, o.pose});
+    }
+    if (unusable > 0) {
+      spdlog::warn(
+          "{}: {} odometry messages on {} have no usable pose (not finite, or a zero "
+          "quaternion); skipped",
+          in.dir, unusable, cb.odom_topic);
     }
     std::stable_sort(v.begin(), v.end(),
                      [](const OdomMsg& x, const OdomMsg& y) { return x.stamp < y.stamp; });

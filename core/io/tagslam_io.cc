@@ -32,13 +32,27 @@ Status ReadVector3(const std::string& path, const YAML::Node& n, const std::stri
   return Status::Ok();
 }
 
-// TagSLAM's `pose: {position, rotation, R}`.
-Status ReadPose(const std::string& path, const YAML::Node& n, const std::string& what,
-                TagslamPose* out) {
+// `position` and `rotation` (a rotation vector) of a TagSLAM pose. A finite rotation vector
+// whose norm overflows (1e308) would give a NaN quaternion: an error here, not an abort in
+// Ceres' manifold check later.
+Status ReadPositionRotation(const std::string& path, const YAML::Node& n, const std::string& what,
+                            Pose* T) {
   Eigen::Vector3d p, r;
   TS_RETURN_IF_ERROR(ReadVector3(path, n["position"], what + ".position", &p));
   TS_RETURN_IF_ERROR(ReadVector3(path, n["rotation"], what + ".rotation", &r));
-  out->T = Pose(so3::ExpQuat<double>(r), p);
+  const Eigen::Quaterniond q = so3::ExpQuat<double>(r);
+  if (!q.coeffs().allFinite() || !std::isfinite(r.squaredNorm())) {
+    return Status::Error(
+        Where(path, Line(n["rotation"]), what + ".rotation: not a usable rotation vector"));
+  }
+  *T = Pose(q, p);
+  return Status::Ok();
+}
+
+// TagSLAM's `pose: {position, rotation, R}`.
+Status ReadPose(const std::string& path, const YAML::Node& n, const std::string& what,
+                TagslamPose* out) {
+  TS_RETURN_IF_ERROR(ReadPositionRotation(path, n, what, &out->T));
   if (n["R"]) {
     std::vector<double> R;
     TS_RETURN_IF_ERROR(GetDoubles(path, n, "R", &R));
@@ -58,10 +72,7 @@ Status ReadPose(const std::string& path, const YAML::Node& n, const std::string&
 // A `pose:` with position/rotation and optional position_noise/rotation_noise maps.
 Status ReadPosePrior(const std::string& path, const YAML::Node& n, const std::string& what,
                      TagslamPosePrior* out, std::vector<std::string>* warnings) {
-  Eigen::Vector3d p, r;
-  TS_RETURN_IF_ERROR(ReadVector3(path, n["position"], what + ".position", &p));
-  TS_RETURN_IF_ERROR(ReadVector3(path, n["rotation"], what + ".rotation", &r));
-  out->T = Pose(so3::ExpQuat<double>(r), p);
+  TS_RETURN_IF_ERROR(ReadPositionRotation(path, n, what, &out->T));
   if (n["position_noise"]) {
     TS_RETURN_IF_ERROR(
         ReadVector3(path, n["position_noise"], what + ".position_noise", &out->position_noise));

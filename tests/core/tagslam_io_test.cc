@@ -181,6 +181,19 @@ TEST(TagslamIo, RoundTripAndBadInput) {
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.message().find("bad2.yaml"), std::string::npos) << st.message();
   EXPECT_FALSE(ReadTagslamCameraPoses(dir + "/missing.yaml", &back).ok());
+  // A finite rotation vector whose norm overflows (found by mutating test_22's files: Ceres
+  // aborted on the NaN quaternion); NaN spelled out.
+  std::ofstream(dir + "/bad3.yaml") << "cam0:\n  pose:\n    position: {x: 0, y: 0, z: 0}\n"
+                                       "    rotation: {x: -1, y: -1e308, z: 0}\n";
+  st = ReadTagslamCameraPoses(dir + "/bad3.yaml", &back);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("bad3.yaml:4"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find("rotation"), std::string::npos) << st.message();
+  std::ofstream(dir + "/bad4.yaml") << "cam0:\n  pose:\n    position: {x: 0, y: .nan, z: 0}\n"
+                                       "    rotation: {x: 0, y: 0, z: 0}\n";
+  st = ReadTagslamCameraPoses(dir + "/bad4.yaml", &back);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("bad4.yaml"), std::string::npos) << st.message();
   // tagslam.yaml: a board body without its board, a corner out of range, a bad time.
   TagslamConfig tc;
   std::ofstream(dir + "/t1.yaml") << "bodies:\n - b:\n     is_static: true\n     type: board\n";

@@ -11,6 +11,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <opencv2/calib3d.hpp>
 #include <random>
 
@@ -280,6 +281,33 @@ TEST(TagSlam, Test12DifferenceFromTagslamIsNotASecondOptimum) {
   EXPECT_GT(a.rig_pos, 0.01);  // the difference this test is about (1.76 cm)
   EXPECT_LT(c.rep.final_cost, c.slam->TotalCost(c.ref) - 1);  // 1415.29 against 1424.78
   ExpectSolveFromReferenceEndsAtOurs(c.slam.get(), c.ref, c.rep, 2e-4, "test_12");
+}
+
+// Odometry messages without a usable pose (NaN, a zero quaternion) are skipped with a
+// warning: their frames are left unsynchronised, the rest solves as before (Ceres aborted on
+// a NaN variable before).
+TEST(TagSlam, OdometryWithoutAUsablePoseIsSkipped) {
+  const std::string dir = test::SharedDataDir() + "/tagslam_test/test_22";
+  if (test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
+    GTEST_SKIP() << "tagslam_test data not found";
+  }
+  TagSlamInputs in;
+  ASSERT_TRUE(LoadTagslamCase(dir, &in).ok());
+  ASSERT_GT(in.bag.odometry.size(), 60u);
+  in.bag.odometry[20].pose.p.x() = std::numeric_limits<double>::quiet_NaN();
+  in.bag.odometry[40].pose.q.coeffs().setConstant(std::numeric_limits<double>::quiet_NaN());
+  in.bag.odometry[60].pose.q.coeffs().setZero();
+  std::unique_ptr<TagSlam> slam;
+  ASSERT_TRUE(TagSlam::Create(in, TagSlamConfig(), &slam).ok());
+  TagSlamReport rep;
+  ASSERT_TRUE(slam->Run(&rep).ok());
+  EXPECT_TRUE(rep.converged);
+  EXPECT_GE(rep.frames, 105);  // 112 with every message
+  EXPECT_LT(rep.frames, 112);
+  EXPECT_TRUE(std::isfinite(rep.final_cost));
+  for (const auto& [t, T] : slam->solution().dynamic_bodies.at("rig")) {
+    ASSERT_TRUE(T.p.allFinite() && T.q.coeffs().allFinite()) << t;
+  }
 }
 
 TEST(TagSlam, BadInputsAreErrorsNamingTheFile) {
