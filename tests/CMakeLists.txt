@@ -17,7 +17,7 @@ tunnelsam_test(tag_centreline_test core/tag_centreline_test.cc LIBS tunnelsam::c
 tunnelsam_test(camera_test core/camera_test.cc LIBS tunnelsam::core opencv_core opencv_calib3d)
 tunnelsam_test(io_test core/io_test.cc LIBS tunnelsam::sensor_data)
 tunnelsam_test(tagslam_io_test core/tagslam_io_test.cc LIBS tunnelsam::core)
-tunnelsam_test(ros_bag_test core/ros_bag_test.cc LIBS tunnelsam::core)
+tunnelsam_test(ros_bag_test core/ros_bag_test.cc LIBS tunnelsam::core BZip2::BZip2)
 tunnelsam_test(approximate_sync_test core/approximate_sync_test.cc LIBS tunnelsam::core)
 tunnelsam_test(pose_factors_test factors/pose_factors_test.cc LIBS tunnelsam::factors)
 tunnelsam_test(tag_slam_test solvers/tag_slam_test.cc LIBS tunnelsam::solvers_tags opencv_core opencv_calib3d)
@@ -27,6 +27,9 @@ tunnelsam_test(evaluation_test apps/evaluation_test.cc LIBS tunnelsam_app_lib)
 tunnelsam_test(cli_test apps/cli_test.cc LIBS nlohmann_json::nlohmann_json Eigen3::Eigen)
 target_compile_definitions(cli_test PRIVATE TUNNELSAM_BIN="$<TARGET_FILE:tunnelsam>")
 add_dependencies(cli_test tunnelsam)
+tunnelsam_test(tags_fuzz_test apps/tags_fuzz_test.cc LIBS BZip2::BZip2 Eigen3::Eigen)
+target_compile_definitions(tags_fuzz_test PRIVATE TUNNELSAM_BIN="$<TARGET_FILE:tunnelsam>")
+add_dependencies(tags_fuzz_test tunnelsam)
 add_test(NAME install.find_package_consumer
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run_install_test.sh ${PROJECT_BINARY_DIR}
                  ${PROJECT_SOURCE_DIR})

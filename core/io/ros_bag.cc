@@ -4,11 +4,16 @@
 #include <ros/serialization.h>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <csignal>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <memory>
+#include <type_traits>
 
 namespace tunnelsam {
 namespace {
@@ -105,32 +110,13 @@ void ParseTf(ser::IStream& s, const std::string& topic, std::vector<BagTransform
   }
 }
 
-}  // namespace
+bool KnownType(const std::string& type) {
+  return type == "apriltag_msgs/ApriltagArrayStamped" || type == "nav_msgs/Odometry" ||
+         type == "tf2_msgs/TFMessage" || type == "tf/tfMessage";
+}
 
-Status ReadRosBag(const std::string& path, BagContents* out) {
-  *out = BagContents();
-  namespace fs = std::filesystem;
-  if (!fs::exists(path)) return Status::Error(path + ": file does not exist");
-  std::string bag_path = path;
-  std::string tmp;
-  if (path.size() > 4 && path.compare(path.size() - 4, 4, ".bz2") == 0) {
-    tmp = (fs::temp_directory_path() /
-           ("tunnelsam_bag_" + std::to_string(::getpid()) + "_" + fs::path(path).stem().string()))
-              .string();
-    if (Status st = Bunzip2(path, tmp); !st.ok()) {
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      return st;
-    }
-    bag_path = tmp;
-  }
-  struct Cleanup {
-    std::string file;
-    ~Cleanup() {
-      std::error_code ec;
-      if (!file.empty()) std::filesystem::remove(file, ec);
-    }
-  } cleanup{tmp};
+// The messages of an (uncompressed) bag file; `path` names it in errors.
+Status ReadBagFile(const std::string& path, const std::string& bag_path, BagContents* out) {
   try {
     rosbag::Bag bag;
     bag.open(bag_path, rosbag::bagmode::Read);
@@ -140,10 +126,7 @@ Status ReadRosBag(const std::string& path, BagContents* out) {
     for (const rosbag::MessageInstance& m : view) {
       ++index;
       const std::string& type = m.getDataType();
-      const bool tf = type == "tf2_msgs/TFMessage" || type == "tf/tfMessage";  // same layout
-      const bool known =
-          type == "apriltag_msgs/ApriltagArrayStamped" || type == "nav_msgs/Odometry" || tf;
-      if (!known) {
+      if (!KnownType(type)) {
         ++out->skipped_by_type[type];
         continue;
       }
@@ -181,6 +164,227 @@ Status ReadRosBag(const std::string& path, BagContents* out) {
     return Status::Error(path + ": " + e.what());
   }
   return Status::Ok();
+}
+
+// BagContents through a pipe (ReadBagIsolated). One field list per message struct
+// (Fields), walked by the packer and the unpacker alike: fixed-size values as their bytes,
+// strings and vectors with their lengths.
+template <class A>
+void Fields(A& a, BagTag& t) {
+  a(t.id), a(t.hamming), a(t.border), a(t.bits), a(t.family), a(t.center), a(t.corners);
+}
+template <class A>
+void Fields(A& a, BagTagArray& x) {
+  a(x.topic), a(x.frame_id), a(x.stamp_ns), a(x.sequence), a(x.tags);
+}
+template <class A>
+void Fields(A& a, BagOdometry& o) {
+  a(o.topic), a(o.frame_id), a(o.child_frame_id), a(o.stamp_ns), a(o.sequence), a(o.pose.p),
+      a(o.pose.q.coeffs()), a(o.pose_covariance), a(o.twist);
+}
+template <class A>
+void Fields(A& a, BagTransform& t) {
+  a(t.topic), a(t.frame_id), a(t.child_frame_id), a(t.stamp_ns), a(t.T.p), a(t.T.q.coeffs());
+}
+
+class Packer {
+ public:
+  template <typename T>
+  void operator()(const T& v) {
+    if constexpr (std::is_arithmetic_v<T>) {
+      bytes.append(reinterpret_cast<const char*>(&v), sizeof v);
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      (*this)(static_cast<uint64_t>(v.size()));
+      bytes += v;
+    } else {  // a fixed-size Eigen matrix
+      bytes.append(reinterpret_cast<const char*>(v.data()), sizeof(double) * v.size());
+    }
+  }
+  template <typename T, size_t N>
+  void operator()(const std::array<T, N>& a) {
+    for (const T& x : a) (*this)(x);
+  }
+  template <typename T>
+  void operator()(std::vector<T>& v) {
+    (*this)(static_cast<uint64_t>(v.size()));
+    for (T& x : v) Fields(*this, x);
+  }
+  std::string bytes;
+};
+
+class Unpacker {
+ public:
+  explicit Unpacker(const std::string& b) : b_(b) {}
+  template <typename T>
+  void operator()(T& v) {
+    if constexpr (std::is_arithmetic_v<T>) {
+      Copy(&v, sizeof v);
+    } else if constexpr (std::is_same_v<T, std::string>) {
+      uint64_t n = 0;
+      (*this)(n);
+      if (!ok_ || b_.size() - at_ < n) {
+        ok_ = false;
+        return;
+      }
+      v.assign(b_, at_, n);
+      at_ += n;
+    } else {  // a fixed-size Eigen matrix (or a Map of one)
+      Copy(v.data(), sizeof(double) * v.size());
+    }
+  }
+  template <typename T, size_t N>
+  void operator()(std::array<T, N>& a) {
+    for (T& x : a) (*this)(x);
+  }
+  template <typename T>
+  void operator()(std::vector<T>& v) {
+    uint64_t n = 0;
+    (*this)(n);
+    if (!ok_ || n > b_.size() - at_) {  // every element takes at least a byte
+      ok_ = false;
+      return;
+    }
+    v.resize(n);
+    for (T& x : v) Fields(*this, x);
+  }
+  bool ok() const { return ok_ && at_ == b_.size(); }
+
+ private:
+  void Copy(void* to, size_t n) {
+    if (!ok_ || b_.size() - at_ < n) {
+      ok_ = false;
+      return;
+    }
+    std::memcpy(to, b_.data() + at_, n);
+    at_ += n;
+  }
+  const std::string& b_;
+  size_t at_ = 0;
+  bool ok_ = true;
+};
+
+template <class A>
+void Contents(A& a, uint8_t* ok, std::string* message, BagContents* c) {
+  a(*ok), a(*message), a(c->tag_arrays), a(c->odometry), a(c->transforms);
+}
+
+std::string Pack(const Status& st, BagContents* c) {
+  Packer p;
+  uint8_t ok = st.ok();
+  std::string message = st.message();
+  Contents(p, &ok, &message, c);
+  p(static_cast<uint64_t>(c->skipped_by_type.size()));
+  for (const auto& [type, n] : c->skipped_by_type) p(type), p(n);
+  return p.bytes;
+}
+
+bool Unpack(const std::string& bytes, Status* st, BagContents* c) {
+  Unpacker u(bytes);
+  uint8_t ok = 0;
+  std::string message;
+  Contents(u, &ok, &message, c);
+  uint64_t n = 0;
+  u(n);
+  for (uint64_t i = 0; i < n && n <= bytes.size(); ++i) {
+    std::string type;
+    int k = 0;
+    u(type), u(k);
+    c->skipped_by_type[type] = k;
+  }
+  *st = ok ? Status::Ok() : Status::Error(message);
+  return u.ok();
+}
+
+// Debian's librosbag_storage trusts a bag's index and chunk headers: one that points outside
+// its data makes it read out of bounds (SIGSEGV in Bag::readHeaderFromBuffer, found by
+// tests/apps/tags_fuzz_test.cc on a bag with random bytes), and the library offers no check.
+// So the bag is read in a forked child that sends the contents back through a pipe; if the
+// child dies by a signal (or runs over a minute) the bag is reported corrupt instead of the
+// reader crashing its caller. Call from a single-threaded process (the tag commands are);
+// where pipe or fork fail the bag is read in this process.
+Status ReadBagIsolated(const std::string& path, const std::string& bag_path, BagContents* out) {
+  int fds[2];
+  if (::pipe(fds) != 0) return ReadBagFile(path, bag_path, out);
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    return ReadBagFile(path, bag_path, out);
+  }
+  if (pid == 0) {
+    ::close(fds[0]);
+    ::alarm(60);
+    BagContents c;
+    const Status st = ReadBagFile(path, bag_path, &c);
+    const std::string bytes = Pack(st, &c);
+    for (size_t at = 0; at < bytes.size();) {
+      const ssize_t n = ::write(fds[1], bytes.data() + at, bytes.size() - at);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) ::_exit(1);
+      at += static_cast<size_t>(n);
+    }
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string bytes;
+  std::vector<char> buf(1 << 16);
+  for (;;) {
+    const ssize_t n = ::read(fds[0], buf.data(), buf.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    bytes.append(buf.data(), static_cast<size_t>(n));
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0) {
+    if (errno != EINTR) return Status::Error(path + ": lost the process reading the bag");
+  }
+  if (WIFSIGNALED(status)) {
+    return Status::Error(
+        path + ": corrupt bag: reading its messages " +
+        (WTERMSIG(status) == SIGALRM
+             ? std::string("did not finish within a minute")
+             : "crashed librosbag_storage (" + std::string(strsignal(WTERMSIG(status))) + ")") +
+        "; an index entry or chunk header points outside its data");
+  }
+  Status st = Status::Ok();
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0 || !Unpack(bytes, &st, out)) {
+    *out = BagContents();
+    return Status::Error(path + ": the process reading the bag failed");
+  }
+  return st;
+}
+
+}  // namespace
+
+Status ReadRosBag(const std::string& path, BagContents* out) {
+  *out = BagContents();
+  namespace fs = std::filesystem;
+  if (!fs::exists(path)) return Status::Error(path + ": file does not exist");
+  std::string bag_path = path;
+  std::string tmp;
+  if (path.size() > 4 && path.compare(path.size() - 4, 4, ".bz2") == 0) {
+    tmp = (fs::temp_directory_path() /
+           ("tunnelsam_bag_" + std::to_string(::getpid()) + "_" + fs::path(path).stem().string()))
+              .string();
+    if (Status st = Bunzip2(path, tmp); !st.ok()) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      return st;
+    }
+    bag_path = tmp;
+  }
+  struct Cleanup {
+    std::string file;
+    ~Cleanup() {
+      std::error_code ec;
+      if (!file.empty()) std::filesystem::remove(file, ec);
+    }
+  } cleanup{tmp};
+  const Status st = ReadBagIsolated(path, bag_path, out);
+  if (!st.ok()) *out = BagContents();  // no partial contents with an error
+  return st;
 }
 
 }  // namespace tunnelsam

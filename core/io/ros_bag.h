@@ -4,7 +4,10 @@
 // TagSLAM's /tagslam/odom/body_* results) and `tf2_msgs/TFMessage` or `tf/tfMessage` (TagSLAM's
 // final /tf). A whole-file bzip2 bag (`*.bag.bz2`, as tagslam_test ships them) is decompressed to a
 // temporary file first. Messages of other types are counted and skipped; a payload that
-// does not parse as its declared type is an error naming the file, topic and message.
+// does not parse as its declared type is an error naming the file, topic and message. The
+// library reads out of bounds on a corrupt index (a segfault on one changed byte), so the bag
+// is read in a forked child process that passes the contents back (ros_bag.cc): a crash
+// there is an error naming the file. On an error `out` is left empty.
 #pragma once
 
 #include <Eigen/Core>

@@ -12,6 +12,7 @@
 #include <fstream>
 #include <set>
 
+#include "tests/bz2_util.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -78,6 +79,60 @@ TEST(RosBag, BadInputNamesTheFile) {
   st = ReadRosBag(dir + "/text.bag", &b);
   ASSERT_FALSE(st.ok());
   EXPECT_NE(st.message().find("text.bag"), std::string::npos) << st.message();
+}
+
+// One byte of test_22's detection bag changed (0 -> 30 at offset 125093, the minimum of a
+// random-bytes mutation that crashed the process, tests/apps/tags_fuzz_test.cc): Debian's
+// librosbag_storage reads out of bounds on it (SIGSEGV in Bag::readHeaderFromBuffer). The
+// bag is read in a child process, so this is an error naming the file, this process lives
+// on, and the intact bag reads the same through the child as before.
+TEST(RosBag, ACorruptIndexIsAnErrorNotACrash) {
+  const std::string src = test::SharedDataDir() + "/tagslam_test/test_22/tag_detections.bag.bz2";
+  if (test::SharedDataDir().empty() || !std::filesystem::exists(src)) {
+    GTEST_SKIP() << src << " not found";
+  }
+  std::string bytes;
+  ASSERT_TRUE(test::Bunzip2File(src, &bytes));
+  ASSERT_EQ(bytes.size(), 132956u);
+  const std::string dir = test::TempDir("ros_bag_corrupt");
+  std::ofstream(dir + "/intact.bag", std::ios::binary) << bytes;
+  ASSERT_EQ(bytes[125093], '\0');
+  bytes[125093] = 30;
+  std::ofstream(dir + "/corrupt.bag", std::ios::binary) << bytes;
+  BagContents b;
+  Status st = ReadRosBag(dir + "/corrupt.bag", &b);
+  ASSERT_FALSE(st.ok());
+  // The out-of-bounds read is undefined: it crashed the reading process in the fuzz run and
+  // alone here ("corrupt bag: ... crashed librosbag_storage"), and read garbage that the
+  // library then rejected ("Required 'op' field missing") after other tests had run. Either
+  // way: an error naming the file, no partial contents.
+  EXPECT_NE(st.message().find("corrupt.bag: "), std::string::npos) << st.message();
+  std::printf("corrupt bag: %s\n", st.message().c_str());
+  EXPECT_TRUE(b.tag_arrays.empty());
+  // The child's contents arrive whole: the intact copy reads as the shipped bag does.
+  BagContents a, z;
+  ASSERT_TRUE(ReadRosBag(dir + "/intact.bag", &a).ok());
+  ASSERT_TRUE(ReadRosBag(src, &z).ok());
+  ASSERT_EQ(a.tag_arrays.size(), z.tag_arrays.size());
+  ASSERT_EQ(a.odometry.size(), z.odometry.size());
+  ASSERT_GT(a.odometry.size(), 100u);
+  for (size_t i = 0; i < a.tag_arrays.size(); ++i) {
+    ASSERT_EQ(a.tag_arrays[i].tags.size(), z.tag_arrays[i].tags.size());
+    EXPECT_EQ(a.tag_arrays[i].topic, z.tag_arrays[i].topic);
+    EXPECT_EQ(a.tag_arrays[i].stamp_ns, z.tag_arrays[i].stamp_ns);
+    EXPECT_EQ(a.tag_arrays[i].sequence, z.tag_arrays[i].sequence);
+    for (size_t k = 0; k < a.tag_arrays[i].tags.size(); ++k) {
+      EXPECT_EQ(a.tag_arrays[i].tags[k].id, z.tag_arrays[i].tags[k].id);
+      EXPECT_EQ(a.tag_arrays[i].tags[k].family, z.tag_arrays[i].tags[k].family);
+      EXPECT_EQ(a.tag_arrays[i].tags[k].corners[3], z.tag_arrays[i].tags[k].corners[3]);
+    }
+  }
+  const BagOdometry &oa = a.odometry.back(), &oz = z.odometry.back();
+  EXPECT_EQ(oa.child_frame_id, oz.child_frame_id);
+  EXPECT_EQ(oa.pose.p, oz.pose.p);
+  EXPECT_EQ(oa.pose.q.coeffs(), oz.pose.q.coeffs());
+  EXPECT_EQ(oa.pose_covariance, oz.pose_covariance);
+  EXPECT_EQ(oa.twist, oz.twist);
 }
 
 }  // namespace
