@@ -147,6 +147,13 @@ Status Estimator::AddImu(const ImuSample& s) {
   if (!s.acc.allFinite() || !s.gyro.allFinite()) {
     return Status::Error("IMU sample at " + std::to_string(s.t_ns) + " ns is not finite; not used");
   }
+  if (!(s.gyro.lpNorm<Eigen::Infinity>() <= config_.imu.max_gyro) ||
+      !(s.acc.lpNorm<Eigen::Infinity>() <= config_.imu.max_accel)) {
+    return Status::Error(fmt::format(
+        "IMU sample at {} ns is beyond imu.max_gyro / max_accel (gyro {:.3g} rad/s, acc {:.3g} "
+        "m/s^2); not used",
+        s.t_ns, s.gyro.lpNorm<Eigen::Infinity>(), s.acc.lpNorm<Eigen::Infinity>()));
+  }
   imu_.push_back(s);
   ProcessPending();
   // Keep the IMU from one second before the window on (the batch keeps its own copies).

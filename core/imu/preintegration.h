@@ -41,9 +41,13 @@ struct ImuBias {
 struct ImuPreintegrationConfig {
   double max_gap = 0.05;                // a gap between samples longer than this is an error [s]
   double reintegrate_gyro_bias = 2e-3;  // re-integrate when |b_g - b_g,lin| exceeds [rad/s]
+  // Samples beyond these are not measurements (a corrupt line: one gyro value of -1e308 made
+  // the window allocate without bound); MEMS IMUs saturate at ~35 rad/s and ~16-200 g.
+  double max_gyro = 100;    // [rad/s]
+  double max_accel = 2000;  // [m/s^2]
   bool IsValid(std::string* why) const {
-    if (!(max_gap > 0 && reintegrate_gyro_bias > 0)) {
-      if (why) *why = "imu: max_gap and reintegrate_gyro_bias must be > 0";
+    if (!(max_gap > 0 && reintegrate_gyro_bias > 0 && max_gyro > 0 && max_accel > 0)) {
+      if (why) *why = "imu: max_gap, reintegrate_gyro_bias, max_gyro and max_accel must be > 0";
       return false;
     }
     return true;
@@ -53,6 +57,8 @@ struct ImuPreintegrationConfig {
     v("max_gap", max_gap, "longest accepted gap between IMU samples [s]");
     v("reintegrate_gyro_bias", reintegrate_gyro_bias,
       "re-integrate raw samples when the gyro bias moves more than this [rad/s]");
+    v("max_gyro", max_gyro, "an IMU sample with a larger angular rate is skipped [rad/s]");
+    v("max_accel", max_accel, "an IMU sample with a larger acceleration is skipped [m/s^2]");
   }
 };
 

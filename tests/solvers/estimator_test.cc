@@ -27,6 +27,18 @@ TEST(Estimator, BadInputIsAnErrorOrALoggedSkip) {
   ImuSample nan = Still(3'000'000'000);
   nan.acc.x() = std::nan("");
   EXPECT_FALSE(est.AddImu(nan).ok());
+  // Finite but not a measurement (a corrupt CSV line gave -1e308 rad/s; the window then
+  // allocated without bound): beyond imu.max_gyro / max_accel, skipped.
+  ImuSample huge = Still(3'000'000'000);
+  huge.gyro.x() = -1e308;
+  Status st = est.AddImu(huge);
+  EXPECT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("max_gyro"), std::string::npos) << st.message();
+  huge = Still(3'000'000'000);
+  huge.acc.z() = 2001;
+  EXPECT_FALSE(est.AddImu(huge).ok());
+  huge.acc.z() = 1999;  // a hard landing's spike is still used
+  EXPECT_TRUE(est.AddImu(huge).ok());
 
   LidarScan empty;
   empty.t_ns = 2'000'000'000;
