@@ -25,13 +25,14 @@ void ImuPreintegration::Reset() {
 }
 
 void ImuPreintegration::Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
-                                  double dt) {
-  raw_.push_back({acc, gyro, dt});
-  Step(acc, gyro, dt);
+                                  double dt, bool bridge) {
+  raw_.push_back({acc, gyro, dt, bridge});
+  if (bridge) bridged_ += dt;
+  Step(acc, gyro, dt, bridge);
 }
 
 void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas,
-                             double dt) {
+                             double dt, bool bridge) {
   const Eigen::Vector3d a = acc_meas - bias_lin_.acc;
   const Eigen::Vector3d w = gyro_meas - bias_lin_.gyro;
   const Eigen::Vector3d phi = w * dt;
@@ -71,8 +72,13 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
     const M3 Yt = K * Stt + Stv.transpose();
     const M3 Yv = K * Stv + Svv;
     const M3 G = dR_ * dRk * Jr;  // gyro noise into frame i
-    const double qa = noise_.acc_noise * noise_.acc_noise / dt;
-    const double qg = noise_.gyro_noise * noise_.gyro_noise / dt;
+    // A bridged dropout of length dt (one step): an unknown acceleration a (gyro rate w) of
+    // sigma s held over it adds s^2 dt^2 to the velocity (rotation) variance, as white noise
+    // of density s^2 dt does.
+    const double qa = bridge ? config_.bridge_accel_sigma * config_.bridge_accel_sigma
+                             : noise_.acc_noise * noise_.acc_noise / dt;
+    const double qg = bridge ? config_.bridge_gyro_sigma * config_.bridge_gyro_sigma
+                             : noise_.gyro_noise * noise_.gyro_noise / dt;
     const M3 I = M3::Identity();
     cov_i_.block<3, 3>(0, 0) = Stt + (qg * dt2) * G * G.transpose();
     cov_i_.block<3, 3>(0, 3) = Stt * Kp.transpose() + Stp + dt * Stv;
@@ -141,14 +147,16 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
       return Status::Error("IMU interval: data end at " + std::to_string(s[k].t_ns) +
                            " ns, before the interval end " + std::to_string(t_to) + " ns");
     }
-    if (next - s[k].t_ns > max_gap_ns) {
+    const bool gap = next - s[k].t_ns > max_gap_ns;
+    if (gap && (next - s[k].t_ns) * 1e-9 > config_.bridge_max_gap) {
       return Status::Error("IMU sample " + std::to_string(k) + ": gap of " +
                            std::to_string((next - s[k].t_ns) * 1e-9) +
                            " s after t=" + std::to_string(s[k].t_ns) + " ns exceeds max_gap " +
-                           std::to_string(config_.max_gap) + " s");
+                           std::to_string(config_.max_gap) + " s and bridge_max_gap " +
+                           std::to_string(config_.bridge_max_gap) + " s");
     }
     const int64_t b = std::min(next, t_to);
-    if (b > a) Integrate(s[k].acc, s[k].gyro, (b - a) * 1e-9);
+    if (b > a) Integrate(s[k].acc, s[k].gyro, (b - a) * 1e-9, gap);
   }
   return Status::Ok();
 }
@@ -156,7 +164,7 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
 void ImuPreintegration::Reintegrate(const ImuBias& bias_lin) {
   bias_lin_ = bias_lin;
   Reset();
-  for (const Raw& r : raw_) Step(r.acc, r.gyro, r.dt);
+  for (const Raw& r : raw_) Step(r.acc, r.gyro, r.dt, r.bridge);
 }
 
 void ImuPreintegration::CorrectedDeltas(const ImuBias& bias, Eigen::Matrix3d* dR,

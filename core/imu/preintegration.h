@@ -45,9 +45,22 @@ struct ImuPreintegrationConfig {
   // the window allocate without bound); MEMS IMUs saturate at ~35 rad/s and ~16-200 g.
   double max_gyro = 100;    // [rad/s]
   double max_accel = 2000;  // [m/s^2]
+  // Experimental, off by default: a dropout longer than max_gap but at most bridge_max_gap
+  // is bridged instead of being an error (after which every later interval from a keyframe
+  // before it crosses it too, so the odometry stops there): the last sample is held over it
+  // as one step whose noise stands for an unknown acceleration and angular rate of these
+  // standard deviations. Measured (docs/ESTIMATOR.md, Bad input): a 0.5 s dropout during the
+  // hover at the gate is bridged well, one during fast flight makes the window diverge.
+  double bridge_max_gap = 0;        // [s]; <= max_gap: never bridge
+  double bridge_accel_sigma = 5.0;  // [m/s^2]
+  double bridge_gyro_sigma = 1.0;   // [rad/s]
   bool IsValid(std::string* why) const {
     if (!(max_gap > 0 && reintegrate_gyro_bias > 0 && max_gyro > 0 && max_accel > 0)) {
       if (why) *why = "imu: max_gap, reintegrate_gyro_bias, max_gyro and max_accel must be > 0";
+      return false;
+    }
+    if (!(bridge_max_gap >= 0 && bridge_accel_sigma > 0 && bridge_gyro_sigma > 0)) {
+      if (why) *why = "imu: bridge_max_gap must be >= 0, the bridge sigmas > 0";
       return false;
     }
     return true;
@@ -59,6 +72,10 @@ struct ImuPreintegrationConfig {
       "re-integrate raw samples when the gyro bias moves more than this [rad/s]");
     v("max_gyro", max_gyro, "an IMU sample with a larger angular rate is skipped [rad/s]");
     v("max_accel", max_accel, "an IMU sample with a larger acceleration is skipped [m/s^2]");
+    v("bridge_max_gap", bridge_max_gap,
+      "IMU dropouts longer than max_gap up to this are bridged with the bridge sigmas [s]");
+    v("bridge_accel_sigma", bridge_accel_sigma, "unknown acceleration over a bridged gap [m/s^2]");
+    v("bridge_gyro_sigma", bridge_gyro_sigma, "unknown angular rate over a bridged gap [rad/s]");
   }
 };
 
@@ -73,13 +90,18 @@ class ImuPreintegration {
   ImuPreintegration(const ImuNoise& noise, const ImuBias& bias_lin,
                     const ImuPreintegrationConfig& config = {});
 
-  // One held measurement (bias not yet removed) over dt > 0 seconds.
-  void Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt);
+  // One held measurement (bias not yet removed) over dt > 0 seconds. `bridge`: the sample is
+  // held over a dropout, with the config's bridge sigmas instead of the sensor noise.
+  void Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
+                 bool bridge = false);
+  // Seconds of bridged dropouts in this interval.
+  double bridged() const { return bridged_; }
 
   // Integrates the samples covering [t_from, t_to) under zero-order hold: the sample at or
   // before t_from is held from t_from (clipped), every sample until the next one, the last
   // until t_to. Errors (naming the sample) for duplicate or out-of-order stamps, gaps
-  // longer than max_gap, no sample at or before t_from, or t_to <= t_from.
+  // longer than max_gap (bridged up to bridge_max_gap, see the config), no sample at or
+  // before t_from, or t_to <= t_from.
   Status IntegrateInterval(const std::vector<ImuSample>& samples, int64_t t_from_ns,
                            int64_t t_to_ns);
 
@@ -115,15 +137,18 @@ class ImuPreintegration {
   struct Raw {
     Eigen::Vector3d acc, gyro;
     double dt;
+    bool bridge;
   };
   void Reset();
-  void Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas, double dt);
+  void Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas, double dt,
+            bool bridge);
 
   ImuNoise noise_;
   ImuBias bias_lin_;
   ImuPreintegrationConfig config_;
   std::vector<Raw> raw_;
   double dt_ = 0;
+  double bridged_ = 0;  // seconds of bridged dropouts (kept by Reintegrate)
   Eigen::Matrix3d dR_;
   Eigen::Vector3d dp_, dv_;
   // Covariance of the errors expressed in frame i (e = blockdiag(dR) x chart error), which

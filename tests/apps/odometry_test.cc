@@ -17,6 +17,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -202,6 +203,64 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
   EXPECT_TRUE(fs::exists(top + "/est/summary.json"));
   const auto sum = ReadJson(top + "/est/summary.json");
   EXPECT_GT(sum["not_circular_scans"].get<int>(), 10) << sum.dump();
+}
+
+// An IMU dropout of 0.5 s in flight (the samples from 8.0 to 8.5 s removed from the CSV).
+// By default the scans after it are logged skips naming the gap (the preintegration from the
+// last keyframe before it always crosses it), the run ends normally with what came before.
+// With the experimental bridge (imu.bridge_max_gap) the odometry goes on through it; on this
+// flight (fast flight at 8 s) its estimate then diverges (measured 1.3 / 0.9 m cross-section
+// RMSE; a dropout during the 20 s flight's hover at the gate: 0.4 / 2.1 cm), which is why it
+// is off by default — printed, not asserted.
+TEST(Odometry, AnImuDropoutIsALoggedSkip) {
+  const std::string top = tunnelsam::test::TempDir("odometry_dropout");
+  const std::string ds = top + "/flight";
+  RunResult r = Exec("simulate --preset center-hill --duration 17 --cameras 0 --out " + ds);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string csv = ds + "/mav0/imu0/data.csv";
+  std::vector<std::string> lines;
+  {
+    std::ifstream in(csv);
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+  }
+  size_t removed = 0;
+  {
+    std::ofstream out(csv);
+    for (const std::string& l : lines) {
+      const long long t = l.empty() || l[0] == '#' ? -1 : std::atoll(l.c_str());
+      if (t > 8'000'000'000LL && t < 8'500'000'000LL) {
+        ++removed;
+        continue;
+      }
+      out << l << "\n";
+    }
+  }
+  ASSERT_GT(removed, 90u);  // 200 Hz
+  auto poses_after = [](const std::string& tum, double t0) {
+    std::ifstream in(tum);
+    int n = 0;
+    for (std::string l; std::getline(in, l);) {
+      n += !l.empty() && l[0] != '#' && std::atof(l.c_str()) > t0;
+    }
+    return n;
+  };
+  r = Exec("-v odometry " + ds + " --out " + top + "/est --max-duration 12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("exceeds max_gap"), std::string::npos) << r.out;
+  EXPECT_GT(poses_after(top + "/est/trajectory.tum", 6.0), 5);  // until the dropout
+  EXPECT_EQ(poses_after(top + "/est/trajectory.tum", 8.5), 0);
+  std::ofstream(top + "/bridge.yaml") << "imu:\n  bridge_max_gap: 1\n";
+  r = Exec("--config " + top + "/bridge.yaml odometry " + ds + " --out " + top +
+           "/bridged --max-duration 12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const int after = poses_after(top + "/bridged/trajectory.tum", 8.5);
+  EXPECT_GE(after, 25) << r.out;  // 35 scans from 8.5 to 12 s
+  r = Exec("evaluate " + top + "/bridged --gt " + ds + " --no-plots");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto ev = ReadJson(top + "/bridged/evaluation/summary.json");
+  std::printf("bridged dropout: %d poses after it; cross-section y / z %.2f / %.2f cm RMSE\n",
+              after, 100 * ev["cross_section_y_m"]["rmse"].get<double>(),
+              100 * ev["cross_section_z_m"]["rmse"].get<double>());
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off

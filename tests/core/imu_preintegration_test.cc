@@ -207,8 +207,29 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   EXPECT_FALSE(bad.IntegrateInterval(s, 1'040'000'000LL, 1'200'000'000LL).ok());  // data ends
   std::vector<ImuSample> gap = s;
   for (size_t k = 6; k < gap.size(); ++k) gap[k].t_ns += 100'000'000LL;  // 0.1 s dropout
+  // Bridged with bridge_max_gap 2 s: sample 5 held over the 0.105 s to sample 6 as one step
+  // whose noise is the unknown acceleration / rate (bridge sigmas 5 m/s^2, 1 rad/s).
+  ImuPreintegrationConfig bridge;
+  bridge.bridge_max_gap = 2;
+  ImuPreintegration bridged(Noise(), ImuBias{}, bridge);
+  ASSERT_TRUE(bridged.IntegrateInterval(gap, 1'000'000'000LL, 1'140'000'000LL).ok());
+  EXPECT_NEAR(bridged.bridged(), 0.105, 1e-12);
+  EXPECT_NEAR(bridged.dt(), 0.14, 1e-12);
+  const Matrix9d C = bridged.covariance();                              // [rot, pos, vel]
+  EXPECT_NEAR(C(6, 6), 25 * 0.105 * 0.105, 0.01 * 25 * 0.105 * 0.105);  // (a T)^2
+  EXPECT_NEAR(C(0, 0), 1 * 0.105 * 0.105, 0.01 * 0.105 * 0.105);        // (w T)^2
+  ImuPreintegration plain(Noise(), ImuBias{});
+  ASSERT_TRUE(plain.IntegrateInterval(s, 1'000'000'000LL, 1'040'000'000LL).ok());
+  EXPECT_LT(plain.covariance()(6, 6), 1e-3 * C(6, 6));
+  bridged.Reintegrate(ImuBias{});  // keeps the bridged step as a bridge
+  EXPECT_NEAR(bridged.covariance()(6, 6), C(6, 6), 1e-12);
+  // Not bridged by default (or with bridge_max_gap at or below the gap): an error naming it.
   const Status g = bad.IntegrateInterval(gap, 1'000'000'000LL, 1'100'000'000LL);
   EXPECT_NE(g.message().find("gap"), std::string::npos) << g.message();
+  std::vector<ImuSample> long_gap = s;
+  for (size_t k = 6; k < long_gap.size(); ++k) long_gap[k].t_ns += 3'000'000'000LL;
+  ImuPreintegration strict(Noise(), ImuBias{}, bridge);
+  EXPECT_FALSE(strict.IntegrateInterval(long_gap, 1'000'000'000LL, 3'100'000'000LL).ok());
   std::vector<ImuSample> dup = s;
   dup[3].t_ns = dup[2].t_ns;
   const Status d = bad.IntegrateInterval(dup, 1'000'000'000LL, 1'040'000'000LL);
