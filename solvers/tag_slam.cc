@@ -195,6 +195,20 @@ struct TagSlam::Impl {
   // Sets every established variable that `s` has to its value there; counts the others.
   int SetFrom(const TagSlamSolution& s);
   ceres::Solver::Options FinalSolverOptions() const;
+  Status SolveFrom(const TagSlamSolution& start, TagSlamSolution* out, double* final_cost,
+                   int* iterations);
+  // Puts every variable back to its value at construction (TotalCost, SolveFrom).
+  struct KeepValues {
+    explicit KeepValues(Impl* m) : m(m) {
+      for (const Var& v : m->vars) saved.push_back(v.x);
+    }
+    ~KeepValues() {
+      size_t i = 0;
+      for (Var& v : m->vars) v.x = saved[i++];
+    }
+    Impl* m;
+    std::vector<std::array<double, 7>> saved;
+  };
   void Refine(int iterations);
   void Covariances(ceres::Problem* p, bool want_sigmas, TagSlamReport* rep);
   void FillSolution();
@@ -1266,8 +1280,7 @@ int TagSlam::Impl::SetFrom(const TagSlamSolution& s) {
 }
 
 double TagSlam::Impl::TotalCost(const TagSlamSolution& s, int* kept) {
-  std::vector<std::array<double, 7>> saved;
-  for (const Var& v : vars) saved.push_back(v.x);
+  const KeepValues restore(this);
   const int keep = SetFrom(s);
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -1276,10 +1289,30 @@ double TagSlam::Impl::TotalCost(const TagSlamSolution& s, int* kept) {
   if (BuildProblem(&p, nullptr, nullptr, false) > 0) {
     p.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
   }
-  size_t i = 0;
-  for (Var& v : vars) v.x = saved[i++];
   if (kept) *kept = keep;
   return cost;
+}
+
+Status TagSlam::Impl::SolveFrom(const TagSlamSolution& start, TagSlamSolution* out,
+                                double* final_cost, int* iterations) {
+  const KeepValues restore(this);
+  SetFrom(start);
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  if (BuildProblem(&p, nullptr, nullptr, false) == 0) return Status::Error("no variables to solve");
+  ceres::Solver::Summary sum;
+  ceres::Solve(FinalSolverOptions(), &p, &sum);
+  if (!sum.IsSolutionUsable()) {
+    return Status::Error("the solve from the given start failed: " + sum.message);
+  }
+  if (final_cost) *final_cost = sum.final_cost;
+  if (iterations) *iterations = static_cast<int>(sum.iterations.size()) - 1;
+  TagSlamSolution own = std::move(solution);
+  FillSolution();
+  *out = std::move(solution);
+  solution = std::move(own);
+  return Status::Ok();
 }
 
 void TagSlam::Impl::FillSolution() {
@@ -1495,33 +1528,7 @@ double TagSlam::TotalCost(const TagSlamSolution& s, int* kept) { return impl_->T
 
 Status TagSlam::SolveFrom(const TagSlamSolution& start, TagSlamSolution* out, double* final_cost,
                           int* iterations) {
-  Impl& m = *impl_;
-  std::vector<std::array<double, 7>> saved;
-  for (const Impl::Var& v : m.vars) saved.push_back(v.x);
-  m.SetFrom(start);
-  ceres::Problem::Options po;
-  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem p(po);
-  Status st = Status::Ok();
-  if (m.BuildProblem(&p, nullptr, nullptr, false) == 0) {
-    st = Status::Error("no variables to solve");
-  } else {
-    ceres::Solver::Summary sum;
-    ceres::Solve(m.FinalSolverOptions(), &p, &sum);
-    if (!sum.IsSolutionUsable()) {
-      st = Status::Error("the solve from the given start failed: " + sum.message);
-    } else {
-      if (final_cost) *final_cost = sum.final_cost;
-      if (iterations) *iterations = static_cast<int>(sum.iterations.size()) - 1;
-      TagSlamSolution own = std::move(m.solution);
-      m.FillSolution();
-      *out = std::move(m.solution);
-      m.solution = std::move(own);
-    }
-  }
-  size_t i = 0;
-  for (Impl::Var& v : m.vars) v.x = saved[i++];
-  return st;
+  return impl_->SolveFrom(start, out, final_cost, iterations);
 }
 
 std::vector<TagSlam::CornerRecord> TagSlam::AcceptedDetections() const {

@@ -9,7 +9,9 @@
 #include <Eigen/Geometry>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <random>
 #include <string>
 
@@ -98,6 +100,12 @@ inline double TangentJacobianError(const ceres::CostFunction& f, std::vector<dou
     worst = std::max(worst, (analytic - numeric).cwiseAbs().maxCoeff() / scale);
   }
   return worst;
+}
+
+// The whole file as bytes ("" if it cannot be read).
+inline std::string ReadFileBytes(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(f), {});
 }
 
 inline std::string TempDir(const std::string& name) {

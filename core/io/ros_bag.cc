@@ -20,33 +20,6 @@ namespace {
 
 namespace ser = ros::serialization;
 
-// A whole-file bzip2 stream decompressed into `dst`.
-Status Bunzip2(const std::string& src, const std::string& dst) {
-  FILE* in = std::fopen(src.c_str(), "rb");
-  if (!in) return Status::Error(src + ": cannot open");
-  std::unique_ptr<FILE, int (*)(FILE*)> in_guard(in, std::fclose);
-  FILE* out = std::fopen(dst.c_str(), "wb");
-  if (!out) return Status::Error(dst + ": cannot write the decompressed bag");
-  std::unique_ptr<FILE, int (*)(FILE*)> out_guard(out, std::fclose);
-  int err = BZ_OK;
-  BZFILE* bz = BZ2_bzReadOpen(&err, in, 0, 0, nullptr, 0);
-  if (err != BZ_OK) return Status::Error(src + ": not a bzip2 file");
-  std::vector<char> buf(1 << 16);
-  while (err == BZ_OK) {
-    const int n = BZ2_bzRead(&err, bz, buf.data(), static_cast<int>(buf.size()));
-    if ((err == BZ_OK || err == BZ_STREAM_END) && n > 0) {
-      if (std::fwrite(buf.data(), 1, n, out) != static_cast<size_t>(n)) {
-        BZ2_bzReadClose(&err, bz);
-        return Status::Error(dst + ": write failed");
-      }
-    }
-  }
-  const bool ok = err == BZ_STREAM_END;
-  BZ2_bzReadClose(&err, bz);
-  if (!ok) return Status::Error(src + ": corrupt or truncated bzip2 data");
-  return Status::Ok();
-}
-
 int64_t Ns(const ros::Time& t) { return static_cast<int64_t>(t.sec) * 1'000'000'000 + t.nsec; }
 
 // std_msgs/Header: seq, stamp, frame_id.
@@ -357,6 +330,32 @@ Status ReadBagIsolated(const std::string& path, const std::string& bag_path, Bag
 }
 
 }  // namespace
+
+Status Bunzip2(const std::string& src, const std::string& dst) {
+  FILE* in = std::fopen(src.c_str(), "rb");
+  if (!in) return Status::Error(src + ": cannot open");
+  std::unique_ptr<FILE, int (*)(FILE*)> in_guard(in, std::fclose);
+  FILE* out = std::fopen(dst.c_str(), "wb");
+  if (!out) return Status::Error(dst + ": cannot write the decompressed bag");
+  std::unique_ptr<FILE, int (*)(FILE*)> out_guard(out, std::fclose);
+  int err = BZ_OK;
+  BZFILE* bz = BZ2_bzReadOpen(&err, in, 0, 0, nullptr, 0);
+  if (err != BZ_OK) return Status::Error(src + ": not a bzip2 file");
+  std::vector<char> buf(1 << 16);
+  while (err == BZ_OK) {
+    const int n = BZ2_bzRead(&err, bz, buf.data(), static_cast<int>(buf.size()));
+    if ((err == BZ_OK || err == BZ_STREAM_END) && n > 0) {
+      if (std::fwrite(buf.data(), 1, n, out) != static_cast<size_t>(n)) {
+        BZ2_bzReadClose(&err, bz);
+        return Status::Error(dst + ": write failed");
+      }
+    }
+  }
+  const bool ok = err == BZ_STREAM_END;
+  BZ2_bzReadClose(&err, bz);
+  if (!ok) return Status::Error(src + ": corrupt or truncated bzip2 data");
+  return Status::Ok();
+}
 
 Status ReadRosBag(const std::string& path, BagContents* out) {
   *out = BagContents();

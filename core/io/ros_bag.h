@@ -60,4 +60,8 @@ struct BagContents {
 
 Status ReadRosBag(const std::string& path, BagContents* out);
 
+// A whole-file bzip2 stream `src` decompressed into the file `dst` (what ReadRosBag does with
+// a `.bz2` bag; also for tests that edit a shipped bag).
+Status Bunzip2(const std::string& src, const std::string& dst);
+
 }  // namespace tunnelsam

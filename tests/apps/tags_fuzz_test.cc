@@ -17,19 +17,14 @@
 #include <string>
 #include <vector>
 
+#include "core/io/ros_bag.h"
 #include "tests/apps/run_cli.h"
-#include "tests/bz2_util.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
 namespace {
 
 namespace fs = std::filesystem;
-
-std::string Slurp(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(f), {});
-}
 
 std::vector<std::string> Lines(const std::string& s) {
   std::vector<std::string> v;
@@ -104,11 +99,11 @@ TEST(MutatedInputs, TagsCommandEndsWithAResultOrAnErrorNeverACrash) {
     GTEST_SKIP() << "tagslam_test data not found";
   }
   const std::string top = test::TempDir("fuzz_tags");
-  std::string bag;
-  ASSERT_TRUE(test::Bunzip2File(src + "/tag_detections.bag.bz2", &bag));
+  ASSERT_TRUE(Bunzip2(src + "/tag_detections.bag.bz2", top + "/orig.bag").ok());
+  const std::string bag = test::ReadFileBytes(top + "/orig.bag");
   const std::vector<std::string> yamls = {"tagslam.yaml", "cameras.yaml", "camera_poses.yaml"};
   std::map<std::string, std::string> yaml_text;
-  for (const std::string& y : yamls) yaml_text[y] = Slurp(src + "/" + y);
+  for (const std::string& y : yamls) yaml_text[y] = test::ReadFileBytes(src + "/" + y);
   ASSERT_GT(bag.size(), 1000u);
   // TUNNELSAM_FUZZ_RUNS / TUNNELSAM_FUZZ_SEED for a longer run by hand (CI: 40 runs, ~4 s).
   const char* runs_env = std::getenv("TUNNELSAM_FUZZ_RUNS");
@@ -143,7 +138,7 @@ TEST(MutatedInputs, TagsCommandEndsWithAResultOrAnErrorNeverACrash) {
         << r.out.substr(r.out.size() > 2000 ? r.out.size() - 2000 : 0);
     if (r.code == 0) {
       ++results;
-      const std::string sol = Slurp(out + "/solution.csv");
+      const std::string sol = test::ReadFileBytes(out + "/solution.csv");
       EXPECT_FALSE(sol.empty()) << desc;
       EXPECT_EQ(sol.find("nan"), std::string::npos) << desc;
       EXPECT_EQ(sol.find("inf"), std::string::npos) << desc;

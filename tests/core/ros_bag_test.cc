@@ -12,7 +12,6 @@
 #include <fstream>
 #include <set>
 
-#include "tests/bz2_util.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -91,11 +90,10 @@ TEST(RosBag, ACorruptIndexIsAnErrorNotACrash) {
   if (test::SharedDataDir().empty() || !std::filesystem::exists(src)) {
     GTEST_SKIP() << src << " not found";
   }
-  std::string bytes;
-  ASSERT_TRUE(test::Bunzip2File(src, &bytes));
-  ASSERT_EQ(bytes.size(), 132956u);
   const std::string dir = test::TempDir("ros_bag_corrupt");
-  std::ofstream(dir + "/intact.bag", std::ios::binary) << bytes;
+  ASSERT_TRUE(Bunzip2(src, dir + "/intact.bag").ok());
+  std::string bytes = test::ReadFileBytes(dir + "/intact.bag");
+  ASSERT_EQ(bytes.size(), 132956u);
   ASSERT_EQ(bytes[125093], '\0');
   bytes[125093] = 30;
   std::ofstream(dir + "/corrupt.bag", std::ios::binary) << bytes;
