@@ -34,6 +34,11 @@ bool TagSlamConfig::IsValid(std::string* why) const {
   }
   if (!(corner_loss_scale > 0)) return fail("corner_loss_scale must be > 0");
   if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (subgraph_max_iterations < 1) return fail("subgraph_max_iterations must be >= 1");
+  if (!(subgraph_function_tolerance > 0)) return fail("subgraph_function_tolerance must be > 0");
+  if (!(subgraph_initial_trust_region > 0)) {
+    return fail("subgraph_initial_trust_region must be > 0");
+  }
   if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
   if (!(initial_trust_region > 0)) return fail("initial_trust_region must be > 0");
   if (!(refine_until >= 0 && refine_until <= 1)) return fail("refine_until must be in [0, 1]");
@@ -937,7 +942,9 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
       return worst;
     };
     ceres::Solver::Options so;
-    so.max_num_iterations = 10;
+    so.max_num_iterations = cfg.subgraph_max_iterations;
+    so.function_tolerance = cfg.subgraph_function_tolerance;
+    so.initial_trust_region_radius = cfg.subgraph_initial_trust_region;
     // Dense Schur: the tags (and other landmarks) are eliminated onto the frame's pose and
     // extrinsic blocks, a few 6x6 systems. Dense normal Cholesky formed J^T J over all of a
     // frame's 66-246 parameters (test_13: 1017 subgraph solves 3.9 s, dense Schur 1.0 s); a

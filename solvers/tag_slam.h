@@ -53,6 +53,16 @@ struct TagSlamConfig {
   // redoes a late one (test_14: the last, at frame 3817 of 5178, cost 0.75 s of 7.9 and
   // changed no accepted detection or result).
   double refine_until = 0.5;
+  // Per-frame subgraph solves (the gate's error is measured after them): run to
+  // convergence like TagSLAM's GTSAM Levenberg-Marquardt (up to 100 iterations, stop at a
+  // relative cost change of 1e-5, GTSAM's relativeErrorTol) from near-Gauss-Newton steps.
+  // Capped at 10 iterations from Ceres' default radius of 1e4 the frames' weakly held
+  // directions (the tags' subgraph priors, 0.1 m / 0.1 rad) crept and most solves hit the
+  // cap: test_13 5287 iterations in 1017 solves against 4169 now (0.67 -> 0.49 s), test_14
+  // 0.96 -> 0.51 s, and test_3 rejected 11 detections at the gate that TagSLAM uses.
+  int subgraph_max_iterations = 100;
+  double subgraph_function_tolerance = 1e-5;
+  double subgraph_initial_trust_region = 1e8;
   // Final batch.
   int max_iterations = 100;
   std::string trust_region = "levenberg_marquardt";  // | dogleg
@@ -92,6 +102,12 @@ struct TagSlamConfig {
       "iterations of the intermediate re-optimisations (each time the detections grow 4x; 0: off)");
     v("refine_until", refine_until,
       "intermediate re-optimisations only before this fraction of the frames (1: throughout)");
+    v("subgraph_max_iterations", subgraph_max_iterations,
+      "Levenberg-Marquardt iterations of a frame's subgraph solve");
+    v("subgraph_function_tolerance", subgraph_function_tolerance,
+      "relative cost change that ends a subgraph solve");
+    v("subgraph_initial_trust_region", subgraph_initial_trust_region,
+      "subgraph solves: first trust region radius (1 / LM lambda)");
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");
     v("trust_region", trust_region, "final batch strategy: levenberg_marquardt | dogleg");
     v("function_tolerance", function_tolerance, "relative cost change that ends the batch");

@@ -267,6 +267,26 @@ TEST(TagSlam, ReproducesTagslamTest21) { RunCase("test_21", 430, 0.01, 0.2); }
 // its corner residuals with odometry residuals), which RunCase checks; allowed here.
 TEST(TagSlam, ReproducesTagslamTest22) { RunCase("test_22", 112, 0.01, 0.2, 1e-3); }
 
+// test_3 (test_2's stereo data with per-frame camera wiggle, some variables unconstrained):
+// every frame and detection TagSLAM keeps passes our subgraph gate too. With the subgraph
+// solves capped at 10 iterations from Ceres' default trust region, 11 detections (one
+// frame) stopped short of convergence above max_subgraph_error and were rejected.
+TEST(TagSlam, Test3SubgraphGateKeepsWhatTagslamKeeps) {
+  SolvedCase c;
+  SolveCase("test_3", &c);
+  if (IsSkipped() || HasFatalFailure()) return;
+  const Agreement a = Compare(c.slam->solution(), c.ref);
+  EXPECT_EQ(a.frames_ref, 461);
+  EXPECT_EQ(a.frames_both, 461);
+  EXPECT_EQ(c.rep.rejected.count("subgraph"), 0u);
+  EXPECT_EQ(c.rep.accepted, 4270);
+  EXPECT_LT(a.rig_pos, 0.001);  // 0.04 cm
+  EXPECT_LT(a.rig_rot_deg, 0.03);
+  const CornerStats at_ours = c.slam->EvaluateCorners(c.slam->solution(), false);
+  const CornerStats at_ref = c.slam->EvaluateCorners(c.ref, true);
+  EXPECT_LE(at_ours.rms_px, at_ref.rms_px + 1e-4);
+}
+
 // test_12 (odometry, adaptive noise, one fixed tag) is where we differ from TagSLAM most
 // (rig 1.8 cm mean over all frames, up to 7.6 cm while only odometry holds the rig): our
 // graph's cost is lower at our solution than at TagSLAM's, and our final batch started at
