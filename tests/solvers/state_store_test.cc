@@ -137,6 +137,11 @@ TEST(FactorConfig, LossesAndWeights) {
   all.flow.enabled = true;  // not implemented yet: an error, not a silent no-op
   EXPECT_FALSE(all.IsValid(&why));
   EXPECT_NE(why.find("factors.flow.enabled"), std::string::npos) << why;
+  // Every family is checked (the wall family's was not).
+  FactorsConfig bad_wall;
+  bad_wall.wall.loss = "l2";
+  EXPECT_FALSE(bad_wall.IsValid(&why));
+  EXPECT_NE(why.find("factors.wall.loss"), std::string::npos) << why;
 }
 
 }  // namespace
