@@ -130,9 +130,14 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
   auto diffs = [&](const auto& a, const auto& b, nlohmann::json* out, const std::string& label) {
     int n = 0;
     double sp = 0, mp = 0, sr = 0, mr = 0;
+    nlohmann::json missing = nlohmann::json::array();  // keys only TagSLAM has (the first 100)
+    int n_missing = 0;
     for (const auto& [k, T] : b) {
       auto it = a.find(k);
-      if (it == a.end()) continue;
+      if (it == a.end()) {
+        if (n_missing++ < 100) missing.push_back(k);
+        continue;
+      }
       ++n;
       const double dp = (it->second.p - T.p).norm(), dr = AngleDeg(it->second.q, T.q);
       sp += dp;
@@ -146,7 +151,9 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
             {"mean_position_diff_m", n ? sp / n : NAN},
             {"max_position_diff_m", mp},
             {"mean_rotation_diff_deg", n ? sr / n : NAN},
-            {"max_rotation_diff_deg", mr}};
+            {"max_rotation_diff_deg", mr},
+            {"only_reference", n_missing},
+            {"only_reference_first", missing}};
     char line[256];
     std::snprintf(line, sizeof line, "| %s | %zu / %zu / %d | %.3f | %.3f | %.4f | %.4f |\n",
                   label.c_str(), a.size(), b.size(), n, n ? 100 * sp / n : NAN, 100 * mp,
@@ -163,6 +170,12 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
     const auto it = ours.dynamic_bodies.find(name);
     const auto& mine = it != ours.dynamic_bodies.end() ? it->second : kNone;
     diffs(mine, m, &j["bodies"][name], name);
+    if (const int n = j["bodies"][name]["only_reference"].get<int>(); n > 0) {
+      spdlog::warn(
+          "tags compare: TagSLAM poses {} {} frames that we do not, the first at t = {} "
+          "ns (compare.json bodies.{}.only_reference_first)",
+          n, name, j["bodies"][name]["only_reference_first"][0].get<int64_t>(), name);
+    }
     std::map<int64_t, Pose> ref_seen;
     for (const auto& [t, T] : m) {
       if (seen.count(t) && seen.at(t) >= 2) ref_seen[t] = T;

@@ -226,6 +226,8 @@ TEST(Cli, TagsAndCompare) {
   std::ifstream f(out + "/compare.json");
   const nlohmann::json j = nlohmann::json::parse(f);
   EXPECT_EQ(j["bodies"]["rig"]["both"].get<int>(), 228);
+  EXPECT_EQ(j["bodies"]["rig"]["only_reference"].get<int>(), 0);  // every TagSLAM frame posed
+  EXPECT_TRUE(j["bodies"]["rig"]["only_reference_first"].empty());
   EXPECT_LT(j["bodies"]["rig"]["mean_position_diff_m"].get<double>(), 1e-3);
   EXPECT_LT(j["bodies"]["rig"]["mean_rotation_diff_deg"].get<double>(), 0.01);
   EXPECT_LE(j["corners"]["ours"]["rms_px"].get<double>(),
