@@ -182,8 +182,10 @@ struct TagSlam::Impl {
   // Odometry delta and square-root information from frame fa to fb > fa (composed over the
   // frames between, variances added); false if a frame between has no odometry.
   bool OdomDelta(int b, int fa, int fb, Pose* D, Matrix6d* S) const;
-  // Odometry chains extended backwards from the first established pose and across gaps.
-  void FillOdometryChains();
+  // Odometry chains extended backwards from the first established pose and across gaps:
+  // the bodies with odometry messages, or (`fake`) those with TagSLAM's fake odometry
+  // (identity deltas), whose frames without a usable detection TagSLAM poses too.
+  void FillOdometryChains(bool fake);
   ceres::LossFunction* CornerLoss() const;
   bool CornerProjects(const CornerFac& c) const {
     const double* x[4] = {c.rig->x.data(), c.body->x.data(), c.tagv->x.data(), c.camv->x.data()};
@@ -645,24 +647,30 @@ bool TagSlam::Impl::OdomDelta(int b, int fa, int fb, Pose* D, Matrix6d* S) const
   return true;
 }
 
-void TagSlam::Impl::FillOdometryChains() {
+void TagSlam::Impl::FillOdometryChains(bool fake) {
   for (size_t b = 0; b < bodies.size(); ++b) {
-    if (!bodies[b].has_odom() || dyn_var[b].empty()) continue;
+    const Body& body = bodies[b];
+    if ((fake ? !body.fake_odom || body.has_odom() : !body.has_odom()) || dyn_var[b].empty()) {
+      continue;
+    }
     const int bi = static_cast<int>(b);
+    // The delta and square-root information from frame f - 1 to f.
+    auto D = [&](int f) { return fake ? Pose() : body.odom_D[f]; };
+    auto S = [&](int f) { return fake ? body.fake_odom_S : body.odom_S[f]; };
     // Backwards from the first pose, then every frame missing between known ones.
     for (int f = dyn_var[b].begin()->first - 1; f >= 0; --f) {
       Var* next = dyn_var[b].at(f + 1);
       Var* cur = BodyVar(bi, f, true);
-      Set(cur, Get(next) * bodies[b].odom_D[f + 1].Inverse());
-      rels.push_back({cur, next, bodies[b].odom_D[f + 1], bodies[b].odom_S[f + 1]});
+      Set(cur, Get(next) * D(f + 1).Inverse());
+      rels.push_back({cur, next, D(f + 1), S(f + 1)});
     }
     for (int f = 1; f < static_cast<int>(frames.size()); ++f) {
       if (dyn_var[b].count(f) || !dyn_var[b].count(f - 1)) continue;
       auto nx = dyn_var[b].upper_bound(f);
       Var* prev = dyn_var[b].at(f - 1);
       Var* cur = BodyVar(bi, f, true);
-      Set(cur, Get(prev) * bodies[b].odom_D[f]);
-      rels.push_back({prev, cur, bodies[b].odom_D[f], bodies[b].odom_S[f]});
+      Set(cur, Get(prev) * D(f));
+      rels.push_back({prev, cur, D(f), S(f)});
       if (nx != dyn_var[b].end() && nx->first == f + 1) {
         // The next pose was linked across the gap (prev -> next, composed): replace that
         // factor by cur -> next so the odometry between them counts once.
@@ -670,7 +678,7 @@ void TagSlam::Impl::FillOdometryChains() {
         rels.erase(std::remove_if(rels.begin(), rels.end(),
                                   [&](const RelFac& r) { return r.a == prev && r.b == next; }),
                    rels.end());
-        rels.push_back({cur, next, bodies[b].odom_D[f + 1], bodies[b].odom_S[f + 1]});
+        rels.push_back({cur, next, D(f + 1), S(f + 1)});
       }
     }
   }
@@ -1494,7 +1502,7 @@ Status TagSlam::Run(TagSlamReport* rep) {
     bar.Update(f + 1);
   }
   bar.Finish();
-  m.FillOdometryChains();
+  m.FillOdometryChains(false);
   // Values established later (an extrinsic calibrated, a tag discovered) can make earlier
   // detections usable: revisit frames with pending detections until nothing changes.
   for (int pass = 0; pass < 10; ++pass) {
@@ -1508,6 +1516,7 @@ Status TagSlam::Run(TagSlamReport* rep) {
     if (added == 0) break;
     spdlog::info("tags: revisit {} accepted {} more detections", pass + 1, added);
   }
+  m.FillOdometryChains(true);
   for (const Impl::Frame& fr : m.frames) {
     for (const Impl::Obs& o : fr.obs) {
       if (o.state == 0) ++m.rejected["not_established"];

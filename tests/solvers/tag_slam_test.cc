@@ -287,6 +287,21 @@ TEST(TagSlam, Test3SubgraphGateKeepsWhatTagslamKeeps) {
   EXPECT_LE(at_ours.rms_px, at_ref.rms_px + 1e-4);
 }
 
+// test_14 (the real penstock, fake odometry 1 m / 1 rad): TagSLAM poses every one of the
+// 5178 frames, those without a usable detection (66 in the first 2.6 s, before the anchoring
+// tag is seen) held by the fake odometry alone; so do we (they were left out).
+TEST(TagSlam, Test14PosesEveryFrameTagslamPoses) {
+  SolvedCase c;
+  SolveCase("test_14", &c);
+  if (IsSkipped() || HasFatalFailure()) return;
+  const Agreement a = Compare(c.slam->solution(), c.ref);
+  EXPECT_EQ(a.frames_ref, 5178);
+  EXPECT_EQ(a.frames_ours, 5178);
+  EXPECT_EQ(a.frames_both, 5178);
+  EXPECT_EQ(c.rep.accepted, 14278);
+  EXPECT_LT(a.tag_pos, 0.025);  // 2.19 cm (docs/TAGS.md: test_14's near-free gauge)
+}
+
 // test_12 (odometry, adaptive noise, one fixed tag) is where we differ from TagSLAM most
 // (rig 1.8 cm mean over all frames, up to 7.6 cm while only odometry holds the rig): our
 // graph's cost is lower at our solution than at TagSLAM's, and our final batch started at
