@@ -664,22 +664,34 @@ void TagSlam::Impl::FillOdometryChains(bool fake) {
       Set(cur, Get(next) * D(f + 1).Inverse());
       rels.push_back({cur, next, D(f + 1), S(f + 1)});
     }
-    for (int f = 1; f < static_cast<int>(frames.size()); ++f) {
-      if (dyn_var[b].count(f) || !dyn_var[b].count(f - 1)) continue;
-      auto nx = dyn_var[b].upper_bound(f);
+    // Across each gap between established frames g0 < g1: the link a frame's solve made
+    // across it (composed odometry, or one fake-odometry link) is replaced by the chain
+    // through the gap's frames, so that the odometry over it counts once.
+    std::vector<int> posed;
+    for (const auto& [f, v] : dyn_var[b]) posed.push_back(f);
+    for (size_t i = 0; i + 1 < posed.size(); ++i) {
+      const int g0 = posed[i], g1 = posed[i + 1];
+      if (g1 == g0 + 1) continue;
+      Var* const first = dyn_var[b].at(g0);
+      Var* const last = dyn_var[b].at(g1);
+      rels.erase(std::remove_if(rels.begin(), rels.end(),
+                                [&](const RelFac& r) { return r.a == first && r.b == last; }),
+                 rels.end());
+      Var* prev = first;
+      for (int f = g0 + 1; f < g1; ++f) {
+        Var* cur = BodyVar(bi, f, true);
+        Set(cur, Get(prev) * D(f));
+        rels.push_back({prev, cur, D(f), S(f)});
+        prev = cur;
+      }
+      rels.push_back({prev, last, D(g1), S(g1)});
+    }
+    // Forwards after the last established frame.
+    for (int f = posed.back() + 1; f < static_cast<int>(frames.size()); ++f) {
       Var* prev = dyn_var[b].at(f - 1);
       Var* cur = BodyVar(bi, f, true);
       Set(cur, Get(prev) * D(f));
       rels.push_back({prev, cur, D(f), S(f)});
-      if (nx != dyn_var[b].end() && nx->first == f + 1) {
-        // The next pose was linked across the gap (prev -> next, composed): replace that
-        // factor by cur -> next so the odometry between them counts once.
-        Var* next = nx->second;
-        rels.erase(std::remove_if(rels.begin(), rels.end(),
-                                  [&](const RelFac& r) { return r.a == prev && r.b == next; }),
-                   rels.end());
-        rels.push_back({cur, next, D(f + 1), S(f + 1)});
-      }
     }
   }
 }
