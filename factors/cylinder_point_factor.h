@@ -21,6 +21,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cstdint>
+#include <cstring>
 
 #include "core/geometry/se3.h"
 #include "core/map/bezier_segment.h"
@@ -114,23 +116,7 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
     Vec3 P[4];
     Eigen::Matrix<double, 3, 12> dP[4];
     if (need_knots) {
-      using J12 = ceres::Jet<double, 12>;
-      using V3 = Eigen::Matrix<J12, 3, 1>;
-      V3 raj, taj, rbj, tbj;
-      for (int k = 0; k < 3; ++k) {
-        raj[k] = J12(ka[k], k);
-        taj[k] = J12(ka[3 + k], 3 + k);
-        rbj[k] = J12(kb[k], 6 + k);
-        tbj[k] = J12(kb[3 + k], 9 + k);
-      }
-      V3 PJ[4];
-      BezierControlPoints<J12>(raj, taj.normalized(), rbj, tbj.normalized(), PJ);
-      for (int i = 0; i < 4; ++i) {
-        for (int k = 0; k < 3; ++k) {
-          P[i][k] = PJ[i][k].a;
-          dP[i].row(k) = PJ[i][k].v.transpose();
-        }
-      }
+      SegmentControlPoints(ka, kb, P, dP);
     } else {
       BezierControlPoints<double>(Vec3(ka[0], ka[1], ka[2]), Vec3(ka[3], ka[4], ka[5]).normalized(),
                                   Vec3(kb[0], kb[1], kb[2]), Vec3(kb[3], kb[4], kb[5]).normalized(),
@@ -190,6 +176,61 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
   }
 
  private:
+  // The segment's control points and their Jacobian w.r.t. (r_a, t_a, r_b, t_b) (a 12-wide
+  // Jet through the construction). Every point on a segment needs the same ones, so they are
+  // memoised per thread, keyed by the 12 knot values themselves (a hit is the bit-identical
+  // result of recomputing; thread_local keeps multi-threaded evaluation safe): ~80 points per
+  // keyframe share a few segments, and the construction was a third of the factor's cost.
+  static void SegmentControlPoints(const double* ka, const double* kb, Eigen::Vector3d P[4],
+                                   Eigen::Matrix<double, 3, 12> dP[4]) {
+    struct Entry {
+      double key[12];
+      Eigen::Vector3d P[4];
+      Eigen::Matrix<double, 3, 12> dP[4];
+      bool valid = false;
+    };
+    constexpr int kEntries = 64;
+    thread_local Entry cache[kEntries];
+    double key[12];
+    std::copy(ka, ka + 6, key);
+    std::copy(kb, kb + 6, key + 6);
+    uint64_t h = 1469598103934665603ull;  // FNV-1a over the key's bytes
+    for (double k : key) {
+      uint64_t bits;
+      std::memcpy(&bits, &k, sizeof bits);
+      h = (h ^ bits) * 1099511628211ull;
+    }
+    Entry& e = cache[(h >> 32) % kEntries];
+    if (e.valid && std::memcmp(e.key, key, sizeof key) == 0) {
+      for (int i = 0; i < 4; ++i) {
+        P[i] = e.P[i];
+        dP[i] = e.dP[i];
+      }
+      return;
+    }
+    using J12 = ceres::Jet<double, 12>;
+    using V3 = Eigen::Matrix<J12, 3, 1>;
+    V3 raj, taj, rbj, tbj;
+    for (int k = 0; k < 3; ++k) {
+      raj[k] = J12(ka[k], k);
+      taj[k] = J12(ka[3 + k], 3 + k);
+      rbj[k] = J12(kb[k], 6 + k);
+      tbj[k] = J12(kb[3 + k], 9 + k);
+    }
+    V3 PJ[4];
+    BezierControlPoints<J12>(raj, taj.normalized(), rbj, tbj.normalized(), PJ);
+    for (int i = 0; i < 4; ++i) {
+      for (int k = 0; k < 3; ++k) {
+        P[i][k] = PJ[i][k].a;
+        dP[i].row(k) = PJ[i][k].v.transpose();
+      }
+      e.P[i] = P[i];
+      e.dP[i] = dP[i];
+    }
+    std::memcpy(e.key, key, sizeof key);
+    e.valid = true;
+  }
+
   Eigen::Vector3d p_B_;
   double inv_sigma_;
 };

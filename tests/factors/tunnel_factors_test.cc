@@ -157,6 +157,43 @@ TEST(CylinderPointFactor, AnalyticJacobiansEqualAutodiff) {
   EXPECT_GT(interior, 60);
 }
 
+// The segment's control points are memoised by the knot values (SegmentControlPoints): the
+// same blocks changed in place (as Ceres does between iterations) and alternating segments
+// must still give the autodiff result of the values at hand.
+TEST(CylinderPointFactor, MemoisedSegmentsFollowTheKnotValues) {
+  const KnotChain c = Bend(1.5, 1.9);
+  double ka[7], kb[7], kc[7], pose[7];
+  KnotArray(c.knot(3), ka);
+  KnotArray(c.knot(4), kb);
+  KnotArray(c.knot(5), kc);
+  PoseArray(Pose(Eigen::Quaterniond::Identity(), c.Position(3.5)), pose);
+  const Eigen::Vector3d p_L = 1.4 * c.FrameA(3.5).col(1) + 0.1 * c.Tangent(3.5);
+  std::unique_ptr<ceres::CostFunction> an(CylinderPointFactor::Create(p_L, Pose(), 0.03));
+  std::unique_ptr<ceres::CostFunction> ad(CylinderPointResidual::CreateAutoDiff(p_L, Pose(), 0.03));
+  auto check = [&](const double* a, const double* b) {
+    const double* blocks[3] = {pose, a, b};
+    double ra = 0, rd = 0, Ja[3][7], Jd[3][7];
+    double* pa[3] = {Ja[0], Ja[1], Ja[2]};
+    double* pd[3] = {Jd[0], Jd[1], Jd[2]};
+    EXPECT_TRUE(an->Evaluate(blocks, &ra, pa));
+    EXPECT_TRUE(ad->Evaluate(blocks, &rd, pd));
+    EXPECT_NEAR(ra, rd, 1e-12);
+    for (int i = 1; i < 3; ++i) {
+      for (int k = 0; k < 7; ++k) EXPECT_NEAR(Ja[i][k], Jd[i][k], 1e-9 * (1 + std::abs(Jd[i][k])));
+    }
+    return ra;
+  };
+  const double r0 = check(ka, kb);
+  check(kb, kc);  // another segment in between
+  ka[1] += 0.02;  // the same block moved in place
+  ka[4] += 0.01;
+  const double r1 = check(ka, kb);
+  EXPECT_GT(std::abs(r1 - r0), 1e-3);
+  ka[1] -= 0.02;
+  ka[4] -= 0.01;
+  EXPECT_EQ(check(ka, kb), r0);
+}
+
 TEST(TunnelFactors, JacobiansAgainstNumericDifferentiation) {
   const KnotChain c = Bend(1.5, 1.9);  // radius slope: du*/dparams matters
   std::mt19937_64 rng(8);
