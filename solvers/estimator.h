@@ -55,12 +55,15 @@ struct WindowConfig {
   double max_span = 0;     // and at most this long [s] (0: no limit)
   int max_iterations = 4;  // per solve round
   // Start each solve's Levenberg-Marquardt trust region where the previous solve's ended
-  // (capped) instead of at Ceres' 1e4. Off: on the 60 s flights it removes the map tears and
-  // halves the arc-length error (12 seeds), but on the 20 s flight the window's axial
-  // position then jumps by up to 8.5 cm between keyframes at the gate and the tags test
-  // misses its 5 cm (docs/ESTIMATOR.md, "Solver options measured").
-  bool carry_trust_region = false;
-  double max_initial_trust_region = 1e8;
+  // (capped, never below Ceres' 1e4) instead of at Ceres' 1e4: the restarted radius damps the
+  // weakly determined directions so that 4 iterations never converge them. On the 60 s
+  // flights (12 seeds) it removes the map tears (3 of 12 without), halves the arc-length
+  // error and the inclination error; with tags it needs their detections marginalised
+  // (tags.marginalise_min_keyframes 0), otherwise the window with tags is worse (6 seeds of
+  // the tags flight). docs/ESTIMATOR.md, "Solver options measured". A cap of 1e8 made the
+  // 20 s flight's axial position jump by 8.5 cm at the gate.
+  bool carry_trust_region = true;
+  double max_initial_trust_region = 1e5;
   // Ceres' trust region strategy: "levenberg_marquardt" or "dogleg" (Powell's dogleg takes the
   // Gauss-Newton step whenever it fits inside the radius). Dogleg: no tear on the 12 seeds of
   // the 60 s flight, but axial steps of 10 cm on the 20 s flight (docs/ESTIMATOR.md).
@@ -154,8 +157,8 @@ struct BatchConfig {
 // landmarks in the world frame) as KeyframeTagFactors on the keyframe at or before the image
 // (the IMU bridges the gap; no state per image). A tag is initialised from its first view
 // that passes the gates (single-view pose, tag_view_pose.h); the window keeps a tag as a
-// variable while a window keyframe sees it, then freezes it (its detections leave with their
-// keyframes unless marginalise_min_keyframes says otherwise).
+// variable while a window keyframe sees it, then freezes it (its close detections go into the
+// marginalisation prior with their keyframes: marginalise_min_keyframes, _area_px).
 struct EstimatorTagsConfig {
   double size = 0.165;       // black-square edge of every tag [m]
   double pixel_noise = 1.0;  // corner sigma [px]
@@ -170,10 +173,13 @@ struct EstimatorTagsConfig {
   double max_error_px = 20;
   // The oldest keyframe's detections of a tag go into the marginalisation prior only once
   // that many keyframes have seen the tag; otherwise they are dropped with the keyframe
-  // (0 = always marginalise, -1 = never). Never, by default: with marginalised tags the 60 s
-  // flight diverged (axial RMS 1.7 m, also with 5), without them it is 0.23 m (0.62 m
-  // without tags at all); tags then tie only the keyframes inside the window.
-  int marginalise_min_keyframes = -1;
+  // (0 = always marginalise, -1 = never). With the carried trust region (window) marginalised
+  // detections make the window with tags in view 2.1 cm RMS / 4.0 cm max (means over 6 seeds
+  // of EstimatorTags.DISABLED_SeedSweep) against 3.8 / 6.5 cm with the restarted radius and
+  // dropped detections (the defaults until 2026-12-20), and the 60 s rendered flight's batch
+  // 0.6 cm in view (7.7 before). Under the restarted radius they had made the 60 s flight
+  // diverge (axial RMS 1.7 m, before the end walls).
+  int marginalise_min_keyframes = 0;
   // ... and only detections at least this large (close views; distant ones determine a tag's
   // pose poorly). Marginalising those >= 400 px^2 kept the 60 s flight from diverging (axial
   // RMS 38 cm) but was still worse there than not marginalising (23 cm).

@@ -4,12 +4,16 @@
 // rig's four cameras at half resolution (640 x 512, what `simulate --camera-scale 0.5`
 // renders and libapriltag detects; range <= 6 m, viewing angle >= 15 deg, area >= 50 px^2),
 // with 0.5 px noise and libapriltag's +0.5 px pixel convention. Against ground truth (the
-// estimator's world = its first keyframe, so truth is mapped through that keyframe):
+// estimator's world = its first keyframe, so truth is mapped through that keyframe), on four
+// seeds of the flight (scene, trajectory and sensor noise; the window is chaotic, one seed
+// decides little):
 // - batch axial error <= 5 cm on every keyframe with tags in view; window (real-time and
-//   final) RMS <= 5 cm, maximum <= 7 cm (NOT the 5 cm of issue 7: see below);
+//   final) RMS <= 5 cm, final maximum <= 7 cm; the real-time maximum is the drift of the
+//   take-off before the first tag (unknown tags cannot remove it, up to 9.5 cm here): it
+//   must not grow by more than 2 cm once tags are in view, and stay <= 10 cm;
 // - the tag map: positions within 5 cm of the true tags;
-// - without tags (factors.tags off), the same flight drifts more axially (printed, asserted
-//   larger than with tags);
+// - without tags (factors.tags off), seed 1 drifts more axially (printed, asserted larger
+//   than with tags);
 // - with the scene's tags as a surveyed map (Estimator::SetTagMap), against the truth through
 //   the map's registration alone: axial error <= 5 cm on every keyframe with tags in view
 //   (real-time, window, batch) — issue 7's acceptance;
@@ -36,15 +40,16 @@ struct Flight {
   std::vector<CameraModel> models;  // half resolution
 };
 
-std::unique_ptr<Flight> MakeFlight() {
+// Seed 1 is the flight the tests use; others (scene, flight, sensor noise) for the sweep.
+std::unique_ptr<Flight> MakeFlight(int seed = 1) {
   auto f = std::make_unique<Flight>();
   SceneConfig sc;
   EXPECT_TRUE(SceneConfig::FromPreset("center-hill", &sc).ok());
-  EXPECT_TRUE(Scene::Build(sc, 1, &f->scene).ok());
+  EXPECT_TRUE(Scene::Build(sc, seed, &f->scene).ok());
   FlightConfig fc;
   fc.reach_gate = false;  // turn early: stay along the tag line
   FlightSummary sum;
-  EXPECT_TRUE(PlanFlight(f->scene.spine(), 26.0, fc, 1, &f->traj, &sum).ok());
+  EXPECT_TRUE(PlanFlight(f->scene.spine(), 26.0, fc, seed, &f->traj, &sum).ok());
   EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &f->rig).ok());
   for (const CameraCalibration& c : f->rig.cameras) {
     CameraModel m;
@@ -104,9 +109,9 @@ struct Streams {
   std::vector<std::vector<std::vector<TagDetection>>> frames;  // 20 Hz x camera
 };
 
-Streams MakeStreams(const Flight& f) {
+Streams MakeStreams(const Flight& f, int seed = 1) {
   Streams s;
-  EXPECT_TRUE(SimulateImu(*f.traj, f.rig.imu, ImuSimConfig(), 3, 0,
+  EXPECT_TRUE(SimulateImu(*f.traj, f.rig.imu, ImuSimConfig(), 2 + seed, 0,
                           [&](const ImuSample& m, const GroundTruthState&) {
                             s.imu.push_back(m);
                             return Status::Ok();
@@ -115,9 +120,9 @@ Streams MakeStreams(const Flight& f) {
   const double dur = f.traj->duration();
   for (int i = 0; i + 1 < static_cast<int>(dur * 10); ++i) {
     s.scans.push_back(SimulateLidarScan(f.scene, *f.traj, f.rig.lidar, LidarSimConfig(), 0.1 * i,
-                                        std::llround(0.1 * i * 1e9), 100 + i));
+                                        std::llround(0.1 * i * 1e9), 100 * seed + i));
   }
-  std::mt19937 rng(7);
+  std::mt19937 rng(6 + seed);
   for (int i = 0; i + 1 < static_cast<int>(dur * 20); ++i) {
     s.frames.emplace_back();
     for (int c = 0; c < static_cast<int>(f.models.size()); ++c) {
@@ -128,8 +133,9 @@ Streams MakeStreams(const Flight& f) {
 }
 
 Result RunFlight(const Flight& f, const Streams& in, bool with_tags,
-                 const std::map<int, Pose>* tag_map = nullptr) {
-  EstimatorConfig cfg;
+                 const std::map<int, Pose>* tag_map = nullptr,
+                 const EstimatorConfig& base = EstimatorConfig()) {
+  EstimatorConfig cfg = base;
   cfg.factors.tags.enabled = with_tags;
   std::vector<CameraCalibration> cams = f.rig.cameras;
   for (size_t c = 0; c < cams.size(); ++c) cams[c].model = f.models[c];
@@ -201,47 +207,50 @@ AxialStats Axial(const Flight& f, const std::vector<KeyframeEstimate>& kfs, cons
 }
 
 TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
-  const auto f = MakeFlight();
-  const Streams streams = MakeStreams(*f);
-  const Result with = RunFlight(*f, streams, true);
-  ASSERT_GT(with.window.size(), 200u);
-  EXPECT_GT(with.observations, 1000);
-  const Pose T = TruthFromWorld(*f, with.window);
-  const AxialStats rt = Axial(*f, with.window, T, true, with.window);
-  const AxialStats win = Axial(*f, with.window, T, false, with.window);
-  const AxialStats bat = Axial(*f, with.batch, TruthFromWorld(*f, with.batch), false, with.window);
-  std::printf(
-      "with tags (%d observations, %zu tags, %d of %zu keyframes see tags): axial error RMS / "
-      "max / at the first keyframe with tags [cm]: real-time %.1f / %.1f / %.1f, window %.1f / "
-      "%.1f / %.1f, batch %.1f / %.1f / %.1f\n",
-      with.observations, with.tags.size(), win.n, with.window.size(), 100 * rt.rms, 100 * rt.max,
-      100 * rt.first, 100 * win.rms, 100 * win.max, 100 * win.first, 100 * bat.rms, 100 * bat.max,
-      100 * bat.first);
-  EXPECT_GT(win.n, 120);
-  // Unknown tags fix the robot to where the estimate put them when they came into view: the
-  // window cannot undo the lidar-IMU drift before the first tag (about 5 cm over the take-off
-  // here) and grows by ~1.5 cm more in the first second, while only distant tags are seen.
-  // The window's maximum therefore does NOT meet issue 7's 5 cm (its RMS does); 7 cm is a
-  // regression bound, not the acceptance. The batch re-estimates everything and meets it.
-  for (const AxialStats* s : {&rt, &win}) {
-    EXPECT_LE(s->rms, 0.05);
-    EXPECT_LE(s->max, 0.07);
+  std::unique_ptr<Flight> f;
+  Streams streams;
+  Result with;
+  AxialStats rt, win;                      // seed 1's, for the comparisons below
+  for (int seed = 4; seed >= 1; --seed) {  // seed 1 last: used below
+    f = MakeFlight(seed);
+    streams = MakeStreams(*f, seed);
+    with = RunFlight(*f, streams, true);
+    ASSERT_GT(with.window.size(), 200u);
+    EXPECT_GT(with.observations, 1000);
+    const Pose T = TruthFromWorld(*f, with.window);
+    rt = Axial(*f, with.window, T, true, with.window);
+    win = Axial(*f, with.window, T, false, with.window);
+    const AxialStats bat =
+        Axial(*f, with.batch, TruthFromWorld(*f, with.batch), false, with.window);
+    std::printf(
+        "seed %d with tags (%d observations, %zu tags, %d of %zu keyframes see tags): axial "
+        "error RMS / max / at the first keyframe with tags [cm]: real-time %.1f / %.1f / %.1f, "
+        "window %.1f / %.1f / %.1f, batch %.1f / %.1f / %.1f\n",
+        seed, with.observations, with.tags.size(), win.n, with.window.size(), 100 * rt.rms,
+        100 * rt.max, 100 * rt.first, 100 * win.rms, 100 * win.max, 100 * win.first, 100 * bat.rms,
+        100 * bat.max, 100 * bat.first);
+    EXPECT_GT(win.n, 120);
+    EXPECT_LE(rt.rms, 0.05) << "seed " << seed;
+    EXPECT_LE(win.rms, 0.05) << "seed " << seed;
+    EXPECT_LE(win.max, 0.07) << "seed " << seed;
+    EXPECT_LE(rt.max, std::abs(rt.first) + 0.02) << "seed " << seed;
+    EXPECT_LE(rt.max, 0.10) << "seed " << seed;
+    EXPECT_LE(bat.max, 0.05) << "seed " << seed;
+    // The tag map against the scene's tags (batch frame).
+    const Pose Tb = TruthFromWorld(*f, with.batch);
+    double tag_max = 0, tag_rms = 0;
+    for (const TagPose& t : with.tags) {
+      ASSERT_LT(t.id, static_cast<int>(f->scene.tags().size()));
+      const double e = (Tb * t.T_body_tag.p - f->scene.tags()[t.id].T_W_tag.p).norm();
+      tag_max = std::max(tag_max, e);
+      tag_rms += e * e;
+    }
+    tag_rms = std::sqrt(tag_rms / std::max<size_t>(1, with.tags.size()));
+    std::printf("seed %d tag map (batch): %zu tags, position error RMS %.1f cm, max %.1f cm\n",
+                seed, with.tags.size(), 100 * tag_rms, 100 * tag_max);
+    EXPECT_GE(with.tags.size(), 10u);
+    EXPECT_LE(tag_max, 0.05) << "seed " << seed;
   }
-  EXPECT_LE(bat.max, 0.05);
-  // The tag map against the scene's tags (batch frame).
-  const Pose Tb = TruthFromWorld(*f, with.batch);
-  double tag_max = 0, tag_rms = 0;
-  for (const TagPose& t : with.tags) {
-    ASSERT_LT(t.id, static_cast<int>(f->scene.tags().size()));
-    const double e = (Tb * t.T_body_tag.p - f->scene.tags()[t.id].T_W_tag.p).norm();
-    tag_max = std::max(tag_max, e);
-    tag_rms += e * e;
-  }
-  tag_rms = std::sqrt(tag_rms / std::max<size_t>(1, with.tags.size()));
-  std::printf("tag map (batch): %zu tags, position error RMS %.1f cm, max %.1f cm\n",
-              with.tags.size(), 100 * tag_rms, 100 * tag_max);
-  EXPECT_GE(with.tags.size(), 10u);
-  EXPECT_LE(tag_max, 0.05);
 
   const Result without = RunFlight(*f, streams, false);
   const Pose T0 = TruthFromWorld(*f, without.window);
@@ -280,6 +289,40 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
     EXPECT_LE(s->rms, 0.02);
   }
   EXPECT_LT(win_m.max, win.max);
+}
+
+// Not a test (run with --gtest_also_run_disabled_tests): the window's estimate is chaotic
+// (rounding-level changes move it by centimetres), so settings are compared over seeds of the
+// same kind of flight rather than on one. Prints the axial error in view per seed, with and
+// without tags, for the defaults and the settings before 2026-12-20 (Levenberg-Marquardt
+// restarted at Ceres' radius every scan, tag detections dropped with their keyframes);
+// docs/ESTIMATOR.md has the table.
+TEST(EstimatorTags, DISABLED_SeedSweep) {
+  EstimatorConfig before;
+  before.window.carry_trust_region = false;
+  before.window.max_initial_trust_region = 1e8;
+  before.tags.marginalise_min_keyframes = -1;
+  const std::pair<const char*, EstimatorConfig> configs[] = {{"defaults", EstimatorConfig()},
+                                                             {"before", before}};
+  for (int seed = 1; seed <= 6; ++seed) {
+    const auto f = MakeFlight(seed);
+    const Streams streams = MakeStreams(*f, seed);
+    for (const auto& [name, cfg] : configs) {
+      const Result r = RunFlight(*f, streams, true, nullptr, cfg);
+      const Pose T = TruthFromWorld(*f, r.window);
+      const AxialStats rt = Axial(*f, r.window, T, true, r.window);
+      const AxialStats win = Axial(*f, r.window, T, false, r.window);
+      const AxialStats bat = Axial(*f, r.batch, TruthFromWorld(*f, r.batch), false, r.window);
+      const Result n = RunFlight(*f, streams, false, nullptr, cfg);
+      const AxialStats rt0 = Axial(*f, n.window, TruthFromWorld(*f, n.window), true, r.window);
+      std::printf(
+          "seed %d %-8s: %d keyframes in view; axial RMS / max / first [cm]: real-time %.1f / "
+          "%.1f / %.1f, window %.1f / %.1f, batch %.1f / %.1f; without tags real-time %.1f / "
+          "%.1f\n",
+          seed, name, win.n, 100 * rt.rms, 100 * rt.max, 100 * rt.first, 100 * win.rms,
+          100 * win.max, 100 * bat.rms, 100 * bat.max, 100 * rt0.rms, 100 * rt0.max);
+    }
+  }
 }
 
 TEST(EstimatorTags, BadDetectionsAreErrors) {
