@@ -1,6 +1,8 @@
 #include <ceres/ceres.h>
 #include <gtest/gtest.h>
 
+#include <string>
+
 #include "core/geometry/manifolds.h"
 #include "core/geometry/so3.h"
 #include "datasets/analytic_spine.h"
@@ -29,6 +31,27 @@ double Eval(ceres::CostFunction* f, std::vector<double*> p, double* r_out = null
   EXPECT_TRUE(f->Evaluate(p.data(), r, nullptr));
   if (r_out) std::copy(r, r + f->num_residuals(), r_out);
   return r[0];
+}
+
+// The hand-written cylinder factor against its autodiff twin at `blocks` (pose, knot a,
+// knot b; ambient): equal residuals and Jacobians. Returns the residual; J receives the
+// hand-written Jacobians.
+double ExpectCylinderMatchesAutodiff(const ceres::CostFunction& an, const ceres::CostFunction& ad,
+                                     const double* const* blocks, double J[3][7],
+                                     const std::string& where) {
+  double ra = 0, rd = 0, Jd[3][7];
+  double* pa[3] = {J[0], J[1], J[2]};
+  double* pd[3] = {Jd[0], Jd[1], Jd[2]};
+  EXPECT_TRUE(an.Evaluate(blocks, &ra, pa)) << where;
+  EXPECT_TRUE(ad.Evaluate(blocks, &rd, pd)) << where;
+  EXPECT_NEAR(ra, rd, 1e-12) << where;
+  for (int b = 0; b < 3; ++b) {
+    for (int k = 0; k < 7; ++k) {
+      EXPECT_NEAR(J[b][k], Jd[b][k], 1e-9 * (1 + std::abs(Jd[b][k])))
+          << where << " " << b << " " << k;
+    }
+  }
+  return ra;
 }
 
 KnotChain Bend(double rho0, double rho1) {
@@ -132,18 +155,9 @@ TEST(CylinderPointFactor, AnalyticJacobiansEqualAutodiff) {
     std::unique_ptr<ceres::CostFunction> ad(
         CylinderPointResidual::CreateAutoDiff(p_L, T_B_L, 0.03));
     const double* blocks[3] = {pose, ka, kb};
-    double ra = 0, rd = 0, Ja[3][7], Jd[3][7];
-    double* pa[3] = {Ja[0], Ja[1], Ja[2]};
-    double* pd[3] = {Jd[0], Jd[1], Jd[2]};
-    ASSERT_TRUE(an->Evaluate(blocks, &ra, pa));
-    ASSERT_TRUE(ad->Evaluate(blocks, &rd, pd));
-    EXPECT_NEAR(ra, rd, 1e-12);
-    for (int b = 0; b < 3; ++b) {
-      for (int k = 0; k < 7; ++k) {
-        EXPECT_NEAR(Ja[b][k], Jd[b][k], 1e-9 * (1 + std::abs(Jd[b][k])))
-            << trial << " " << b << " " << k;
-      }
-    }
+    double Ja[3][7];
+    const double ra =
+        ExpectCylinderMatchesAutodiff(*an, *ad, blocks, Ja, "trial " + std::to_string(trial));
     // Residual alone and a partial Jacobian request agree with the full evaluation.
     double r0 = 0;
     ASSERT_TRUE(an->Evaluate(blocks, &r0, nullptr));
@@ -172,16 +186,8 @@ TEST(CylinderPointFactor, MemoisedSegmentsFollowTheKnotValues) {
   std::unique_ptr<ceres::CostFunction> ad(CylinderPointResidual::CreateAutoDiff(p_L, Pose(), 0.03));
   auto check = [&](const double* a, const double* b) {
     const double* blocks[3] = {pose, a, b};
-    double ra = 0, rd = 0, Ja[3][7], Jd[3][7];
-    double* pa[3] = {Ja[0], Ja[1], Ja[2]};
-    double* pd[3] = {Jd[0], Jd[1], Jd[2]};
-    EXPECT_TRUE(an->Evaluate(blocks, &ra, pa));
-    EXPECT_TRUE(ad->Evaluate(blocks, &rd, pd));
-    EXPECT_NEAR(ra, rd, 1e-12);
-    for (int i = 1; i < 3; ++i) {
-      for (int k = 0; k < 7; ++k) EXPECT_NEAR(Ja[i][k], Jd[i][k], 1e-9 * (1 + std::abs(Jd[i][k])));
-    }
-    return ra;
+    double J[3][7];
+    return ExpectCylinderMatchesAutodiff(*an, *ad, blocks, J, "memo");
   };
   const double r0 = check(ka, kb);
   check(kb, kc);  // another segment in between
