@@ -180,13 +180,26 @@ Status EvaluateWalls(const EvaluateOptions& o, const Dataset& d, const KnotChain
   std::vector<std::vector<double>> w, t;
   TS_RETURN_IF_ERROR(
       ReadCsvColumns(walls, {"wall_id", "nx", "ny", "nz", "d", "keyframes"}, {}, &w));
-  TS_RETURN_IF_ERROR(ReadCsvColumns(timing, {"t_ns", "wall_id"}, {}, &t));
+  // wall_distance: the real-time distance (outputs since 2026-12-20).
+  bool realtime = false;
+  {
+    std::ifstream f(timing);
+    std::string header;
+    std::getline(f, header);
+    realtime = header.find(",wall_distance,") != std::string::npos;
+  }
+  if (realtime) {
+    TS_RETURN_IF_ERROR(
+        ReadCsvColumns(timing, {"t_ns", "wall_id", "wall_distance"}, {"wall_distance"}, &t));
+  } else {
+    TS_RETURN_IF_ERROR(ReadCsvColumns(timing, {"t_ns", "wall_id"}, {}, &t));
+  }
   std::map<int, size_t> row;  // wall id -> walls.csv row
   for (size_t k = 0; k < w[0].size(); ++k) row[static_cast<int>(w[0][k])] = k;
   std::map<int64_t, Pose> at;  // estimate by time [us]
   for (const StampedPose& p : est) at[std::llround(p.t * 1e6)] = p.T_W_B;
   const Knot ends[2] = {truth.knot(truth.front_id()), truth.knot(truth.back_id())};
-  std::vector<double> err;
+  std::vector<double> err, err_rt;
   std::set<int> scored;
   for (size_t i = 0; i < t[0].size(); ++i) {
     auto r = row.find(static_cast<int>(t[1][i]));
@@ -204,12 +217,14 @@ Status EvaluateWalls(const EvaluateOptions& o, const Dataset& d, const KnotChain
       if (std::abs(dist) < std::abs(true_dist)) true_dist = dist;
     }
     err.push_back(est_dist - true_dist);
+    if (realtime && std::isfinite(t[2][i])) err_rt.push_back(t[2][i] - true_dist);
     scored.insert(r->first);
   }
   (*j)["walls"] = {{"walls", w[0].size()},
                    {"walls_scored", scored.size()},
                    {"keyframes_with_wall", err.size()},
                    {"distance_error_m", QJson(Summarise(err))}};
+  if (!err_rt.empty()) (*j)["walls"]["realtime_distance_error_m"] = QJson(Summarise(err_rt));
   return Status::Ok();
 }
 
@@ -426,6 +441,13 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
         w["walls"].get<size_t>(), w["walls_scored"].get<size_t>(),
         w["keyframes_with_wall"].get<size_t>(), 100 * w["distance_error_m"]["rmse"].get<double>(),
         100 * w["distance_error_m"]["max"].get<double>());
+    if (w.contains("realtime_distance_error_m")) {
+      report += fmt::format(
+          "Real time (each keyframe right after its own scan's solve, against the wall as "
+          "estimated then): RMSE {:.1f} cm, max {:.1f} cm.\n",
+          100 * w["realtime_distance_error_m"]["rmse"].get<double>(),
+          100 * w["realtime_distance_error_m"]["max"].get<double>());
+    }
   }
   if (j.contains("tags")) {
     const nlohmann::json& t = j["tags"];

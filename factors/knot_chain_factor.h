@@ -20,10 +20,12 @@ struct KnotChainSigmas {
   double tangent = 0.01;   // [rad]
   double curvature = 0.1;  // [1/m]: penstock bends have radii of several diameters (>= 10 m)
   double radius = 0.01;    // [m] per chord
-  // KnotBendChangeFactor over three consecutive knots [1/m] (0: none); the batch's only: in
-  // the window it made the map worse (60 s flight seeds 1 / 3: inclination 0.49 -> 0.79,
-  // 0.71 -> 1.54 deg).
-  double curvature_change = 0.1;
+  // KnotBendChangeFactor over three consecutive knots [1/m] (0: none), window and batch. Zero
+  // along any circular arc, so it smooths the knot-to-knot tangent zig-zag without flattening
+  // the bends: 12 seeds of the 60 s flight, window inclination RMSE mean / max 0.51 / 0.73 deg
+  // without it, 0.39 / 0.74 at 0.1, 0.28 / 0.55 at 0.03 (docs/ESTIMATOR.md). (Under the
+  // restarted trust region of before 2026-12-20 it made the window's map worse.)
+  double curvature_change = 0.03;
 
   bool IsValid(std::string* why) const {
     if (!(chord > 0 && tangent > 0 && curvature > 0 && radius > 0 && curvature_change >= 0)) {

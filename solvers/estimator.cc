@@ -10,6 +10,7 @@
 
 #include "core/geometry/so3.h"
 #include "factors/knot_slide_prior.h"
+#include "factors/knot_slide_relative_prior.h"
 #include "factors/vector_prior_factor.h"
 #include "frontends/tags/tag_view_pose.h"
 #include "solvers/marginal_covariance.h"
@@ -42,7 +43,7 @@ std::set<int> IdsInPrior(const std::vector<double*>& prior_blocks, const Map& st
   return ids;
 }
 
-// A new knot's prior: only its slide along the spine (KnotSlidePrior).
+// The batch's knot prior: only its slide along the spine (KnotSlidePrior).
 ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
   return new KnotSlidePrior(k.r, k.t, sigma);
 }
@@ -569,14 +570,36 @@ Status Estimator::Initialise(int64_t t_ns) {
   return Status::Ok();
 }
 
-void Estimator::AddKnotsFromMap() {
+std::vector<int> Estimator::AddKnotsFromMap() {
+  std::vector<int> added;
   for (int id = map_.front_id(); id <= map_.back_id() && !map_.empty(); ++id) {
     if (store_.knot(id)) continue;
     if (store_.AddKnot(id, map_.knot(id), nullptr).ok()) {
-      knot_priors_[id] = map_.knot(id);
+      BindSlidePrior(id, map_.knot(id), nullptr);  // bound to its keyframe once that exists
       knot_initial_[id] = map_.knot(id);
+      added.push_back(id);
     }
   }
+  return added;
+}
+
+void Estimator::BindSlidePrior(int id, const Knot& k, Keyframe* kf) {
+  SlidePrior sp;
+  sp.k0 = k;
+  if (kf && config_.window.relative_knot_prior) {
+    sp.kf = kf;
+    sp.d0 = k.r - kf->state.T_W_B().p;
+  }
+  knot_priors_[id] = sp;
+}
+
+ceres::CostFunction* Estimator::SlidePriorCost(const SlidePrior& sp, std::vector<double*>* blocks,
+                                               double* knot_block) const {
+  const double sigma = config_.window.knot_prior_sigma;
+  *blocks = {knot_block};
+  if (!sp.kf) return KnotPrior(sp.k0, sigma);
+  blocks->push_back(sp.kf->state.pose);
+  return new KnotSlideRelativePrior(sp.d0, sp.k0.t, sigma);
 }
 
 Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
@@ -646,7 +669,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     spdlog::debug("map not extended: {}", st.message());
   }
   rep->knots_added = static_cast<int>(map_.size()) - before;
-  AddKnotsFromMap();
+  const std::vector<int> new_knots = AddKnotsFromMap();
   if (map_.size() < 2) return reject("no map yet");
   Keyframe* kf = window_.back().get();
   if (!starting) {
@@ -659,6 +682,8 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     window_.push_back(std::move(nk));
     kf = window_.back().get();
   }
+  // The scan placed its new knots from this keyframe's (predicted) pose.
+  for (int id : new_knots) BindSlidePrior(id, knot_priors_.at(id).k0, kf);
   kf->still = config_.factors.zero_velocity.enabled &&
               pred.v_W.norm() <= config_.window.zupt_max_speed &&
               ImuStillOver(imu_, t - static_cast<int64_t>(config_.window.zupt_window * 1e9), t_end,
@@ -678,6 +703,9 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   const auto t_solve = Clock::now();
   SolveWindow(rep);
   kf->T_realtime = kf->state.T_W_B();
+  if (const WallState* w = rep->wall_id >= 0 ? store_.wall(rep->wall_id) : nullptr) {
+    rep->wall_distance = w->n().dot(kf->T_realtime.p) - w->d();
+  }
   rep->solve_ms = Ms(t_solve, Clock::now());
   const auto t_marg = Clock::now();
   Marginalise();
@@ -731,10 +759,19 @@ void Estimator::Reactivate(int id) {
   // linearised prior cannot absorb: it diverged on the 60 s flight). The batch closes the
   // loop properly.
   frozen_.erase(id);
-  if (KnotState* k = store_.knot(id)) knot_priors_[id] = k->ToKnot();
+  // The slide prior of a revisited knot stays absolute, at its frozen value: a weak (0.25 m)
+  // loop closure to the map of the first pass. Relative to the newest keyframe instead (no
+  // axial claim at all) the 12 seeds of the 60 s flight lost on the return: arc-length RMSE
+  // mean 39 -> 47 cm, false walls on seeds 4 and 8 (docs/ESTIMATOR.md, "Axial consistency").
+  if (KnotState* k = store_.knot(id)) BindSlidePrior(id, k->ToKnot(), nullptr);
   for (int a : {id - 1, id}) {
     const int other = a == id ? a + 1 : a;
     if (!frozen_.count(other)) absorbed_pairs_.erase(a);
+  }
+  for (int a = id - 2; a <= id; ++a) {
+    bool active = true;
+    for (int k = a; k < a + 3; ++k) active = active && (k == id || !frozen_.count(k));
+    if (active) absorbed_triples_.erase(a);
   }
 }
 
@@ -800,10 +837,15 @@ void Estimator::SolveWindow(ScanReport* rep) {
       if (knots.count(id + 1) && !absorbed_pairs_.count(id)) {
         builder_->AddKnotPair(&sink, store_.knot(id), store_.knot(id + 1), config_.chain);
       }
+      if (knots.count(id + 1) && knots.count(id + 2) && !absorbed_triples_.count(id)) {
+        builder_->AddKnotTriple(&sink, store_.knot(id), store_.knot(id + 1), store_.knot(id + 2),
+                                config_.chain);
+      }
       auto kp = knot_priors_.find(id);
       if (kp != knot_priors_.end() && config_.factors.prior.enabled) {
-        sink.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
-                 {store_.knot(id)->block});
+        std::vector<double*> blocks;
+        ceres::CostFunction* c = SlidePriorCost(kp->second, &blocks, store_.knot(id)->block);
+        sink.Add(c, nullptr, blocks);
       }
     }
     if (prior_) problem.AddResidualBlock(prior_->Clone(), nullptr, prior_blocks_);
@@ -998,28 +1040,58 @@ void Estimator::Marginalise() {
     if (old.still) builder_->AddZeroVelocity(&m, &old.state, config_.window.zupt_sigma);
     builder_->AddCylinder(&m, &old.state, old.points, old.assoc, &store_);
     if (prior_) m.Add(prior_->Clone(), nullptr, prior_blocks_);
-    for (int id : drop) {
-      for (int a : {id - 1, id}) {
-        KnotState* ka = store_.knot(a);
-        KnotState* kb = store_.knot(a + 1);
-        if (!ka || !kb || absorbed_pairs_.count(a)) continue;
-        const int other = a == id ? a + 1 : a;
-        // A pair with a frozen knot is dropped, not absorbed: absorbing it would tie the
-        // prior to a constant (the map behind), i.e. claim an absolute axial position.
-        if (frozen_.count(other)) continue;
-        if (!variable.count(other)) {
-          m.AddBlock(store_.knot(other)->block, 7, builder_->knot_manifold(), false);
+    // Chain factors (pairs a, a + 1 and bend-change triples a .. a + 2) on a dropped knot go
+    // into the prior. One with a frozen knot is dropped, not absorbed: absorbing it would tie
+    // the prior to a constant (the map behind), i.e. claim an absolute axial position.
+    auto absorb = [&](int id, int span, std::set<int>* absorbed) {
+      for (int a = id - span + 1; a <= id; ++a) {
+        if (absorbed->count(a)) continue;
+        std::vector<KnotState*> ks;
+        bool usable = true;
+        for (int k = a; k < a + span && usable; ++k) {
+          ks.push_back(store_.knot(k));
+          usable = ks.back() && (k == id || !frozen_.count(k));
         }
-        builder_->AddKnotPair(&m, ka, kb, config_.chain);
-        absorbed_pairs_.insert(a);
+        if (!usable) continue;
+        for (int k = a; k < a + span; ++k) {
+          if (!variable.count(k)) {
+            m.AddBlock(store_.knot(k)->block, 7, builder_->knot_manifold(), false);
+          }
+        }
+        if (span == 2) {
+          builder_->AddKnotPair(&m, ks[0], ks[1], config_.chain);
+        } else {
+          builder_->AddKnotTriple(&m, ks[0], ks[1], ks[2], config_.chain);
+        }
+        absorbed->insert(a);
       }
-      auto kp = knot_priors_.find(id);
-      if (kp != knot_priors_.end()) {
+    };
+    for (int id : drop) {
+      absorb(id, 2, &absorbed_pairs_);
+      absorb(id, 3, &absorbed_triples_);
+    }
+    // Slide priors leave with their knot or with the keyframe they are relative to. One whose
+    // knot nothing in this marginalisation holds (placed ahead, not associated yet) moves to
+    // the next keyframe with the same mean: p_old + d0 = p_next + d0'.
+    for (auto it = knot_priors_.begin(); it != knot_priors_.end();) {
+      const int id = it->first;
+      SlidePrior& sp = it->second;
+      if (sp.kf != &old && !drop.count(id)) {
+        ++it;
+        continue;
+      }
+      if (variable.count(id) && !frozen_.count(id)) {
         if (config_.factors.prior.enabled) {
-          m.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
-                {store_.knot(id)->block});
+          std::vector<double*> blocks;
+          ceres::CostFunction* c = SlidePriorCost(sp, &blocks, store_.knot(id)->block);
+          m.Add(c, nullptr, blocks);
         }
-        knot_priors_.erase(kp);
+        it = knot_priors_.erase(it);
+      } else {
+        Keyframe* next = window_[1].get();
+        sp.d0 += old.state.T_W_B().p - next->state.T_W_B().p;
+        sp.kf = next;
+        ++it;
       }
     }
     MarginalizationReport mr;

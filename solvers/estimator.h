@@ -19,6 +19,7 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <limits>
 #include <map>
 #include <memory>
 #include <optional>
@@ -81,6 +82,13 @@ struct WindowConfig {
   // A new knot's prior on its slide along the spine (KnotSlidePrior, the gauge a straight
   // tube leaves free) [m].
   double knot_prior_sigma = 0.25;
+  // true: a new knot's slide prior relative to the keyframe whose scan placed it
+  // (KnotSlideRelativePrior), invariant to shifting robot and map together along the axis;
+  // false (default): absolute (KnotSlidePrior), an axial claim made from the drifting pose.
+  // Revisited knots keep the absolute prior either way. Relative: 12 seeds of the 60 s flight,
+  // NEES mean 51 -> 44 but arc length 38 -> 43 cm, and the tags test over its bounds
+  // (docs/ESTIMATOR.md, "Slide priors relative to the placing keyframe").
+  bool relative_knot_prior = false;
   // Zero-velocity updates (factors.zero_velocity): a keyframe whose IMU was still over
   // [t - zupt_window, sweep end] (static_init's thresholds) and whose predicted speed is
   // below zupt_max_speed gets v = 0 (sigma zupt_sigma). Only these tell a robot at rest in a
@@ -118,6 +126,8 @@ struct WindowConfig {
     v("init_acc_bias_sigma", init_acc_bias_sigma, "first keyframe accelerometer bias prior");
     v("init_gyro_bias_sigma", init_gyro_bias_sigma, "first keyframe gyro bias prior [rad/s]");
     v("knot_prior_sigma", knot_prior_sigma, "new knot's prior along its tangent (slide) [m]");
+    v("relative_knot_prior", relative_knot_prior,
+      "knot slide prior relative to the keyframe that placed the knot (false: absolute)");
     v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
     v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
     v("zupt_max_speed", zupt_max_speed, "zero velocity: not above this predicted speed [m/s]");
@@ -267,6 +277,9 @@ struct ScanReport {
   int tags_gated = 0;   // window detections left out of the last solve (max_error_px)
   int wall_points = 0;  // end-wall residuals of this keyframe (0: no wall seen)
   int wall_id = -1;     // the (first) wall it measured, -1 none
+  // The body's distance to that wall (n . p - d) right after this scan's solve: what the robot
+  // knew then (the final estimate moves the wall, not the marginalised poses) [m]; NaN none.
+  double wall_distance = std::numeric_limits<double>::quiet_NaN();
   std::optional<Observability> observability;
 };
 
@@ -370,7 +383,7 @@ class Estimator {
   int AddInitialPriors(FactorSink* sink,
                        KeyframeState* first) const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
-  void AddKnotsFromMap();
+  std::vector<int> AddKnotsFromMap();  // returns the ids of the knots added
   void Reactivate(int id);
   struct TagObservation;
   void AttachTagFrames(int64_t t_end, ScanReport* rep);
@@ -405,10 +418,21 @@ class Estimator {
   std::deque<std::unique_ptr<Keyframe>> window_;
   std::vector<std::unique_ptr<Keyframe>> history_;  // marginalised keyframes
   KnotChain map_;
-  std::set<int> frozen_;             // marginalised knots (constants)
-  std::set<int> absorbed_pairs_;     // chain factors (a, a + 1) already in a prior, by a
-  std::map<int, Knot> knot_priors_;  // initial values of knots whose prior is not absorbed yet
-  Pose T0_;                          // the first keyframe's priors: gauge mean,
+  std::set<int> frozen_;            // marginalised knots (constants)
+  std::set<int> absorbed_pairs_;    // chain factors (a, a + 1) already in a prior, by a
+  std::set<int> absorbed_triples_;  // bend-change factors (a .. a + 2) already in a prior
+  // A knot's slide prior not absorbed yet: its value at placement and, when relative, the
+  // window keyframe it is relative to and the offset d0 = r0 - p (KnotSlideRelativePrior).
+  struct SlidePrior {
+    Knot k0;
+    Keyframe* kf = nullptr;  // null: absolute (KnotSlidePrior at k0.r)
+    Eigen::Vector3d d0 = Eigen::Vector3d::Zero();
+  };
+  std::map<int, SlidePrior> knot_priors_;
+  ceres::CostFunction* SlidePriorCost(const SlidePrior& sp, std::vector<double*>* blocks,
+                                      double* knot_block) const;
+  void BindSlidePrior(int id, const Knot& k, Keyframe* kf);
+  Pose T0_;                                       // the first keyframe's priors: gauge mean,
   Eigen::Vector3d v0_ = Eigen::Vector3d::Zero();  // velocity and
   ImuBias b0_;                                    // bias means
   std::map<int, Knot> knot_initial_;  // every knot's initial value (the batch's knot priors)

@@ -95,11 +95,17 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     EXPECT_EQ((*j)["walls"]["walls"].get<int>(), 1);
     EXPECT_GT((*j)["walls"]["keyframes_with_wall"].get<int>(), 30);
     EXPECT_LE((*j)["walls"]["distance_error_m"]["rmse"].get<double>(), is_batch ? 0.02 : 0.07);
-    if (is_batch) {
-      EXPECT_LE((*j)["pitch_deg"]["rmse"].get<double>(), 0.3);
-      EXPECT_LE((*j)["yaw_deg"]["rmse"].get<double>(), 0.7);
-      EXPECT_LE((*j)["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
-    }
+    // In real time (timing.csv's wall_distance: each keyframe right after its own solve,
+    // against the wall as estimated then; 0.7 cm RMSE measured): what a robot approaching the
+    // gate would use.
+    ASSERT_TRUE((*j)["walls"].contains("realtime_distance_error_m")) << j->dump();
+    EXPECT_LE((*j)["walls"]["realtime_distance_error_m"]["rmse"].get<double>(), 0.02);
+    EXPECT_LE((*j)["walls"]["realtime_distance_error_m"]["max"].get<double>(), 0.05);
+    // Issue 6's attitude and map thresholds, for the window too since its bend-change
+    // factors (window 0.09 / 0.05 deg, inclination 0.30 deg measured; 0.56 deg before).
+    EXPECT_LE((*j)["pitch_deg"]["rmse"].get<double>(), 0.3);
+    EXPECT_LE((*j)["yaw_deg"]["rmse"].get<double>(), 0.7);
+    EXPECT_LE((*j)["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
   }
   // Observability: the axial direction follows the IMU, it does not jump — between
   // consecutive keyframes (0.1 s apart) the axial error changes by at most 3 cm.

@@ -295,8 +295,9 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
 // (rounding-level changes move it by centimetres), so settings are compared over seeds of the
 // same kind of flight rather than on one. Prints the axial error in view per seed, with and
 // without tags, for the defaults and the settings before 2026-12-20 (Levenberg-Marquardt
-// restarted at Ceres' radius every scan, tag detections dropped with their keyframes);
-// docs/ESTIMATOR.md has the table.
+// restarted at Ceres' radius every scan, tag detections dropped with their keyframes; the
+// window's bend-change factors, also of 2026-12-20, are in both); docs/ESTIMATOR.md has the
+// tables.
 TEST(EstimatorTags, DISABLED_SeedSweep) {
   EstimatorConfig before;
   before.window.carry_trust_region = false;
