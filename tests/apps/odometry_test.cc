@@ -177,6 +177,28 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     std::printf("zero-velocity keyframes: %d, fastest true speed among them %.3f m/s\n", still,
                 fastest_still);
   }
+  // The option `window.relative_knot_prior` (off by default; measured in docs/ESTIMATOR.md):
+  // the same flight, the same cross-section accuracy; knots' slide priors handed from
+  // keyframe to keyframe as they leave the window.
+  {
+    std::ofstream(top + "/relative.yaml") << "window:\n  relative_knot_prior: true\n";
+    r = Exec("--config " + top + "/relative.yaml odometry " + ds + " --out " + top + "/relative");
+    ASSERT_EQ(r.code, 0) << r.out;
+    r = Exec("evaluate " + top + "/relative --gt " + ds + " --no-plots");
+    ASSERT_EQ(r.code, 0) << r.out;
+    const auto rel = ReadJson(top + "/relative/evaluation/summary.json");
+    const auto& own = rel["own_map"];
+    std::printf("relative slide priors: own map %.2f / %.2f cm, arc length %.1f cm, NEES %.1f\n",
+                100 * own["cross_section_y_m"]["rmse"].get<double>(),
+                100 * own["cross_section_z_m"]["rmse"].get<double>(),
+                100 * own["axial_travelled_m"]["rmse"].get<double>(),
+                own["axial_nees"].get<double>());
+    for (const char* k : {"cross_section_y_m", "cross_section_z_m"}) {
+      EXPECT_LE(own[k]["rmse"].get<double>(), 0.03) << k;
+    }
+    EXPECT_LE(own["axial_travelled_m"]["rmse"].get<double>(), 0.3);
+    EXPECT_LE(rel["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
+  }
   // Ctrl-C after two seconds: results so far are written, exit code 130.
   r = Exec("odometry " + ds + " --out " + top + "/interrupted --realtime",
            "timeout --preserve-status -s INT 3 ");
