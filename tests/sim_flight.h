@@ -22,13 +22,14 @@ struct SimFlight {
   FlightSummary summary;
 };
 
-inline std::unique_ptr<SimFlight> MakeSimFlight(const std::string& preset, double duration) {
+inline std::unique_ptr<SimFlight> MakeSimFlight(const std::string& preset, double duration,
+                                                int seed = 1) {
   auto f = std::make_unique<SimFlight>();
   SceneConfig sc;
   EXPECT_TRUE(SceneConfig::FromPreset(preset, &sc).ok());
-  EXPECT_TRUE(Scene::Build(sc, 1, &f->scene).ok());
+  EXPECT_TRUE(Scene::Build(sc, seed, &f->scene).ok());
   EXPECT_TRUE(
-      PlanFlight(f->scene.spine(), duration, FlightConfig(), 1, &f->traj, &f->summary).ok());
+      PlanFlight(f->scene.spine(), duration, FlightConfig(), seed, &f->traj, &f->summary).ok());
   EXPECT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &f->rig).ok());
   return f;
 }

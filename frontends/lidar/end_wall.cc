@@ -17,12 +17,13 @@ bool EndWallConfig::IsValid(std::string* why) const {
         inner_fraction <= 1 && min_inliers >= 3 && min_inlier_fraction >= 0 &&
         min_inlier_fraction <= 1 && ransac_iterations >= 1 && min_extent >= 0 && min_aligned >= 0 &&
         min_aligned <= 1 && max_points >= 1 && flatness >= 0 && match_distance > 0 &&
-        match_angle_deg > 0)) {
+        match_angle_deg > 0 && see_through_margin >= 0 && max_see_through >= 0)) {
     if (why) {
       *why =
           "end walls: need distance_threshold > 0, 0 < max_angle_deg < 90, 0 < inner_fraction <= "
           "1, min_inliers >= 3, min_inlier_fraction in [0, 1], ransac_iterations >= 1, min_extent "
           ">= 0, min_aligned in [0, 1], max_points >= 1, flatness >= 0, match_distance > 0, "
+          "see_through_margin >= 0, max_see_through >= 0, "
           "match_angle_deg > 0";
     }
     return false;
@@ -115,6 +116,14 @@ bool FitWall(const ProcessedScan& scan, const KnotFitResult& fit, const Knot& k,
     wall->inliers.push_back(index[j]);
   }
   if (static_cast<int>(wall->inliers.size()) < c.min_inliers) return false;
+  int behind = 0;  // scan points inside the tube that the lidar saw through the "wall"
+  for (const ProcessedPoint& q : scan.points) {
+    const Eigen::Vector3d p = q.p.cast<double>();
+    if (n.dot(p) - wall->d > -c.see_through_margin) continue;
+    const Eigen::Vector3d e = p - k.r;
+    behind += (e - e.dot(out_dir) * out_dir).norm() < 1.3 * k.rho;
+  }
+  if (behind > c.max_see_through * wall->inliers.size()) return false;
   wall->rms = std::sqrt(sq / wall->inliers.size());
   return true;
 }

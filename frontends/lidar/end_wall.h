@@ -29,6 +29,13 @@ struct EndWallConfig {
   double min_aligned = 0.8;  // share of inliers whose own normal is within max_angle_deg
   double min_extent = 0.2;   // 5th-95th percentile extent across the narrower in-plane
                              // direction, fraction of the end radius
+  // A wall hides the tube behind it. Clutter at one arc length (a person and a scaffold on
+  // opposite walls, seed 8 of center-hill) can pass every check above, but the lidar sees
+  // past it: more than max_see_through x inliers scan points more than see_through_margin
+  // behind the plane and inside the tube (1.3 end radii of the axis) reject it (measured:
+  // clutter 22-275 points behind 34-90 inliers, the gate at most 7 behind 50-220).
+  double see_through_margin = 0.3;  // [m]
+  double max_see_through = 0.2;     // fraction of the inliers
   // As measurements (solvers/estimator.h):
   int max_points = 40;          // wall residuals per keyframe (evenly subsampled inliers)
   double flatness = 0.01;       // wall roughness, in quadrature with each point's sigma [m]
@@ -50,6 +57,9 @@ struct EndWallConfig {
     v("match_distance", match_distance, "a detection within this offset of a known wall is it [m]");
     v("match_angle_deg", match_angle_deg, "... and within this normal angle [deg]");
     v("min_extent", min_extent, "inliers' narrower in-plane extent, fraction of the end radius");
+    v("see_through_margin", see_through_margin, "points this far behind a wall see through it [m]");
+    v("max_see_through", max_see_through,
+      "no wall if more points than this fraction of its inliers see through it");
   }
 };
 

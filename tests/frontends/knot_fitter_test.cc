@@ -24,8 +24,8 @@ namespace tunnelsam {
 namespace {
 
 using Flight = test::SimFlight;
-std::unique_ptr<Flight> MakeFlight(const std::string& preset, double duration) {
-  return test::MakeSimFlight(preset, duration);
+std::unique_ptr<Flight> MakeFlight(const std::string& preset, double duration, int seed = 1) {
+  return test::MakeSimFlight(preset, duration, seed);
 }
 
 Pose LidarPose(const Flight& f, const LidarCalibration& calib, double t) {
@@ -263,6 +263,40 @@ TEST(EndWall, GateIsFoundAndNothingElse) {
   EXPECT_LT(worst_offset, 0.01);
   ASSERT_GE(far_scans, 20);
   EXPECT_EQ(false_walls, 0);
+}
+
+// Seed 8 of the 60 s flight has a person and a scaffold at about the same arc length on
+// opposite walls: seen down the tube their fronts make a flat band across it, 1.3-1.5 m wide,
+// with aligned normals, beyond the chain's end (where the clutter stops the knot fit). The
+// odometry took it for a wall (3 m off the gate distance). The tube continues behind it
+// (22-275 feature points more than 0.3 m beyond the plane; the gate: at most 7): no wall.
+TEST(EndWall, ClutterTheTubeContinuesBehindIsNoWall) {
+  const auto f = MakeFlight("center-hill", 60, 8);
+  const KnotChain& truth = f->scene.spine();
+  int scans = 0;
+  auto walls_found = [&](const EndWallConfig& c) {
+    int n = 0;
+    scans = 0;
+    for (double t = 8.5; t < 15.0; t += 0.3) {
+      const double to_gate = truth.s_back() - truth.ClosestPoint(f->traj->At(t).T_W_B.p).s;
+      EXPECT_GT(to_gate, 20.0);
+      const ScanFit s = FitAt(*f, t, KnotFitConfig(), 11 + static_cast<uint64_t>(4 * t));
+      if (s.fit.knots.empty()) continue;
+      std::vector<EndWall> walls;
+      EXPECT_TRUE(DetectEndWalls(s.scan, s.fit, c, &walls).ok());
+      ++scans;
+      n += static_cast<int>(walls.size());
+    }
+    return n;
+  };
+  EndWallConfig off;  // without the see-through check: walls in some of these scans
+  off.max_see_through = 1e9;
+  const int without = walls_found(off);
+  const int with = walls_found(EndWallConfig());
+  std::printf("%d scans: %d walls (%d without the see-through check)\n", scans, with, without);
+  ASSERT_GE(scans, 15);
+  EXPECT_GT(without, 0);
+  EXPECT_EQ(with, 0);
 }
 
 // People and scaffolding (more than 15 cm off the true wall) are labelled obstacles; wall
