@@ -23,8 +23,10 @@ struct KnotChainSigmas {
   // KnotBendChangeFactor over three consecutive knots [1/m] (0: none), window and batch. Zero
   // along any circular arc, so it smooths the knot-to-knot tangent zig-zag without flattening
   // the bends: 12 seeds of the 60 s flight, window inclination RMSE mean / max 0.51 / 0.73 deg
-  // without it, 0.39 / 0.74 at 0.1, 0.28 / 0.55 at 0.03 (docs/ESTIMATOR.md). (Under the
-  // restarted trust region of before 2026-12-20 it made the window's map worse.)
+  // without it, 0.39 / 0.74 at 0.1, 0.28 / 0.55 at 0.03; the batch at 0.03 (after that window)
+  // the cleanest of four variants (own-map cross-section <= 0.22 cm on every seed, where 0.1
+  // left one seed at 1 / 6 cm), docs/ESTIMATOR.md. (Under the restarted trust region of
+  // before 2026-12-20 it made the window's map worse.)
   double curvature_change = 0.03;
 
   bool IsValid(std::string* why) const {
