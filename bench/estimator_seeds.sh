@@ -3,9 +3,9 @@
 # acceptance flight (lidar + IMU) with seeds 1..N (different sensor noise, IMU biases,
 # passers-by), `tunnelsam odometry` and `evaluate` on each, one line per seed. Seed 1 is the
 # flight bench/estimator_bench.sh measures in detail; the others show whether its figures
-# carry over; the last column is `evaluate`'s end-wall score (distance to the gate while it
-# is in view against the truth). Two flights run at a time (2 cores), so no latency is
-# reported here.
+# carry over; the last columns are `evaluate`'s end-wall scores (distance to the gate while
+# it is in view against the truth: final values, walls found, and in real time). Two flights
+# run at a time (2 cores), so no latency is reported here.
 # Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -33,8 +33,9 @@ echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); con
 import json, sys
 w, n = sys.argv[1], int(sys.argv[2])
 print("| seed | arc-length RMSE [cm] | axial NEES | own-map y / z [cm] | yaw own map [deg] | "
-      "world z [cm] | roll / pitch [deg] | radius [%] | inclination [deg] | gate distance [cm] |")
-print("|---|---|---|---|---|---|---|---|---|---|")
+      "world z [cm] | roll / pitch [deg] | radius [%] | inclination [deg] | gate distance [cm] | "
+      "walls | gate distance in real time, RMSE / max [cm] |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|")
 for s in range(1, n + 1):
     try:
         j = json.load(open(f"{w}/odometry_{s}/evaluation/summary.json"))
@@ -47,6 +48,10 @@ for s in range(1, n + 1):
           f"{o['yaw_deg']['rmse']:.2f} | {100 * j['cross_section_z_m']['rmse']:.1f} | "
           f"{j['roll_deg']['rmse']:.2f} / {j['pitch_deg']['rmse']:.2f} | "
           f"{mp['radius_pct']['rmse']:.2f} | {mp['inclination_deg']['rmse']:.2f} | "
-          + (f"{100 * j['walls']['distance_error_m']['rmse']:.1f} ({j['walls']['keyframes_with_wall']} kf) |"
-             if j.get("walls", {}).get("keyframes_with_wall") else "- |"))
+          + (f"{100 * j['walls']['distance_error_m']['rmse']:.1f} ({j['walls']['keyframes_with_wall']} kf) | "
+             f"{j['walls']['walls']} |"
+             if j.get("walls", {}).get("keyframes_with_wall") else "- | - |")
+          + (f" {100 * j['walls']['realtime_distance_error_m']['rmse']:.1f} / "
+             f"{100 * j['walls']['realtime_distance_error_m']['max']:.1f} |"
+             if "realtime_distance_error_m" in j.get("walls", {}) else " - |"))
 PY
