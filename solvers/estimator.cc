@@ -762,7 +762,7 @@ void Estimator::Reactivate(int id) {
   // The slide prior of a revisited knot stays absolute, at its frozen value: a weak (0.25 m)
   // loop closure to the map of the first pass. Relative to the newest keyframe instead (no
   // axial claim at all) the 12 seeds of the 60 s flight lost on the return: arc-length RMSE
-  // mean 39 -> 47 cm, false walls on seeds 4 and 8 (docs/ESTIMATOR.md, "Axial consistency").
+  // mean 39 -> 46 cm (docs/ESTIMATOR.md, "Slide priors relative to the placing keyframe").
   if (KnotState* k = store_.knot(id)) BindSlidePrior(id, k->ToKnot(), nullptr);
   for (int a : {id - 1, id}) {
     const int other = a == id ? a + 1 : a;
