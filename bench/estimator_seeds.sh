@@ -7,11 +7,15 @@
 # it is in view against the truth: final values, walls found, and in real time). Two flights
 # run at a time (2 cores), so no latency is reported here.
 # Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
+#        [odometry|batch, default odometry: `batch` scores the full batch after the window;
+#        outputs in odometry_N either way]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/estimator_seeds}
 N=${2:-3}
 CFG=${3:-}
+MODE=${4:-odometry}
+[ "$MODE" = odometry ] || [ "$MODE" = batch ] || { echo "mode: odometry or batch" >&2; exit 2; }
 T=./build/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
@@ -20,7 +24,7 @@ one() {  # seed
   [ -d "$F" ] || "$T" simulate --preset center-hill --duration 60 --seed "$1" --cameras 0 \
     --out "$F" > "$W/simulate_$1.log" 2>&1
   rm -rf "$O"
-  "$T" ${CFG:+--config "$CFG"} odometry "$F" --out "$O" > "$W/odometry_$1.log" 2>&1 || true
+  "$T" ${CFG:+--config "$CFG"} "$MODE" "$F" --out "$O" > "$W/odometry_$1.log" 2>&1 || true
   "$T" evaluate "$O" --gt "$F" > "$W/evaluate_$1.log" 2>&1 || true
 }
 for ((s = 1; s <= N; s += 2)); do
@@ -28,7 +32,7 @@ for ((s = 1; s <= N; s += 2)); do
   if ((s + 1 <= N)); then one $((s + 1)) & fi
   wait
 done
-echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}"
+echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}; $MODE"
 /usr/bin/python3 - "$W" "$N" <<'PY'
 import json, sys
 w, n = sys.argv[1], int(sys.argv[2])
