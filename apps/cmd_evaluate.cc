@@ -168,6 +168,7 @@ Status EvaluateWalls(const EvaluateOptions& o, const Dataset& d, const KnotChain
                      const std::vector<StampedPose>& est, nlohmann::json* j) {
   const std::string walls = o.out + "/walls.csv", timing = o.out + "/timing.csv";
   if (!std::filesystem::exists(walls) || !std::filesystem::exists(timing)) return Status::Ok();
+  bool realtime = false;  // wall_distance: the real-time distance (outputs since 2026-12-20)
   {
     std::ifstream f(timing);
     std::string header;
@@ -176,18 +177,11 @@ Status EvaluateWalls(const EvaluateOptions& o, const Dataset& d, const KnotChain
       spdlog::warn("{}: no wall_id column (an older output): end walls not scored", timing);
       return Status::Ok();
     }
+    realtime = header.find(",wall_distance,") != std::string::npos;
   }
   std::vector<std::vector<double>> w, t;
   TS_RETURN_IF_ERROR(
       ReadCsvColumns(walls, {"wall_id", "nx", "ny", "nz", "d", "keyframes"}, {}, &w));
-  // wall_distance: the real-time distance (outputs since 2026-12-20).
-  bool realtime = false;
-  {
-    std::ifstream f(timing);
-    std::string header;
-    std::getline(f, header);
-    realtime = header.find(",wall_distance,") != std::string::npos;
-  }
   if (realtime) {
     TS_RETURN_IF_ERROR(
         ReadCsvColumns(timing, {"t_ns", "wall_id", "wall_distance"}, {"wall_distance"}, &t));
