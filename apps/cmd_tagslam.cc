@@ -47,6 +47,10 @@ int RunTags(const TagsOptions& o, const TagSlamConfig& cfg, const std::string& c
   TagSlamInputs in;
   std::unique_ptr<TagSlam> slam;
   Status st = LoadTagslamCase(o.case_dir, &in);
+  // Reading the case (bunzip2 of the detection bag, the bag read in a child process) apart
+  // from the processing: TagSLAM's timings (docs/TAGSLAM.md) are of its processing.
+  const double load_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (st.ok()) st = TagSlam::Create(in, cfg, &slam);
   if (!st.ok()) {
     spdlog::error("tags: {}", st.message());
@@ -65,7 +69,7 @@ int RunTags(const TagsOptions& o, const TagSlamConfig& cfg, const std::string& c
     return 2;
   }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (Status w = WriteTagsOutputs(o.out, in, *slam, rep, config_yaml, wall); !w.ok()) {
+  if (Status w = WriteTagsOutputs(o.out, in, *slam, rep, config_yaml, wall, load_s); !w.ok()) {
     spdlog::error("tags: {}", w.message());
     return 2;
   }
@@ -73,10 +77,11 @@ int RunTags(const TagsOptions& o, const TagSlamConfig& cfg, const std::string& c
   for (const auto& [k, n] : rep.rejected) rej += " " + k + " " + std::to_string(n);
   std::printf(
       "tags: %d frames, %d detections, %d used (rejected:%s); %d variables; corner RMS %.3f px; "
-      "wall %.2f s (final batch %.2f s, %d iterations%s); peak RSS %.0f MB\n",
+      "wall %.2f s (reading the case %.2f s, final batch %.2f s, %d iterations%s); peak RSS %.0f "
+      "MB\n",
       rep.frames, rep.detections, rep.accepted, rej.empty() ? " none" : rej.c_str(), rep.variables,
-      rep.corners.rms_px, wall, rep.solve_s, rep.iterations, rep.converged ? "" : ", not converged",
-      PeakRssMb());
+      rep.corners.rms_px, wall, load_s, rep.solve_s, rep.iterations,
+      rep.converged ? "" : ", not converged", PeakRssMb());
   if (!rep.unconstrained.empty()) {
     std::printf("tags: %zu variables not constrained by their factors, e.g. %s\n",
                 rep.unconstrained.size(), rep.unconstrained.front().c_str());
@@ -316,7 +321,8 @@ int RunTagsCompare(const CompareOptions& o, const TagSlamConfig& cfg) {
 }  // namespace
 
 Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
-                        const TagSlamReport& rep, const std::string& config_yaml, double wall_s) {
+                        const TagSlamReport& rep, const std::string& config_yaml, double wall_s,
+                        double load_s) {
   const TagSlamSolution& s = slam.solution();
   const TagSlamSigmas& sig = slam.sigmas();
   TS_RETURN_IF_ERROR(WriteTagSlamSolution(out + "/solution.csv", s));
@@ -402,10 +408,9 @@ Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const T
   j["iterations"] = rep.iterations;
   j["converged"] = rep.converged;
   j["cost"] = {{"initial", rep.initial_cost}, {"final", rep.final_cost}};
-  j["time_s"] = {{"init", rep.init_s},
-                 {"final_batch", rep.solve_s},
-                 {"covariances", rep.covariance_s},
-                 {"wall", wall_s}};
+  j["time_s"] = {
+      {"init", rep.init_s}, {"final_batch", rep.solve_s},    {"covariances", rep.covariance_s},
+      {"load", load_s},     {"processing", wall_s - load_s}, {"wall", wall_s}};
   j["peak_rss_mb"] = PeakRssMb();
   j["unconstrained"] = rep.unconstrained;
   j["covariances"] = rep.covariance_status;

@@ -19,8 +19,10 @@ void RegisterTagSlam(CLI::App& app, const TagSlamConfig& cfg,
                      std::function<std::string()> config_yaml, int* exit_code);
 
 // poses.yaml, camera_poses.yaml, trajectory_<body>.tum, solution.csv, tag_corners.txt,
-// summary.json and config.yaml (`config_yaml`) of a solved case in `out`.
+// summary.json and config.yaml (`config_yaml`) of a solved case in `out`. wall_s: the whole
+// run; load_s: the part of it that read the inputs (time_s.processing is the rest).
 Status WriteTagsOutputs(const std::string& out, const TagSlamInputs& in, const TagSlam& slam,
-                        const TagSlamReport& rep, const std::string& config_yaml, double wall_s);
+                        const TagSlamReport& rep, const std::string& config_yaml, double wall_s,
+                        double load_s = 0);
 
 }  // namespace tunnelsam::app

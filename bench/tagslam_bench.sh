@@ -2,7 +2,9 @@
 # TagSLAM benchmark (issue 7): `tunnelsam tags` on every tagslam_test case (wall time and
 # peak memory of the whole process, /usr/bin/time), `tags compare` against TagSLAM's
 # reference.bag where there is one, and a table next to TagSLAM's own timings on this
-# machine kind (docs/TAGSLAM.md). One thread; run it on an otherwise idle machine.
+# machine kind (docs/TAGSLAM.md); also the processing time alone (summary.json
+# time_s.processing: without reading the case — bunzip2 and the bag —, which TagSLAM's
+# timings of its incremental phase and final batch do not include). One thread; run it on an otherwise idle machine.
 # Usage: bash bench/tagslam_bench.sh [work dir] [case ...]   (default: all cases)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -41,15 +43,16 @@ starts = sorted(float(x) for x in open(f"{w}/start.time").read().split())
 print(f"process start (`tunnelsam tags --help`, median of {len(starts)}): {starts[len(starts) // 2]:.2f} s\n")
 print("| case | frames | detections used | rig frames (ours/TagSLAM) | rig mean diff [cm] / [deg] | same, frames in >= 2 detections (n) | "
       "tags mean diff [cm] / [deg] | extrinsics [cm] / [deg] | corner RMS ours / TagSLAM [px] | "
-      "wall [s] (final batch) | TagSLAM wall [s] | speed-up | peak RSS [MB] (TagSLAM) |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+      "wall [s] (final batch) | TagSLAM wall [s] | speed-up | processing [s] (speed-up) | "
+      "peak RSS [MB] (TagSLAM) |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for n in cases:
     c = f"test_{n}"
     try:
         s = json.load(open(f"{w}/{c}/summary.json"))
         wall, rss = open(f"{w}/{c}.time").read().split()
     except (OSError, ValueError):
-        print(f"| {c} | failed | | | | | | | | | | | |")
+        print(f"| {c} | failed | | | | | | | | | | | | |")
         continue
     wall, rss = float(wall), float(rss) / 1024
     row = [c, str(s["frames"]), f"{s['accepted_detections']} / {s['detections']}"]
@@ -74,6 +77,9 @@ for n in cases:
     row += [f"{wall:.2f} ({s['time_s']['final_batch']:.2f})",
             f"{ref[0]:.1f}" if ref else "aborts",
             f"{ref[0]/wall:.1f}x" if ref else "",
+            # processing without reading the case (bunzip2, bag): what TagSLAM's timings cover
+            (f"{proc:.2f}" + (f" ({ref[0]/proc:.1f}x)" if ref else ""))
+            if (proc := s["time_s"].get("processing")) is not None else "",
             f"{rss:.0f} ({ref[1]})" if ref else f"{rss:.0f}"]
     print("| " + " | ".join(row) + " |")
     if s.get("unconstrained"):

@@ -221,6 +221,14 @@ TEST(Cli, TagsAndCompare) {
                         "tag_corners.txt", "summary.json", "config.yaml"}) {
     EXPECT_TRUE(std::filesystem::exists(out + "/" + f)) << f;
   }
+  {  // the run's wall time split into reading the case (bunzip2, bag) and processing
+    std::ifstream sf(out + "/summary.json");
+    const nlohmann::json t = nlohmann::json::parse(sf)["time_s"];
+    EXPECT_GT(t["load"].get<double>(), 0);
+    EXPECT_GT(t["processing"].get<double>(), t["final_batch"].get<double>());
+    EXPECT_NEAR(t["load"].get<double>() + t["processing"].get<double>(), t["wall"].get<double>(),
+                1e-9);
+  }
   r = test::RunCli("tags compare " + out + " " + dir + "/reference.bag.bz2");
   ASSERT_EQ(r.code, 0) << r.out;
   std::ifstream f(out + "/compare.json");

@@ -60,6 +60,7 @@ KnotChain Bend(double rho0, double rho1) {
   a.AddStraight(2);
   a.AddArc(M_PI / 4, 5, Eigen::Vector3d(0, -0.6, 0.8));
   MapConfig cfg;
+  cfg.chord = 0.5;  // the tests index knots of a 0.5 m chain
   KnotChain c(cfg);
   EXPECT_TRUE(a.ToKnotChain(
                    cfg, [&](double s) { return rho0 + (rho1 - rho0) * s / 6.0; }, &c)
@@ -249,6 +250,7 @@ TEST(TunnelFactors, NormalTangentAndKnotChainValues) {
   AnalyticSpine arc(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX());
   arc.AddArc(M_PI / 3, 4, Eigen::Vector3d::UnitZ());
   MapConfig cfg;
+  cfg.chord = 0.5;  // KnotChainFactor below is built for 0.5 m chords
   KnotChain c(cfg);
   ASSERT_TRUE(arc.ToKnotChain(
                      cfg, [](double) { return 1.5; }, &c)

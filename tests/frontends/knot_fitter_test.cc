@@ -108,7 +108,7 @@ TEST(KnotFitter, ExactStraightTubeIsRecovered) {
   for (size_t i = 1; i < s.fit.knots.size(); ++i) {
     const Knot& a = s.fit.knots[i - 1].knot;
     const Knot& b = s.fit.knots[i].knot;
-    EXPECT_NEAR((b.r - a.r).norm(), 0.5, 1e-9);
+    EXPECT_NEAR((b.r - a.r).norm(), KnotFitConfig().chord, 1e-9);
     EXPECT_GT((b.r - a.r).dot(a.t), 0);
     EXPECT_EQ(s.fit.knots[i].index, s.fit.knots[i - 1].index + 1);
   }
@@ -159,7 +159,8 @@ TEST(KnotFitter, CenterHillAccuracyBothFitters) {
         "%-8s %zu knots: median radius %.3f %%, tangent %.3f deg, centre %.3f cm; %zu "
         "beyond the gate\n",
         method.c_str(), rad.size(), Median(rad), Median(tan), Median(cen), beyond);
-    EXPECT_GT(rad.size(), 150u);
+    // 12 scans of ~8 m either side: at least 75 knots per metre of chord spacing.
+    EXPECT_GT(rad.size(), static_cast<size_t>(75 / kc.chord));
     if (method == "knots") {  // the thresholds apply to the default fitter
       EXPECT_LE(Median(rad), 1.0);
       EXPECT_LE(Median(tan), 0.5);

@@ -16,7 +16,9 @@ namespace {
 TEST(MapBuilder, GrowsTheTrueMapFromScans) {
   const auto f = test::MakeSimFlight("center-hill", 60);
   const KnotChain& truth = f->scene.spine();
-  KnotChain map(truth.config());
+  MapConfig mc = truth.config();
+  mc.chord = KnotFitConfig().chord;  // the estimator's map: the fitter's spacing
+  KnotChain map(mc);
   int scans = 0, extended = 0;
   double s_min = 1e9, s_max = -1e9;  // flown extent along the true spine
   for (double t = 1.0; t < 59.0; t += 1.0) {
