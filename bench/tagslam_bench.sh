@@ -3,8 +3,9 @@
 # peak memory of the whole process, /usr/bin/time), `tags compare` against TagSLAM's
 # reference.bag where there is one, and a table next to TagSLAM's own timings on this
 # machine kind (docs/TAGSLAM.md); also the processing time alone (summary.json
-# time_s.processing: without reading the case — bunzip2 and the bag —, which TagSLAM's
-# timings of its incremental phase and final batch do not include). One thread; run it on an otherwise idle machine.
+# time_s.processing: without reading the case — bunzip2 and the bag; TagSLAM's timings are
+# "the whole processing (incremental + final batch)"). One thread; run it on an otherwise
+# idle machine.
 # Usage: bash bench/tagslam_bench.sh [work dir] [case ...]   (default: all cases)
 set -euo pipefail
 cd "$(dirname "$0")/.."
