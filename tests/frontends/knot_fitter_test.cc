@@ -159,7 +159,7 @@ TEST(KnotFitter, CenterHillAccuracyBothFitters) {
         "%-8s %zu knots: median radius %.3f %%, tangent %.3f deg, centre %.3f cm; %zu "
         "beyond the gate\n",
         method.c_str(), rad.size(), Median(rad), Median(tan), Median(cen), beyond);
-    // 12 scans of ~8 m either side: at least 75 knots per metre of chord spacing.
+    // 12 scans of ~8 m either side: more than 150 knots at 0.5 m spacing (75 / chord).
     EXPECT_GT(rad.size(), static_cast<size_t>(75 / kc.chord));
     if (method == "knots") {  // the thresholds apply to the default fitter
       EXPECT_LE(Median(rad), 1.0);
