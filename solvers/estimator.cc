@@ -53,7 +53,7 @@ ceres::CostFunction* KnotPrior(const Knot& k, double sigma) {
 bool WindowConfig::IsValid(std::string* why) const {
   if (keyframes < 2 || max_span < 0 || max_iterations < 1 || max_solve_time <= 0 || rounds < 1 ||
       !(max_initial_trust_region > 0) || !(max_trust_region >= 0) || max_points_per_scan < 1 ||
-      observability_every < 0 ||
+      observability_every < 0 || !(reassociate_tolerance >= 0) || !(fit_chord >= 0) ||
       (trust_region_strategy != "levenberg_marquardt" && trust_region_strategy != "dogleg") ||
       !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
@@ -62,6 +62,7 @@ bool WindowConfig::IsValid(std::string* why) const {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
           "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
+          "reassociate_tolerance and fit_chord >= 0, "
           "trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
           "min_knot_inlier_fraction in [0, 1]";
     }
@@ -111,6 +112,11 @@ struct Estimator::Keyframe {
   KeyframeState state;
   std::vector<ScanPoint> points;
   std::vector<PointAssociation> assoc;
+  // What `assoc` was computed at (AssociateWindow keeps it while nothing moved more than
+  // window.reassociate_tolerance): the pose, the chain's end ids, the used knots' positions.
+  Pose assoc_T;
+  int assoc_front = 0, assoc_back = -1;
+  std::vector<std::pair<int, Eigen::Vector3d>> assoc_knots;
   std::unique_ptr<ImuPreintegration> pim;  // from the previous keyframe (null for the first)
   Pose T_realtime;
   bool first = false;  // carries the initial priors
@@ -128,7 +134,7 @@ struct Estimator::Keyframe {
 Estimator::Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
                      const LidarCalibration& lidar)
     : config_(config), imu_calib_(imu), lidar_calib_(lidar), map_(config.map) {
-  config_.knots.chord = config_.map.chord;
+  config_.knots.chord = config_.window.fit_chord > 0 ? config_.window.fit_chord : config_.map.chord;
   noise_.acc_noise = imu.accelerometer_noise_density;
   noise_.gyro_noise = imu.gyroscope_noise_density;
   noise_.acc_walk = std::max(1e-6, imu.accelerometer_random_walk);
@@ -714,13 +720,46 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   return Status::Ok();
 }
 
+bool Estimator::KeepAssociation(const Keyframe& kf, int front, int back) const {
+  const double tol = config_.window.reassociate_tolerance;
+  if (!(tol > 0) || kf.assoc_back < kf.assoc_front || front != kf.assoc_front ||
+      back != kf.assoc_back) {
+    return false;
+  }
+  // A point at the lidar's range moves by about the rotation times the range.
+  const Pose d = kf.assoc_T.Inverse() * kf.state.T_W_B();
+  if (d.p.norm() + so3::LogQuat(d.q).norm() * config_.lidar.max_range > tol) return false;
+  for (const auto& [id, r] : kf.assoc_knots) {
+    const KnotState* k = store_.knot(id);
+    if (!k || (k->ToKnot().r - r).norm() > tol) return false;
+  }
+  return true;
+}
+
 void Estimator::AssociateWindow(const KnotChain& chain, int id_offset,
                                 ScanAssociationStats* stats) {
   for (size_t i = 0; i < window_.size(); ++i) {
     Keyframe& kf = *window_[i];
+    const bool newest = i + 1 == window_.size();
+    const int front = chain.front_id() + id_offset, back = chain.back_id() + id_offset;
+    if (!newest && KeepAssociation(kf, front, back)) continue;
     ScanAssociationStats st;
     kf.assoc = builder_->Associate(kf.state, kf.points, chain, &st);
     for (PointAssociation& a : kf.assoc) a.segment += id_offset;
+    kf.assoc_T = kf.state.T_W_B();
+    kf.assoc_front = front;
+    kf.assoc_back = back;
+    std::vector<int> ids;
+    for (const PointAssociation& a : kf.assoc) {
+      ids.push_back(a.segment);
+      ids.push_back(a.segment + 1);
+    }
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    kf.assoc_knots.clear();
+    for (int id : ids) {
+      if (const KnotState* k = store_.knot(id)) kf.assoc_knots.emplace_back(id, k->ToKnot().r);
+    }
     if (i + 1 == window_.size() && stats) {
       stats->added = st.added;
       stats->beyond_map = st.beyond_map;

@@ -76,6 +76,20 @@ struct WindowConfig {
   int rounds = 1;                // solve rounds per scan, re-associating points between them
                                  // (every scan re-associates the whole window anyway)
   int max_points_per_scan = 80;  // cylinder residuals per keyframe
+  // Each solve re-associates the newest keyframe's points with the map; an older keyframe
+  // keeps its associations while neither its pose (a point at lidar max_range) nor a knot
+  // they use moved by more than this since, and the map's ends are where they were [m]
+  // (0: re-associate every keyframe every solve). A point past its segment's end by a
+  // centimetre is off by ~a^2 / (2 r) = 0.03 mm (the segment's residual is clamped there).
+  // 0.01: association 1.6 -> 0.7 ms per scan, but not the default: like every change it
+  // moves the chaotic window by centimetres, and the tags test's take-off drift then exceeds
+  // its bounds (docs/ESTIMATOR.md, "Latency: what buys it and what it costs").
+  double reassociate_tolerance = 0;
+  // Knot spacing of the per-scan fits [m] (0: map.chord). The map takes knots re-sampled
+  // from the fitted chain at its own chord either way; knots.slab is in fit chords (with
+  // 1.0 here and 0.5 m map knots, slab 0.5 keeps the fits' +-0.5 m point sets). 1.0: frontend
+  // 7.7 -> 6.0 ms, same accuracy over 12 seeds, but the tags test fails (same document).
+  double fit_chord = 0;
   double init_velocity_sigma = 0.05;   // prior on the first keyframe [m/s]
   double init_acc_bias_sigma = 0.05;   // [m/s^2]
   double init_gyro_bias_sigma = 2e-3;  // [rad/s]
@@ -122,6 +136,9 @@ struct WindowConfig {
     v("max_solve_time", max_solve_time, "Ceres time limit per solve round [s]");
     v("rounds", rounds, "solve rounds per scan (points re-associated between rounds)");
     v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
+    v("reassociate_tolerance", reassociate_tolerance,
+      "older keyframes keep their point associations while nothing moved more [m] (0: never)");
+    v("fit_chord", fit_chord, "knot spacing of the per-scan fits [m] (0: map.chord)");
     v("init_velocity_sigma", init_velocity_sigma, "first keyframe velocity prior [m/s]");
     v("init_acc_bias_sigma", init_acc_bias_sigma, "first keyframe accelerometer bias prior");
     v("init_gyro_bias_sigma", init_gyro_bias_sigma, "first keyframe gyro bias prior [rad/s]");
@@ -371,6 +388,7 @@ class Estimator {
  private:
   struct Keyframe;
   void ProcessPending();
+  bool KeepAssociation(const Keyframe& kf, int front, int back) const;
   Status ProcessScan(const LidarScan& scan, ScanReport* rep);
   Status Initialise(int64_t t_ns);
   Status Predict(const Keyframe& from, int64_t t_ns, NavState* out, ImuPreintegration* pim) const;

@@ -30,7 +30,12 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
     return Status::Ok();
   }
   // The scan's chain in W (the fitter spaces its knots by one chord, ordered along t).
-  KnotChain scan_chain(map->config());
+  // Its spacing may differ from the map's (window.fit_chord): the map then takes knots
+  // re-sampled from it at the map's chord. A fit that does not say is at the map's chord.
+  MapConfig scan_config = map->config();
+  const bool same_spacing = !(fit.chord > 0) || std::abs(fit.chord / map->chord() - 1) < 1e-9;
+  if (!same_spacing) scan_config.chord = fit.chord;
+  KnotChain scan_chain(scan_config);
   for (const FittedKnot& f : fit.knots) {
     Knot k;
     k.r = T_W_L * f.knot.r;
@@ -41,9 +46,42 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
       return Status::Ok();
     }
   }
+  // A knot of the scan chain at arc length s, its tangent the chain's chord over one map
+  // chord around s (clamped to the chain), pointing along the scan chain's direction.
+  auto sample = [&](double s) {
+    const SpinePoint q = scan_chain.AtArcLength(s);
+    const double h = 0.5 * map->chord();
+    const Eigen::Vector3d ahead =
+        scan_chain.AtArcLength(std::min(s + h, scan_chain.s_back())).position;
+    const Eigen::Vector3d behind =
+        scan_chain.AtArcLength(std::max(s - h, scan_chain.s_front())).position;
+    Knot k;
+    k.r = q.position;
+    k.t = (ahead - behind).normalized();
+    k.rho = q.radius;
+    return k;
+  };
   if (map->empty()) {  // the scan's knots within max_range of the sensor (contiguous)
-    for (const Knot& k : scan_chain.knots()) {
-      if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
+    if (same_spacing) {
+      for (const Knot& k : scan_chain.knots()) {
+        if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
+      }
+    } else {
+      // Fitted at another spacing: the chain re-sampled at the map's chord, both ways from
+      // its point closest to the sensor.
+      const double s0 = scan_chain.ClosestPoint(T_W_L.p).s;
+      std::vector<Knot> back, front;
+      for (double s = s0; s <= scan_chain.s_back() + 1e-9; s += map->chord()) {
+        back.push_back(sample(s));
+      }
+      for (double s = s0 - map->chord(); s >= scan_chain.s_front() - 1e-9; s -= map->chord()) {
+        front.push_back(sample(s));
+      }
+      std::vector<Knot> all(front.rbegin(), front.rend());
+      all.insert(all.end(), back.begin(), back.end());
+      for (const Knot& k : all) {
+        if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
+      }
     }
     up->initialised = !map->empty();
     if (!up->initialised) up->skipped = "no scan knot within max_range";
@@ -65,16 +103,8 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
       const bool forward_in_scan = at_back != flipped;
       const double s_new = sp.s + (forward_in_scan ? 1 : -1) * map->chord();
       if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
-      const SpinePoint q = scan_chain.AtArcLength(s_new);
-      Knot k;
-      k.r = q.position;
-      const double h = 0.5 * map->chord();
-      const Eigen::Vector3d ahead =
-          scan_chain.AtArcLength(std::min(s_new + h, scan_chain.s_back())).position;
-      const Eigen::Vector3d behind =
-          scan_chain.AtArcLength(std::max(s_new - h, scan_chain.s_front())).position;
-      k.t = (flipped ? -1.0 : 1.0) * (ahead - behind).normalized();
-      k.rho = q.radius;
+      Knot k = sample(s_new);
+      if (flipped) k.t = -k.t;
       if ((k.r - T_W_L.p).norm() > c.max_range) break;  // a closer scan will add it
       if (AngleDeg(k.t, end.t) > c.max_tangent_jump_deg ||
           std::abs(k.rho / end.rho - 1) > c.max_radius_jump) {

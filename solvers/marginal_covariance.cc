@@ -7,125 +7,114 @@
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <algorithm>
+#include <cstdint>
 #include <map>
 #include <set>
-#include <tuple>
+#include <unordered_map>
 #include <utility>
+#include <vector>
 
 namespace tunnelsam {
 namespace {
 
-// The lower triangle of J^T J for a Jacobian in Ceres' CRS form. Written here because neither
-// Eigen nor Ceres' public API has a sparse J^T J that forms only one triangle: Eigen's
-// `J.transpose() * J` forms both (0.73 s of the 1.65 s covariance step on TagSLAM's test_14,
-// 3.5 M Jacobian entries; this takes about a third of that), and everything downstream reads
-// the lower triangle only. Sparse rows go through Gustavson's column-by-column product; runs
-// of at least kDenseRun consecutive rows over one column pattern (one residual block: Ceres
-// writes all of a block's Jacobian entries) through one dense product A^T A (Eigen's GEMM):
-// the window's marginalisation prior (~152 x 158) made the scattered product 2.8 ms of the
-// observability report's 5.9 ms; with the dense factorisation below the report fell to 3.1 ms
-// at p90 (from 5.6).
-// Small blocks stay scattered: with runs of 8 (TagSLAM's 8 x 18 corner blocks) test_14's
-// covariances took 0.94 s instead of 0.65 s (the triplets cost more than the GEMMs save).
-constexpr int kDenseRun = 32;
 // Problems up to this many tangent dimensions are factorised densely.
 constexpr int kDenseDim = 600;
 
-Eigen::SparseMatrix<double> LowerGram(ceres::CRSMatrix* jacobian, int dim) {
-  ceres::CRSMatrix& J = *jacobian;
-  // Rows with their columns ascending (Ceres writes them so; kept cheap to check).
-  for (int r = 0; r < J.num_rows; ++r) {
-    const int b = J.rows[r], e = J.rows[r + 1];
-    if (std::is_sorted(J.cols.begin() + b, J.cols.begin() + e)) continue;
-    std::vector<std::pair<int, double>> row;
-    for (int i = b; i < e; ++i) row.emplace_back(J.cols[i], J.values[i]);
-    std::sort(row.begin(), row.end());
-    for (int i = b; i < e; ++i) std::tie(J.cols[i], J.values[i]) = row[i - b];
-  }
-  // Dense runs: [first row, end row) over the first row's columns.
-  std::vector<char> dense_row(J.num_rows, 0);
-  std::vector<Eigen::Triplet<double>> dense_terms;
-  for (int r0 = 0; r0 < J.num_rows;) {
-    const int m = J.rows[r0 + 1] - J.rows[r0];
-    int r1 = r0 + 1;
-    while (r1 < J.num_rows && J.rows[r1 + 1] - J.rows[r1] == m &&
-           std::equal(J.cols.begin() + J.rows[r1], J.cols.begin() + J.rows[r1 + 1],
-                      J.cols.begin() + J.rows[r0])) {
-      ++r1;
+// The lower triangle of H = J^T J over `blocks` (tangent columns at `offset`), assembled block
+// pair by block pair from each residual block's Jacobians: Ceres evaluates them in the
+// tangent spaces and robustified, as its solver sees them, and per residual block every
+// pair of its variable blocks gets one small dense product J_a^T J_b. Written here because
+// neither Ceres nor Eigen forms a block-sparse J^T J through the public API: Ceres'
+// Problem::Evaluate gives J as a scalar CRS matrix, and on TagSLAM's test_13 (12.8 k
+// residual blocks, 4.8 k columns) that evaluation (0.10 s) and a scalar Gustavson product of
+// one triangle over it (0.14 s) were two thirds of the covariance step; Eigen's
+// `J.transpose() * J` forms both triangles and was slower still.
+Status BlockGram(ceres::Problem* problem, const std::vector<double*>& blocks,
+                 const std::map<const double*, int>& index, const std::vector<int>& offset,
+                 const std::vector<int>& size, int dim, Eigen::SparseMatrix<double>* H) {
+  const int nb = static_cast<int>(blocks.size());
+  // Accumulated products per block pair (row block >= column block), column-major in `pool`.
+  struct Pair {
+    int row_block;
+    size_t at;
+  };
+  std::vector<std::vector<Pair>> col_pairs(nb);
+  std::vector<double> pool;
+  std::unordered_map<uint64_t, size_t> at_of;
+  auto product = [&](int a, int b) -> double* {  // a >= b
+    const auto [it, added] =
+        at_of.try_emplace((static_cast<uint64_t>(a) << 32) | static_cast<uint32_t>(b), pool.size());
+    if (added) {
+      col_pairs[b].push_back({a, pool.size()});
+      pool.resize(pool.size() + static_cast<size_t>(size[a] * size[b]), 0.0);
     }
-    if (r1 - r0 >= kDenseRun && m >= kDenseRun) {
-      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>
-          A(&J.values[J.rows[r0]], r1 - r0, m);
-      Eigen::MatrixXd G = Eigen::MatrixXd::Zero(m, m);
-      G.selfadjointView<Eigen::Lower>().rankUpdate(A.transpose());
-      const int* c = &J.cols[J.rows[r0]];
-      for (int j = 0; j < m; ++j) {
-        for (int i = j; i < m; ++i) dense_terms.emplace_back(c[i], c[j], G(i, j));
+    return pool.data() + it->second;
+  };
+  std::vector<ceres::ResidualBlockId> ids;
+  problem->GetResidualBlocks(&ids);
+  std::vector<double*> pbs;
+  std::vector<int> var;                  // block index per parameter block of the residual, or -1
+  std::vector<std::vector<double>> jac;  // row-major m x tangent
+  std::vector<double*> jac_ptr;
+  std::vector<double> res;
+  for (ceres::ResidualBlockId id : ids) {
+    problem->GetParameterBlocksForResidualBlock(id, &pbs);
+    const int m = problem->GetCostFunctionForResidualBlock(id)->num_residuals();
+    const size_t k = pbs.size();
+    var.assign(k, -1);
+    jac.resize(std::max(jac.size(), k));
+    jac_ptr.assign(k, nullptr);
+    bool any = false;
+    for (size_t i = 0; i < k; ++i) {
+      const auto it = index.find(pbs[i]);
+      if (it == index.end()) continue;  // constant
+      var[i] = it->second;
+      jac[i].resize(static_cast<size_t>(m * size[var[i]]));
+      jac_ptr[i] = jac[i].data();
+      any = true;
+    }
+    if (!any) continue;
+    res.resize(static_cast<size_t>(m));
+    double cost = 0;
+    if (!problem->EvaluateResidualBlockAssumingParametersUnchanged(id, true, &cost, res.data(),
+                                                                   jac_ptr.data())) {
+      return Status::Error("marginal covariance: a residual could not be evaluated");
+    }
+    using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    for (size_t i = 0; i < k; ++i) {
+      if (var[i] < 0) continue;
+      const Eigen::Map<const RowMajor> Ji(jac_ptr[i], m, size[var[i]]);
+      for (size_t j = 0; j < k; ++j) {
+        if (var[j] < 0 || var[j] > var[i]) continue;
+        const Eigen::Map<const RowMajor> Jj(jac_ptr[j], m, size[var[j]]);
+        Eigen::Map<Eigen::MatrixXd>(product(var[i], var[j]), size[var[i]], size[var[j]])
+            .noalias() += Ji.transpose() * Jj;
       }
-      std::fill(dense_row.begin() + r0, dense_row.begin() + r1, 1);
-    }
-    r0 = r1;
-  }
-  // J's columns (J^T's rows): row indices and values per column, rows ascending.
-  std::vector<int> col_start(dim + 1, 0);
-  for (int r = 0; r < J.num_rows; ++r) {
-    if (dense_row[r]) continue;
-    for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) ++col_start[J.cols[i] + 1];
-  }
-  for (int c = 0; c < dim; ++c) col_start[c + 1] += col_start[c];
-  std::vector<int> col_rows(col_start[dim]);
-  std::vector<double> col_vals(col_start[dim]);
-  {
-    std::vector<int> next(col_start.begin(), col_start.end() - 1);
-    for (int r = 0; r < J.num_rows; ++r) {
-      if (dense_row[r]) continue;
-      for (int i = J.rows[r]; i < J.rows[r + 1]; ++i) {
-        const int k = next[J.cols[i]]++;
-        col_rows[k] = r;
-        col_vals[k] = J.values[i];
-      }
     }
   }
-  // H(:, j) for rows >= j: sum over the rows r of J holding column j of J(r, j) J(r, k).
-  std::vector<double> acc(dim, 0.0);
-  std::vector<int> mark(dim, -1), pattern;
-  std::vector<int> outer(dim + 1, 0), inner;
+  // Compressed columns, rows ascending (blocks are in offset order).
+  std::vector<int> outer(static_cast<size_t>(dim) + 1, 0), inner;
   std::vector<double> values;
-  inner.reserve(2 * J.cols.size());
-  values.reserve(2 * J.cols.size());
-  for (int j = 0; j < dim; ++j) {
-    pattern.clear();
-    for (int p = col_start[j]; p < col_start[j + 1]; ++p) {
-      const int r = col_rows[p];
-      const double v = col_vals[p];
-      // Start at column j in row r.
-      const int* first = std::lower_bound(&J.cols[J.rows[r]], &J.cols[0] + J.rows[r + 1], j);
-      for (int i = static_cast<int>(first - &J.cols[0]); i < J.rows[r + 1]; ++i) {
-        const int k = J.cols[i];
-        if (mark[k] != j) {
-          mark[k] = j;
-          acc[k] = 0;
-          pattern.push_back(k);
+  for (int b = 0; b < nb; ++b) {
+    std::sort(col_pairs[b].begin(), col_pairs[b].end(),
+              [](const Pair& x, const Pair& y) { return x.row_block < y.row_block; });
+    for (int c = 0; c < size[b]; ++c) {
+      for (const Pair& q : col_pairs[b]) {
+        const double* M = pool.data() + q.at;
+        for (int r = q.row_block == b ? c : 0; r < size[q.row_block]; ++r) {
+          inner.push_back(offset[q.row_block] + r);
+          values.push_back(M[c * size[q.row_block] + r]);
         }
-        acc[k] += v * J.values[i];
       }
+      outer[offset[b] + c + 1] = static_cast<int>(inner.size());
     }
-    std::sort(pattern.begin(), pattern.end());
-    for (int k : pattern) {
-      inner.push_back(k);
-      values.push_back(acc[k]);
-    }
-    outer[j + 1] = static_cast<int>(inner.size());
   }
-  Eigen::SparseMatrix<double> H(dim, dim);
-  H.resizeNonZeros(static_cast<Eigen::Index>(inner.size()));
-  std::copy(outer.begin(), outer.end(), H.outerIndexPtr());
-  std::copy(inner.begin(), inner.end(), H.innerIndexPtr());
-  std::copy(values.begin(), values.end(), H.valuePtr());
-  if (dense_terms.empty()) return H;
-  Eigen::SparseMatrix<double> D(dim, dim);
-  D.setFromTriplets(dense_terms.begin(), dense_terms.end());
-  return H + D;
+  *H = Eigen::SparseMatrix<double>(dim, dim);
+  H->resizeNonZeros(static_cast<Eigen::Index>(inner.size()));
+  std::copy(outer.begin(), outer.end(), H->outerIndexPtr());
+  std::copy(inner.begin(), inner.end(), H->innerIndexPtr());
+  std::copy(values.begin(), values.end(), H->valuePtr());
+  return Status::Ok();
 }
 
 }  // namespace
@@ -147,19 +136,18 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   for (double* b : all) {
     if (!problem->IsParameterBlockConstant(b)) blocks.push_back(b);
   }
-  std::map<const double*, int> offset;
+  std::map<const double*, int> offset, index;
+  std::vector<int> block_offset, block_size;
   int dim = 0;
   for (double* b : blocks) {
+    index[b] = static_cast<int>(block_offset.size());
     offset[b] = dim;
-    dim += problem->ParameterBlockTangentSize(b);
+    block_offset.push_back(dim);
+    block_size.push_back(problem->ParameterBlockTangentSize(b));
+    dim += block_size.back();
   }
-  ceres::Problem::EvaluateOptions eo;
-  eo.parameter_blocks = blocks;
-  ceres::CRSMatrix crs;
-  if (!problem->Evaluate(eo, nullptr, nullptr, nullptr, &crs) || crs.num_cols != dim) {
-    return Status::Error("marginal covariance: a residual could not be evaluated");
-  }
-  Eigen::SparseMatrix<double> H = LowerGram(&crs, dim);
+  Eigen::SparseMatrix<double> H;
+  TS_RETURN_IF_ERROR(BlockGram(problem, blocks, index, block_offset, block_size, dim, &H));
   // Each block's own information, before the regulariser.
   for (double* b : blocks) {
     const int o = offset[b], n = problem->ParameterBlockTangentSize(b);

@@ -86,6 +86,7 @@ Status StateStore::AddKnot(int id, const Knot& k, KnotState** out) {
 }
 
 KnotState* StateStore::knot(int id) { return Find(knots_, id); }
+const KnotState* StateStore::knot(int id) const { return Find(knots_, id); }
 
 bool StateStore::RemoveKnot(int id) { return knots_.erase(id) > 0; }
 

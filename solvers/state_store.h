@@ -71,6 +71,7 @@ class StateStore {
 
   Status AddKnot(int id, const Knot& k, KnotState** out);
   KnotState* knot(int id);
+  const KnotState* knot(int id) const;
   bool RemoveKnot(int id);
   const std::map<int, std::unique_ptr<KnotState>>& knots() const { return knots_; }
 

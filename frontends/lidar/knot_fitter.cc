@@ -648,6 +648,7 @@ Status FitTunnelKnots(const ProcessedScan& scan, const KnotFitConfig& c,
   std::string why;
   if (!c.IsValid(&why)) return Status::Error(why);
   KnotFitResult res;
+  res.chord = c.chord;
   if (!scan.points.empty() && !scan.points.front().has_normal) {
     res.failure = "planar scan: no normals to fit knots (use its points as cylinder residuals)";
     res.labels.assign(scan.points.size(), PointLabel::kUnmapped);

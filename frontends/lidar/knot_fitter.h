@@ -123,6 +123,7 @@ struct KnotFitStats {
 
 struct KnotFitResult {
   std::vector<FittedKnot> knots;            // ordered by index (backward ... root ... forward)
+  double chord = 0;                         // the knot spacing fitted (KnotFitConfig::chord)
   std::vector<PointLabel> labels;           // one per input point
   std::string stop_forward, stop_backward;  // why each direction ended
   std::string failure;                      // non-empty when no root knot was found

@@ -180,13 +180,18 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
   // The option `window.relative_knot_prior` (off by default; measured in docs/ESTIMATOR.md):
   // the same flight, the same cross-section accuracy; knots' slide priors handed from
   // keyframe to keyframe as they leave the window.
+  // `odometry` with a config, evaluated: its evaluation summary.
+  auto run_with = [&](const std::string& name, const std::string& yaml) {
+    std::ofstream(top + "/" + name + ".yaml") << yaml;
+    RunResult o = Exec("--config " + top + "/" + name + ".yaml odometry " + ds + " --out " + top +
+                       "/" + name);
+    EXPECT_EQ(o.code, 0) << o.out;
+    o = Exec("evaluate " + top + "/" + name + " --gt " + ds + " --no-plots");
+    EXPECT_EQ(o.code, 0) << o.out;
+    return ReadJson(top + "/" + name + "/evaluation/summary.json");
+  };
   {
-    std::ofstream(top + "/relative.yaml") << "window:\n  relative_knot_prior: true\n";
-    r = Exec("--config " + top + "/relative.yaml odometry " + ds + " --out " + top + "/relative");
-    ASSERT_EQ(r.code, 0) << r.out;
-    r = Exec("evaluate " + top + "/relative --gt " + ds + " --no-plots");
-    ASSERT_EQ(r.code, 0) << r.out;
-    const auto rel = ReadJson(top + "/relative/evaluation/summary.json");
+    const auto rel = run_with("relative", "window:\n  relative_knot_prior: true\n");
     const auto& own = rel["own_map"];
     std::printf("relative slide priors: own map %.2f / %.2f cm, arc length %.1f cm, NEES %.1f\n",
                 100 * own["cross_section_y_m"]["rmse"].get<double>(),
@@ -198,6 +203,41 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     }
     EXPECT_LE(own["axial_travelled_m"]["rmse"].get<double>(), 0.3);
     EXPECT_LE(rel["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
+  }
+  // The latency options (off by default; measured in docs/ESTIMATOR.md): knot fits at 1 m
+  // (+-0.5 m slabs) re-sampled into the 0.5 m map, and older keyframes keeping their point
+  // associations while nothing moved by 1 cm: the same thresholds as the defaults, and the
+  // map at its own spacing.
+  {
+    const auto fast = run_with(
+        "fast", "window:\n  fit_chord: 1.0\n  reassociate_tolerance: 0.01\nknots:\n  slab: 0.5\n");
+    const auto& own = fast["own_map"];
+    std::printf(
+        "latency options: own map %.2f / %.2f cm, roll %.3f deg, inclination %.2f deg, arc "
+        "length %.1f cm\n",
+        100 * own["cross_section_y_m"]["rmse"].get<double>(),
+        100 * own["cross_section_z_m"]["rmse"].get<double>(),
+        fast["roll_deg"]["rmse"].get<double>(),
+        fast["map"]["inclination_deg"]["rmse"].get<double>(),
+        100 * own["axial_travelled_m"]["rmse"].get<double>());
+    for (const char* k : {"cross_section_y_m", "cross_section_z_m"}) {
+      EXPECT_LE(own[k]["rmse"].get<double>(), 0.03) << k;
+      EXPECT_LE(fast[k]["rmse"].get<double>(), 0.03) << k;
+    }
+    EXPECT_LE(fast["roll_deg"]["rmse"].get<double>(), 0.3);
+    EXPECT_LE(fast["pitch_deg"]["rmse"].get<double>(), 0.3);
+    EXPECT_LE(fast["map"]["radius_pct"]["rmse"].get<double>(), 1.0);
+    EXPECT_LE(fast["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
+    EXPECT_LE(own["axial_travelled_m"]["rmse"].get<double>(), 0.3);
+    std::ifstream m(top + "/fast/map.yaml");
+    std::string line;
+    std::vector<double> s;
+    while (std::getline(m, line)) {
+      double v = 0;
+      if (std::sscanf(line.c_str(), "  - s: %lf", &v) == 1) s.push_back(v);
+    }
+    ASSERT_GT(s.size(), 20u);
+    for (size_t i = 1; i < s.size(); ++i) EXPECT_NEAR(s[i] - s[i - 1], 0.5, 0.05) << i;
   }
   // Ctrl-C after two seconds: results so far are written, exit code 130.
   r = Exec("odometry " + ds + " --out " + top + "/interrupted --realtime",

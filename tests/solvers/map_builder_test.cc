@@ -1,6 +1,7 @@
 // The map grown from per-scan knot fits at the true poses over a center-hill flight (level
 // section, bend, incline, hover at the gate) matches the true map in position and radius,
-// stops at the gate and keeps its own chord spacing; bad input is a skip, not a corruption.
+// stops at the gate and keeps its own chord spacing, also from fits at twice its spacing
+// (window.fit_chord: re-sampled); bad input is a skip, not a corruption.
 #include "solvers/map_builder.h"
 
 #include <gtest/gtest.h>
@@ -13,11 +14,14 @@
 namespace tunnelsam {
 namespace {
 
-TEST(MapBuilder, GrowsTheTrueMapFromScans) {
+void GrowMap(double fit_chords) {
   const auto f = test::MakeSimFlight("center-hill", 60);
   const KnotChain& truth = f->scene.spine();
   MapConfig mc = truth.config();
-  mc.chord = KnotFitConfig().chord;  // the estimator's map: the fitter's spacing
+  mc.chord = KnotFitConfig().chord;  // the estimator's map: the fitter's default spacing
+  KnotFitConfig kc;
+  kc.chord = fit_chords * mc.chord;
+  kc.slab /= fit_chords;  // the same point sets per knot (+-0.5 m)
   KnotChain map(mc);
   int scans = 0, extended = 0;
   double s_min = 1e9, s_max = -1e9;  // flown extent along the true spine
@@ -28,7 +32,7 @@ TEST(MapBuilder, GrowsTheTrueMapFromScans) {
     ProcessedScan p;
     ASSERT_TRUE(PreprocessScan(raw, f->rig.lidar, LidarPreprocessConfig(), &m, &p).ok());
     KnotFitResult fit;
-    ASSERT_TRUE(FitTunnelKnots(p, KnotFitConfig(), nullptr, &fit).ok());
+    ASSERT_TRUE(FitTunnelKnots(p, kc, nullptr, &fit).ok());
     const Pose T_W_L = f->traj->At(t).T_W_B * f->rig.lidar.T_lidar_imu.Inverse();
     MapUpdate up;
     ASSERT_TRUE(ExtendMap(fit, T_W_L, MapBuilderConfig(), &map, &up).ok());
@@ -79,6 +83,10 @@ TEST(MapBuilder, GrowsTheTrueMapFromScans) {
     EXPECT_NEAR((map.knot(id + 1).r - map.knot(id).r).norm(), map.chord(), 0.05 * map.chord());
   }
 }
+
+TEST(MapBuilder, GrowsTheTrueMapFromScans) { GrowMap(1); }
+
+TEST(MapBuilder, GrowsTheTrueMapFromFitsAtTwiceItsSpacing) { GrowMap(2); }
 
 TEST(MapBuilder, BadInputIsASkip) {
   KnotChain map;

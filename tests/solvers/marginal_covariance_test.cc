@@ -1,15 +1,23 @@
 // MarginalCovariance: exact marginals of a small linear problem whose other blocks are
-// stiff (the regulariser must not add information scaled by them), finite and huge
-// variances along a free gauge instead of a failure, and the caller's errors.
+// stiff (the regulariser must not add information scaled by them), agreement with
+// ceres::Covariance on poses (tangent spaces of a manifold, a robust loss, constant
+// blocks), finite and huge variances along a free gauge instead of a failure, and the
+// caller's errors.
 #include "solvers/marginal_covariance.h"
 
 #include <ceres/ceres.h>
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <vector>
+
+#include "core/geometry/manifolds.h"
+#include "core/geometry/se3.h"
+#include "factors/pose_prior_factor.h"
+#include "factors/relative_pose_factor.h"
 
 namespace tunnelsam {
 namespace {
@@ -175,6 +183,63 @@ TEST(MarginalCovariance, DenseResidualBlocksBothFactorisations) {
     }
     EXPECT_EQ(m.weak_directions, 0) << n;
   }
+}
+
+TEST(MarginalCovariance, PosesWithRobustLossMatchCeresCovariance) {
+  // A loop of five poses (PoseManifold: 7 ambient, 6 tangent) with relative-pose factors off
+  // their current values, two under a Cauchy loss in its non-linear range, a prior on the
+  // first and a constant sixth pose tied to the last: both sides evaluate the Jacobians in
+  // the tangent spaces with the loss applied, so the marginals agree to rounding.
+  std::srand(3);
+  PoseManifold manifold;
+  std::vector<std::array<double, 7>> x(6);
+  for (size_t i = 0; i < x.size(); ++i) {
+    Pose T;
+    T.p = Eigen::Vector3d(1.0 * i, 0.2 * std::sin(i), 0.1 * i);
+    T.q = Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * i, Eigen::Vector3d::UnitZ()) *
+                             Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitX()));
+    PoseToBlock(T, x[i].data());
+  }
+  ceres::Problem::Options po;
+  po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem p(po);
+  auto noisy = [](const Pose& T) {
+    Pose d;
+    d.p = T.p + 0.05 * Eigen::Vector3d::Random();
+    d.q = T.q * Eigen::Quaterniond(Eigen::AngleAxisd(0.05, Eigen::Vector3d::Random().normalized()));
+    return d;
+  };
+  const Matrix6d S = PosePriorFactor::SqrtInformation(Eigen::Vector3d::Constant(0.02),
+                                                      Eigen::Vector3d::Constant(0.05));
+  for (size_t i = 0; i < x.size(); ++i) {
+    const size_t j = (i + 1) % x.size();
+    const Pose D = noisy(PoseFromBlock(x[i].data()).Inverse() * PoseFromBlock(x[j].data()));
+    p.AddResidualBlock(RelativePoseFactor::Create(D, S),
+                       i % 2 ? new ceres::CauchyLoss(1.0) : nullptr, x[i].data(), x[j].data());
+  }
+  p.AddResidualBlock(PosePriorFactor::Create(noisy(PoseFromBlock(x[0].data())), S), nullptr,
+                     x[0].data());
+  for (auto& b : x) p.SetManifold(b.data(), &manifold);
+  p.SetParameterBlockConstant(x[5].data());
+
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::DENSE_SVD;
+  ceres::Covariance cov(co);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (int i = 0; i < 5; ++i) pairs.emplace_back(x[i].data(), x[i].data());
+  ASSERT_TRUE(cov.Compute(pairs, &p));
+  MarginalCovariances m;
+  ASSERT_TRUE(ComputeMarginalCovariances(&p, {x[3].data(), x[0].data(), x[4].data()}, &m).ok());
+  ASSERT_EQ(m.covariance.size(), 3u);
+  const int want[3] = {3, 0, 4};
+  for (int k = 0; k < 3; ++k) {
+    Eigen::Matrix<double, 6, 6, Eigen::RowMajor> ref;
+    ASSERT_TRUE(
+        cov.GetCovarianceBlockInTangentSpace(x[want[k]].data(), x[want[k]].data(), ref.data()));
+    EXPECT_LT((m.covariance[k] - Eigen::MatrixXd(ref)).norm(), 1e-7 * ref.norm())
+        << "pose " << want[k];
+  }
+  EXPECT_EQ(m.weak_directions, 0);
 }
 
 TEST(MarginalCovariance, FreeGaugeGivesAHugeFiniteVariance) {
