@@ -7,8 +7,10 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
+#include <functional>
 #include <optional>
 #include <set>
+#include <utility>
 
 #include "core/common/progress.h"
 #include "core/geometry/manifolds.h"
@@ -51,6 +53,20 @@ bool TagSlamConfig::IsValid(std::string* why) const {
 }
 
 namespace {
+
+// Ends a solve at the first iterate whose largest factor error is within the gate.
+class StopAtGate final : public ceres::IterationCallback {
+ public:
+  StopAtGate(std::function<double()> max_error, double limit)
+      : max_error_(std::move(max_error)), limit_(limit) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary&) override {
+    return max_error_() <= limit_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  std::function<double()> max_error_;
+  double limit_;
+};
 
 Matrix6d DiagSqrtInfo(double rot_sigma, double pos_sigma) {
   return PosePriorFactor::SqrtInformation(Eigen::Vector3d::Constant(rot_sigma),
@@ -1002,8 +1018,15 @@ int TagSlam::Impl::ProcessFrame(int f, bool revisit) {
         p.SetParameterBlockVariable(v->x.data());
         p.AddResidualBlock(PosePriorFactor::Create(Get(v), S_old), nullptr, v->x.data());
       }
+      StopAtGate stop(max_factor_error, limit);
+      if (cfg.subgraph_stop_at_gate && cfg.gate_subgraph) {
+        so.update_state_every_iteration = true;  // the callback evaluates the iterate
+        so.callbacks.push_back(&stop);
+      }
       solve_failed = !solve();
       cost = max_factor_error();
+      so.callbacks.clear();
+      so.update_state_every_iteration = false;
     }
     for (auto& [v, x] : saved) v->x = x;  // the known values stay as the graph has them
     if (solve_failed || (cfg.gate_subgraph && cost > limit)) {

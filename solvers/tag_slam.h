@@ -48,7 +48,7 @@ struct TagSlamConfig {
   double corner_loss_scale = 3;      // in units of pixel_noise
   // Re-optimisation of everything established so far whenever the number of accepted
   // detections has grown fourfold (0: off), iterations each.
-  int refine_iterations = 5;
+  int refine_iterations = 2;
   // ... only while fewer than this fraction of the frames are processed: the final batch
   // redoes a late one (test_14: the last, at frame 3817 of 5178, cost 0.75 s of 7.9 and
   // changed no accepted detection or result).
@@ -63,6 +63,13 @@ struct TagSlamConfig {
   int subgraph_max_iterations = 100;
   double subgraph_function_tolerance = 1e-5;
   double subgraph_initial_trust_region = 1e8;
+  // With the gate on, a frame's solve with its known values held by subgraph priors stops at
+  // the first iterate whose largest factor error passes the gate (a frame that never passes
+  // still runs to convergence, so no frame is rejected that the converged solve would keep).
+  // The frame's new values then start the graph less converged; the final batch ends at the
+  // same solution. test_13: init 0.86 -> 0.71 s (half its frames need that solve), every
+  // accepted detection and result as before (docs/TAGS.md).
+  bool subgraph_stop_at_gate = true;
   // Final batch.
   int max_iterations = 100;
   std::string trust_region = "levenberg_marquardt";  // | dogleg
@@ -106,6 +113,8 @@ struct TagSlamConfig {
       "Levenberg-Marquardt iterations of a frame's subgraph solve");
     v("subgraph_function_tolerance", subgraph_function_tolerance,
       "relative cost change that ends a subgraph solve");
+    v("subgraph_stop_at_gate", subgraph_stop_at_gate,
+      "a frame's solve with priors stops once its largest factor error passes the gate");
     v("subgraph_initial_trust_region", subgraph_initial_trust_region,
       "subgraph solves: first trust region radius (1 / LM lambda)");
     v("max_iterations", max_iterations, "Levenberg-Marquardt iterations of the final batch");

@@ -95,7 +95,13 @@ Status EstimateTagViewPose(const CameraModel& camera, double tag_size,
   int n = 0;
   try {
     // No reprojection errors from OpenCV: they are computed below, after the refinement.
-    n = cv::solvePnPGeneric(obj, img, K, cv::noArray(), rvecs, tvecs, false, cv::SOLVEPNP_IPPE);
+    // IPPE's square variant (the homography of the canonical square in closed form instead
+    // of a normalised DLT: `tunnelsam tags` test_13 init 0.62 -> 0.52 s, every gate decision
+    // as before) wants the corners as (-h, h), (h, h), (h, -h), (-h, -h): ours 3, 2, 1, 0.
+    const std::vector<cv::Point3d> sq_obj = {obj[3], obj[2], obj[1], obj[0]};
+    const std::vector<cv::Point2d> sq_img = {img[3], img[2], img[1], img[0]};
+    n = cv::solvePnPGeneric(sq_obj, sq_img, K, cv::noArray(), rvecs, tvecs, false,
+                            cv::SOLVEPNP_IPPE_SQUARE);
   } catch (const cv::Exception& e) {
     return Status::Error(std::string("IPPE failed: ") + e.what());
   }
