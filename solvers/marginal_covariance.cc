@@ -255,15 +255,19 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
     if (weak) out->weak_blocks.push_back(b);
   }
 
-  // The wanted blocks' joint marginal: (L_kk D_k L_kk^T)^-1.
+  // The wanted blocks' joint marginal C = (L_kk D_k L_kk^T)^-1 = L^-T D^-1 L^-1, of which
+  // only the diagonal blocks are returned: C_bb = L^-1(:, b)^T D^-1 L^-1(:, b), rows from the
+  // block down (L^-1 is lower triangular). The whole product cost nk^3 (test_13: 600 tag
+  // columns, a fifth of the covariance step).
   if (nk > 0) {
     const Eigen::MatrixXd Linv =
         Lkk.triangularView<Eigen::UnitLower>().solve(Eigen::MatrixXd::Identity(nk, nk));
-    const Eigen::MatrixXd C = Linv.transpose() * D.tail(nk).cwiseInverse().asDiagonal() * Linv;
+    const Eigen::VectorXd d_inv = D.tail(nk).cwiseInverse();
     int o = 0;
     for (double* b : wanted) {
       const int n = problem->ParameterBlockTangentSize(b);
-      Eigen::MatrixXd c = C.block(o, o, n, n);
+      const auto cols = Linv.block(o, o, nk - o, n);
+      const Eigen::MatrixXd c = cols.transpose() * d_inv.tail(nk - o).asDiagonal() * cols;
       out->covariance.push_back(0.5 * (c + c.transpose()));
       o += n;
     }
