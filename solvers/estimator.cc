@@ -760,7 +760,7 @@ void Estimator::AssociateWindow(const KnotChain& chain, int id_offset,
     for (int id : ids) {
       if (const KnotState* k = store_.knot(id)) kf.assoc_knots.emplace_back(id, k->ToKnot().r);
     }
-    if (i + 1 == window_.size() && stats) {
+    if (newest && stats) {
       stats->added = st.added;
       stats->beyond_map = st.beyond_map;
       stats->ambiguous = st.ambiguous;

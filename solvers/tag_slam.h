@@ -47,19 +47,21 @@ struct TagSlamConfig {
   std::string corner_loss = "none";  // none | huber | cauchy (TagSLAM: none)
   double corner_loss_scale = 3;      // in units of pixel_noise
   // Re-optimisation of everything established so far whenever the number of accepted
-  // detections has grown fourfold (0: off), iterations each.
+  // detections has grown fourfold (0: off), iterations each (5 until 2026-12-23; 2: test_13
+  // 1.51 -> 1.37 s, test_14 3.25 -> 3.08 s, results as before; 0 or 1 cost the final batch an
+  // iteration on test_21).
   int refine_iterations = 2;
   // ... only while fewer than this fraction of the frames are processed: the final batch
   // redoes a late one (test_14: the last, at frame 3817 of 5178, cost 0.75 s of 7.9 and
   // changed no accepted detection or result).
   double refine_until = 0.5;
   // Per-frame subgraph solves (the gate's error is measured after them): run to
-  // convergence like TagSLAM's GTSAM Levenberg-Marquardt (up to 100 iterations, stop at a
-  // relative cost change of 1e-5, GTSAM's relativeErrorTol) from near-Gauss-Newton steps.
-  // Capped at 10 iterations from Ceres' default radius of 1e4 the frames' weakly held
-  // directions (the tags' subgraph priors, 0.1 m / 0.1 rad) crept and most solves hit the
-  // cap: test_13 5287 iterations in 1017 solves against 4169 now (0.67 -> 0.49 s), test_14
-  // 0.96 -> 0.51 s, and test_3 rejected 11 detections at the gate that TagSLAM uses.
+  // convergence (but see subgraph_stop_at_gate) like TagSLAM's GTSAM Levenberg-Marquardt (up to 100
+  // iterations, stop at a relative cost change of 1e-5, GTSAM's relativeErrorTol) from
+  // near-Gauss-Newton steps. Capped at 10 iterations from Ceres' default radius of 1e4 the frames'
+  // weakly held directions (the tags' subgraph priors, 0.1 m / 0.1 rad) crept and most solves hit
+  // the cap: test_13 5287 iterations in 1017 solves against 4169 now (0.67 -> 0.49 s), test_14 0.96
+  // -> 0.51 s, and test_3 rejected 11 detections at the gate that TagSLAM uses.
   int subgraph_max_iterations = 100;
   double subgraph_function_tolerance = 1e-5;
   double subgraph_initial_trust_region = 1e8;
@@ -68,7 +70,9 @@ struct TagSlamConfig {
   // still runs to convergence, so no frame is rejected that the converged solve would keep).
   // The frame's new values then start the graph less converged; the final batch ends at the
   // same solution. test_13: init 0.86 -> 0.71 s (half its frames need that solve), every
-  // accepted detection and result as before (docs/TAGS.md).
+  // reference case's accepted detections and results as before; it can keep a frame the
+  // converged solve would drop: test_20 168 more detections (docs/TAGS.md). false: TagSLAM's
+  // gate exactly.
   bool subgraph_stop_at_gate = true;
   // Final batch.
   int max_iterations = 100;

@@ -192,13 +192,13 @@ struct SolvedCase {
 };
 
 // Skips the test without the shared data; callers return on IsSkipped() / HasFatalFailure().
-void SolveCase(const std::string& name, SolvedCase* c) {
+void SolveCase(const std::string& name, SolvedCase* c, const TagSlamConfig& cfg = TagSlamConfig()) {
   const std::string dir = test::SharedDataDir() + "/tagslam_test/" + name;
   if (test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
     GTEST_SKIP() << "tagslam_test data not found";
   }
   ASSERT_TRUE(LoadTagslamCase(dir, &c->in).ok());
-  ASSERT_TRUE(TagSlam::Create(c->in, TagSlamConfig(), &c->slam).ok());
+  ASSERT_TRUE(TagSlam::Create(c->in, cfg, &c->slam).ok());
   ASSERT_TRUE(c->slam->Run(&c->rep).ok());
   BagContents bag;
   ASSERT_TRUE(ReadRosBag(dir + "/reference.bag.bz2", &bag).ok());
@@ -271,20 +271,27 @@ TEST(TagSlam, ReproducesTagslamTest22) { RunCase("test_22", 112, 0.01, 0.2, 1e-3
 // every frame and detection TagSLAM keeps passes our subgraph gate too. With the subgraph
 // solves capped at 10 iterations from Ceres' default trust region, 11 detections (one
 // frame) stopped short of convergence above max_subgraph_error and were rejected.
+// Both with the fallback subgraph solves stopped at the gate (the default) and run to
+// convergence as TagSLAM's (`subgraph_stop_at_gate: false`).
 TEST(TagSlam, Test3SubgraphGateKeepsWhatTagslamKeeps) {
-  SolvedCase c;
-  SolveCase("test_3", &c);
-  if (IsSkipped() || HasFatalFailure()) return;
-  const Agreement a = Compare(c.slam->solution(), c.ref);
-  EXPECT_EQ(a.frames_ref, 461);
-  EXPECT_EQ(a.frames_both, 461);
-  EXPECT_EQ(c.rep.rejected.count("subgraph"), 0u);
-  EXPECT_EQ(c.rep.accepted, 4270);
-  EXPECT_LT(a.rig_pos, 0.001);  // 0.04 cm
-  EXPECT_LT(a.rig_rot_deg, 0.03);
-  const CornerStats at_ours = c.slam->EvaluateCorners(c.slam->solution(), false);
-  const CornerStats at_ref = c.slam->EvaluateCorners(c.ref, true);
-  EXPECT_LE(at_ours.rms_px, at_ref.rms_px + 1e-4);
+  for (bool stop_at_gate : {true, false}) {
+    SCOPED_TRACE(stop_at_gate ? "stop at the gate" : "to convergence");
+    TagSlamConfig cfg;
+    cfg.subgraph_stop_at_gate = stop_at_gate;
+    SolvedCase c;
+    SolveCase("test_3", &c, cfg);
+    if (IsSkipped() || HasFatalFailure()) return;
+    const Agreement a = Compare(c.slam->solution(), c.ref);
+    EXPECT_EQ(a.frames_ref, 461);
+    EXPECT_EQ(a.frames_both, 461);
+    EXPECT_EQ(c.rep.rejected.count("subgraph"), 0u);
+    EXPECT_EQ(c.rep.accepted, 4270);
+    EXPECT_LT(a.rig_pos, 0.001);  // 0.04 cm
+    EXPECT_LT(a.rig_rot_deg, 0.03);
+    const CornerStats at_ours = c.slam->EvaluateCorners(c.slam->solution(), false);
+    const CornerStats at_ref = c.slam->EvaluateCorners(c.ref, true);
+    EXPECT_LE(at_ours.rms_px, at_ref.rms_px + 1e-4);
+  }
 }
 
 // test_14 (the real penstock, fake odometry 1 m / 1 rad): TagSLAM poses every one of the
