@@ -29,10 +29,10 @@ constexpr int kDenseDim = 600;
 // residual blocks, 4.8 k columns) that evaluation (0.10 s) and a scalar Gustavson product of
 // one triangle over it (0.14 s) were two thirds of the covariance step; Eigen's
 // `J.transpose() * J` forms both triangles and was slower still.
-Status BlockGram(ceres::Problem* problem, const std::vector<double*>& blocks,
-                 const std::map<const double*, int>& index, const std::vector<int>& offset,
-                 const std::vector<int>& size, int dim, Eigen::SparseMatrix<double>* H) {
-  const int nb = static_cast<int>(blocks.size());
+Status BlockGram(ceres::Problem* problem, const std::map<const double*, int>& index,
+                 const std::vector<int>& offset, const std::vector<int>& size, int dim,
+                 Eigen::SparseMatrix<double>* H) {
+  const int nb = static_cast<int>(offset.size());
   // Accumulated products per block pair (row block >= column block), column-major in `pool`.
   struct Pair {
     int row_block;
@@ -136,21 +136,21 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   for (double* b : all) {
     if (!problem->IsParameterBlockConstant(b)) blocks.push_back(b);
   }
-  std::map<const double*, int> offset, index;
+  std::map<const double*, int> index;  // position in `blocks`
   std::vector<int> block_offset, block_size;
   int dim = 0;
   for (double* b : blocks) {
     index[b] = static_cast<int>(block_offset.size());
-    offset[b] = dim;
     block_offset.push_back(dim);
     block_size.push_back(problem->ParameterBlockTangentSize(b));
     dim += block_size.back();
   }
+  auto offset = [&](const double* b) { return block_offset[index.at(b)]; };
   Eigen::SparseMatrix<double> H;
-  TS_RETURN_IF_ERROR(BlockGram(problem, blocks, index, block_offset, block_size, dim, &H));
+  TS_RETURN_IF_ERROR(BlockGram(problem, index, block_offset, block_size, dim, &H));
   // Each block's own information, before the regulariser.
   for (double* b : blocks) {
-    const int o = offset[b], n = problem->ParameterBlockTangentSize(b);
+    const int o = offset(b), n = problem->ParameterBlockTangentSize(b);
     Eigen::MatrixXd Hb = Eigen::MatrixXd::Zero(n, n);
     for (int c = o; c < o + n; ++c) {
       for (Eigen::SparseMatrix<double>::InnerIterator it(H, c); it; ++it) {
@@ -170,11 +170,11 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   std::vector<int> rest, want_cols;
   for (double* b : blocks) {
     if (want_set.count(b)) continue;
-    for (int i = 0; i < problem->ParameterBlockTangentSize(b); ++i) rest.push_back(offset[b] + i);
+    for (int i = 0; i < problem->ParameterBlockTangentSize(b); ++i) rest.push_back(offset(b) + i);
   }
   for (double* b : wanted) {
     for (int i = 0; i < problem->ParameterBlockTangentSize(b); ++i) {
-      want_cols.push_back(offset[b] + i);
+      want_cols.push_back(offset(b) + i);
     }
   }
   const int nr = static_cast<int>(rest.size()), nk = static_cast<int>(want_cols.size());
@@ -241,7 +241,7 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   for (double* b : blocks) {
     bool weak = false;
     for (int i = 0; i < problem->ParameterBlockTangentSize(b); ++i) {
-      const double piv = D[new_index[offset[b] + i]];
+      const double piv = D[new_index[offset(b) + i]];
       if (first || piv < out->weakest_pivot) {
         out->weakest_pivot = piv;
         out->weakest_block = b;

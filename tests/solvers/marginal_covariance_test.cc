@@ -140,8 +140,9 @@ class LinearDense final : public ceres::CostFunction {
 };
 
 TEST(MarginalCovariance, DenseResidualBlocksBothFactorisations) {
-  // A chain of 3-D blocks with a dense 40-row residual over eight of them (the product's
-  // dense path), once below and once above the size where the factorisation turns sparse.
+  // A chain of 3-D blocks with a dense 40-row residual over eight of them (like the window's
+  // marginalisation prior: 36 block pairs from one residual block), once below and once above
+  // the size where the factorisation turns sparse.
   for (int n : {40, 240}) {
     std::srand(11);
     std::vector<Eigen::Vector3d> x(n, Eigen::Vector3d::Zero());
