@@ -294,17 +294,17 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
 // Not a test (run with --gtest_also_run_disabled_tests): the window's estimate is chaotic
 // (rounding-level changes move it by centimetres), so settings are compared over seeds of the
 // same kind of flight rather than on one. Prints the axial error in view per seed, with and
-// without tags, for the defaults and the settings before 2026-12-20 (Levenberg-Marquardt
-// restarted at Ceres' radius every scan, tag detections dropped with their keyframes; the
-// window's bend-change factors, also of 2026-12-20, are in both); docs/ESTIMATOR.md has the
-// tables.
+// without tags, for the defaults and the latency options (window.fit_chord 1 m with
+// knots.slab 0.5, window.reassociate_tolerance 1 cm; until 2026-12-23 the second set was
+// the settings before 2026-12-20: Levenberg-Marquardt restarted at Ceres' radius every scan,
+// tag detections dropped with their keyframes); docs/ESTIMATOR.md has the tables.
 TEST(EstimatorTags, DISABLED_SeedSweep) {
-  EstimatorConfig before;
-  before.window.carry_trust_region = false;
-  before.window.max_initial_trust_region = 1e8;
-  before.tags.marginalise_min_keyframes = -1;
+  EstimatorConfig fast;
+  fast.window.fit_chord = 1.0;
+  fast.knots.slab = 0.5;
+  fast.window.reassociate_tolerance = 0.01;
   const std::pair<const char*, EstimatorConfig> configs[] = {{"defaults", EstimatorConfig()},
-                                                             {"before", before}};
+                                                             {"latency", fast}};
   for (int seed = 1; seed <= 6; ++seed) {
     const auto f = MakeFlight(seed);
     const Streams streams = MakeStreams(*f, seed);
