@@ -81,7 +81,7 @@ struct WindowConfig {
   // they use moved by more than this since, and the map's ends are where they were [m]
   // (0: re-associate every keyframe every solve). A point past its segment's end by a
   // centimetre is off by ~a^2 / (2 r) = 0.03 mm (the segment's residual is clamped there).
-  // 0.01: association 1.6 -> 0.7 ms per scan, but not the default: like every change it
+  // 0.01: association 1.6 -> 0.8 ms per scan, but not the default: like every change it
   // moves the chaotic window by centimetres, and the tags test's take-off drift then exceeds
   // its bounds (docs/ESTIMATOR.md, "Latency: what buys it and what it costs").
   double reassociate_tolerance = 0;

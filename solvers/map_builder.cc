@@ -62,26 +62,22 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
     return k;
   };
   if (map->empty()) {  // the scan's knots within max_range of the sensor (contiguous)
-    if (same_spacing) {
-      for (const Knot& k : scan_chain.knots()) {
-        if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
-      }
-    } else {
+    std::vector<Knot> knots(scan_chain.knots().begin(), scan_chain.knots().end());
+    if (!same_spacing) {
       // Fitted at another spacing: the chain re-sampled at the map's chord, both ways from
       // its point closest to the sensor.
       const double s0 = scan_chain.ClosestPoint(T_W_L.p).s;
-      std::vector<Knot> back, front;
-      for (double s = s0; s <= scan_chain.s_back() + 1e-9; s += map->chord()) {
-        back.push_back(sample(s));
-      }
+      std::vector<Knot> front;
       for (double s = s0 - map->chord(); s >= scan_chain.s_front() - 1e-9; s -= map->chord()) {
         front.push_back(sample(s));
       }
-      std::vector<Knot> all(front.rbegin(), front.rend());
-      all.insert(all.end(), back.begin(), back.end());
-      for (const Knot& k : all) {
-        if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
+      knots.assign(front.rbegin(), front.rend());
+      for (double s = s0; s <= scan_chain.s_back() + 1e-9; s += map->chord()) {
+        knots.push_back(sample(s));
       }
+    }
+    for (const Knot& k : knots) {
+      if ((k.r - T_W_L.p).norm() <= c.max_range) TS_RETURN_IF_ERROR(map->PushBack(k));
     }
     up->initialised = !map->empty();
     if (!up->initialised) up->skipped = "no scan knot within max_range";
