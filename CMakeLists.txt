@@ -30,6 +30,10 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
 find_package(LAPACK REQUIRED)  # dpstrf (rank-revealing Cholesky) in the marginaliser
+# CHOLMOD directly (libsuitesparse-dev): the supernodal factor behind the marginal covariances
+# (solvers/marginal_covariance.cc); Ceres uses it too.
+find_path(TUNNELSAM_CHOLMOD_INCLUDE cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(TUNNELSAM_CHOLMOD_LIBRARY cholmod REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS CXX)  # only to keep CHOLMOD on one thread (apps/main.cc)
 # ROS1 bags without ROS (Debian's librosbag-storage-dev): rosbag/bag.h pulls in the ROS 2
 # pluginlib Debian ships, hence the extra include paths (../shared/docs/ENVIRONMENT.md).

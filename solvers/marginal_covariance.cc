@@ -1,6 +1,7 @@
 #include "solvers/marginal_covariance.h"
 
 #include <ceres/ceres.h>
+#include <cholmod.h>
 
 #include <Eigen/Dense>
 #include <Eigen/OrderingMethods>
@@ -88,7 +89,7 @@ Status BlockGram(ceres::Problem* problem, const std::map<const double*, int>& in
         if (var[j] < 0 || var[j] > var[i]) continue;
         const Eigen::Map<const RowMajor> Jj(jac_ptr[j], m, size[var[j]]);
         Eigen::Map<Eigen::MatrixXd>(product(var[i], var[j]), size[var[i]], size[var[j]])
-            .noalias() += Ji.transpose() * Jj;
+            .noalias() += Ji.transpose().lazyProduct(Jj);  // tiny: no GEMM blocking
       }
     }
   }
@@ -115,6 +116,66 @@ Status BlockGram(ceres::Problem* problem, const std::map<const double*, int>& in
   std::copy(inner.begin(), inner.end(), H->innerIndexPtr());
   std::copy(values.begin(), values.end(), H->valuePtr());
   return Status::Ok();
+}
+
+// P H P^T = L D L^T by CHOLMOD's supernodal Cholesky (dense BLAS on the supernodes) in the
+// given order (no fill-reducing ordering, no postorder: the wanted columns must stay last);
+// `lower` holds the lower triangle. Returns D and the trailing nk x nk unit-lower part of L.
+// false where the matrix is not numerically positive definite (a free direction's pivot
+// rounded to <= 0): the caller falls back to the simplicial LDL^T. On test_13 (4.8 k columns,
+// its 600 trailing tag columns dense) Eigen's simplicial LDL^T alone took 0.08 s.
+bool SupernodalTrailing(Eigen::SparseMatrix<double>* lower, int nk, Eigen::VectorXd* D,
+                        Eigen::MatrixXd* Lkk) {
+  lower->makeCompressed();
+  const int n = static_cast<int>(lower->rows());
+  cholmod_common c;
+  cholmod_start(&c);
+  c.print = 0;
+  c.error_handler = nullptr;
+  c.nmethods = 1;
+  c.method[0].ordering = CHOLMOD_NATURAL;
+  c.postorder = 0;
+  c.supernodal = CHOLMOD_SUPERNODAL;
+  c.quick_return_if_not_posdef = 1;
+  cholmod_sparse A{};
+  A.nrow = A.ncol = static_cast<size_t>(n);
+  A.nzmax = static_cast<size_t>(lower->nonZeros());
+  A.p = lower->outerIndexPtr();
+  A.i = lower->innerIndexPtr();
+  A.x = lower->valuePtr();
+  A.stype = -1;  // symmetric, lower triangle stored
+  A.itype = CHOLMOD_INT;
+  A.xtype = CHOLMOD_REAL;
+  A.dtype = CHOLMOD_DOUBLE;
+  A.sorted = 1;
+  A.packed = 1;
+  cholmod_factor* L = cholmod_analyze(&A, &c);
+  bool ok = L != nullptr && cholmod_factorize(&A, L, &c) && c.status == CHOLMOD_OK &&
+            L->minor == static_cast<size_t>(n);
+  // Simplicial, packed, LL^T: column j holds L(j, j) first, then its rows below.
+  ok = ok && cholmod_change_factor(CHOLMOD_REAL, 1, 0, 1, 1, L, &c);
+  if (ok) {
+    const int* perm = static_cast<const int*>(L->Perm);
+    for (int j = 0; j < n && ok; ++j) ok = perm == nullptr || perm[j] == j;
+  }
+  if (ok) {
+    const int* p = static_cast<const int*>(L->p);
+    const int* ri = static_cast<const int*>(L->i);
+    const double* x = static_cast<const double*>(L->x);
+    D->resize(n);
+    *Lkk = Eigen::MatrixXd::Identity(nk, nk);
+    for (int j = 0; j < n && ok; ++j) {
+      ok = p[j] < p[j + 1] && ri[p[j]] == j;
+      if (!ok) break;
+      const double d = x[p[j]];
+      (*D)[j] = d * d;
+      if (j < n - nk) continue;
+      for (int k = p[j] + 1; k < p[j + 1]; ++k) (*Lkk)(ri[k] - (n - nk), j - (n - nk)) = x[k] / d;
+    }
+  }
+  cholmod_free_factor(&L, &c);
+  cholmod_finish(&c);
+  return ok;
 }
 
 }  // namespace
@@ -220,6 +281,7 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
       factorised = true;
     }
   }
+  if (!factorised) factorised = SupernodalTrailing(&Hp, nk, &D, &Lkk);
   if (!factorised) {
     Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>>
         ldlt(Hp);

@@ -6,8 +6,9 @@
 // dense SVD is O(n^3). Here H = J^T J over the problem's variable blocks gets a regulariser
 // that cannot create information of its own (1e-12 of each diagonal entry + 1e-9), the
 // wanted blocks are ordered last (the rest by AMD), and one LDL^T gives their joint marginal
-// as the inverse of the trailing Schur complement, L_kk D_k L_kk^T: sparse (Eigen's
-// simplicial) above 600 columns, a dense Cholesky below (the window's ~300, half filled by
+// as the inverse of the trailing Schur complement, L_kk D_k L_kk^T: sparse above 600 columns
+// (CHOLMOD's supernodal Cholesky; Eigen's simplicial LDL^T where that finds the matrix not
+// numerically positive definite), a dense Cholesky below (the window's ~300, half filled by
 // its marginalisation prior).
 // The pivots name directions nothing determines.
 #pragma once

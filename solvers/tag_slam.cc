@@ -44,6 +44,7 @@ bool TagSlamConfig::IsValid(std::string* why) const {
   if (!(function_tolerance > 0)) return fail("function_tolerance must be > 0");
   if (!(initial_trust_region > 0)) return fail("initial_trust_region must be > 0");
   if (!(refine_until >= 0 && refine_until <= 1)) return fail("refine_until must be in [0, 1]");
+  if (!(refine_growth > 1 && refine_growth < 1e6)) return fail("refine_growth must be > 1");
   if (trust_region != "levenberg_marquardt" && trust_region != "dogleg") {
     return fail("trust_region must be levenberg_marquardt or dogleg (got " + trust_region + ")");
   }
@@ -1532,7 +1533,7 @@ Status TagSlam::Run(TagSlamReport* rep) {
     if (m.cfg.refine_iterations > 0 && m.corners.size() >= next_refine &&
         f < m.cfg.refine_until * m.frames.size()) {
       m.Refine(m.cfg.refine_iterations);
-      next_refine = 4 * m.corners.size();
+      next_refine = static_cast<size_t>(std::ceil(m.cfg.refine_growth * m.corners.size()));
     }
     bar.Update(f + 1);
   }

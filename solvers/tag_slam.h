@@ -47,10 +47,17 @@ struct TagSlamConfig {
   std::string corner_loss = "none";  // none | huber | cauchy (TagSLAM: none)
   double corner_loss_scale = 3;      // in units of pixel_noise
   // Re-optimisation of everything established so far whenever the number of accepted
-  // detections has grown fourfold (0: off), iterations each (5 until 2026-12-23; 2: test_13
-  // 1.51 -> 1.37 s, test_14 3.25 -> 3.08 s, results as before; 0 or 1 cost the final batch an
-  // iteration on test_21).
+  // detections has grown by `refine_growth` (from 64 on), iterations each (0: off; 5 until
+  // 2026-12-23; 2: test_13 1.51 -> 1.37 s, test_14 3.25 -> 3.08 s, results as before; 0 or 1
+  // cost the final batch an iteration on test_21).
   int refine_iterations = 2;
+  // 3 would add a re-optimisation at ~5.2 k detections on test_13 (frame ~300 of 681): final
+  // batch 7 -> 4 iterations, processing 1.17 -> 1.04 s (10.6x TagSLAM), every reference
+  // result as before; but test_20's gate then drops 1159 more detections (subgraph
+  // rejections 568 -> 1729) and 194 of its frames, and test_12 takes 0.65 -> 0.71 s. The
+  // final batch's iterations are chaotic in this knob (test_13: 2.5 -> 6, 2 -> 7, 2 with
+  // refine_until 1 -> 23).
+  double refine_growth = 4;
   // ... only while fewer than this fraction of the frames are processed: the final batch
   // redoes a late one (test_14: the last, at frame 3817 of 5178, cost 0.75 s of 7.9 and
   // changed no accepted detection or result).
@@ -110,7 +117,9 @@ struct TagSlamConfig {
     v("corner_loss", corner_loss, "robust loss on corner factors: none | huber | cauchy");
     v("corner_loss_scale", corner_loss_scale, "robust loss scale [pixel_noise]");
     v("refine_iterations", refine_iterations,
-      "iterations of the intermediate re-optimisations (each time the detections grow 4x; 0: off)");
+      "iterations of the intermediate re-optimisations (0: off)");
+    v("refine_growth", refine_growth,
+      "re-optimise each time the accepted detections have grown by this factor (> 1)");
     v("refine_until", refine_until,
       "intermediate re-optimisations only before this fraction of the frames (1: throughout)");
     v("subgraph_max_iterations", subgraph_max_iterations,

@@ -261,6 +261,33 @@ TEST(MarginalCovariance, FreeGaugeGivesAHugeFiniteVariance) {
   EXPECT_GT(m.covariance[0](0, 0), 1e6);
 }
 
+TEST(MarginalCovariance, FreeGaugeAboveTheDenseSize) {
+  // The same on a chain of 700 blocks linked with sigma 1 (the sparse factorisations:
+  // CHOLMOD's supernodal one, or the simplicial LDL^T where rounding leaves the free
+  // direction's pivot <= 0). The regulariser gives the common shift ~700 x 1e-9 of
+  // information: a variance ~1.4e6, three orders above the chain's own (700).
+  const int n = 700;
+  std::vector<double> x(n);
+  ceres::Problem p;
+  for (int i = 0; i + 1 < n; ++i) {
+    x[i + 1] = i + 1;
+    p.AddResidualBlock(Between::Create(1, 1.0), nullptr, &x[i], &x[i + 1]);
+  }
+  MarginalCovariances m;
+  ASSERT_TRUE(ComputeMarginalCovariances(&p, {&x[n - 2], &x[n - 1]}, &m).ok());
+  EXPECT_EQ(m.weak_directions, 1);
+  ASSERT_EQ(m.covariance.size(), 2u);
+  EXPECT_TRUE(std::isfinite(m.covariance[1](0, 0)));
+  EXPECT_GT(m.covariance[1](0, 0), 1000.0 * n);
+  // Anchored at one end instead: the far end's variance is the prior plus n - 1 links, less
+  // what the regulariser's 1e-9 per block takes off to first order: sum_i cov(end, i)^2 1e-9
+  // = 1e-9 n (n + 1) (2n + 1) / 6 (0.115 here).
+  p.AddResidualBlock(Prior::Create(0, 1.0), nullptr, &x[0]);
+  ASSERT_TRUE(ComputeMarginalCovariances(&p, {&x[n - 1]}, &m).ok());
+  EXPECT_EQ(m.weak_directions, 0);
+  EXPECT_NEAR(m.covariance[0](0, 0), n - 1e-9 * n * (n + 1.0) * (2 * n + 1) / 6, 1e-3);
+}
+
 // r = x[0], x[1] of a 3-D block: its third coordinate is observed by nothing.
 struct FirstTwo {
   template <typename T>
