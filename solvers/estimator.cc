@@ -1280,24 +1280,28 @@ Status Estimator::SolveBatch(BatchReport* report) {
     if (!sum.IsSolutionUsable()) return Status::Error("batch: " + sum.message);
     if (round + 1 == config_.batch.rounds && config_.batch.covariance_every > 0) {
       const auto tc = Clock::now();
-      ceres::Covariance::Options co;
-      co.algorithm_type = ceres::SPARSE_QR;  // SuiteSparse QR; the gauge prior makes it full rank
-      co.num_threads = 1;
-      ceres::Covariance cov(co);
-      std::vector<std::pair<const double*, const double*>> pairs;
+      // ComputeMarginalCovariances (CHOLMOD, the wanted poses ordered last) rather than
+      // ceres::Covariance's SuiteSparse QR: on bench/estimator_bench.sh's 60 s flight 2.5 s
+      // for the QR; both give the tangent-space marginals with the robust losses applied
+      // (tests/solvers/marginal_covariance_test.cc compares them).
+      std::vector<double*> wanted;
       for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every) {
-        pairs.emplace_back(kfs[i]->state.pose, kfs[i]->state.pose);
+        wanted.push_back(kfs[i]->state.pose);
       }
-      if (cov.Compute(pairs, &problem)) {
-        for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every) {
-          Eigen::Matrix<double, 6, 6, Eigen::RowMajor> C;
-          if (cov.GetCovarianceBlockInTangentSpace(kfs[i]->state.pose, kfs[i]->state.pose,
-                                                   C.data())) {
-            kfs[i]->covariance = C;
-          }
+      MarginalCovariances mc;
+      const Status cs = ComputeMarginalCovariances(&problem, wanted, &mc);
+      if (cs.ok()) {
+        for (size_t i = 0, k = 0; i < kfs.size(); i += config_.batch.covariance_every, ++k) {
+          kfs[i]->covariance = Eigen::Matrix<double, 6, 6>(mc.covariance[k]);
+        }
+        if (mc.weak_directions > 0) {
+          spdlog::warn(
+              "batch: {} directions nothing determines (weakest pivot {:.3g}); their "
+              "poses' covariances are huge",
+              mc.weak_directions, mc.weakest_pivot);
         }
       } else {
-        spdlog::warn("batch: covariance computation failed (rank-deficient problem?)");
+        spdlog::warn("batch: covariance computation failed: {}", cs.message());
       }
       rep.covariance_s = std::chrono::duration<double>(Clock::now() - tc).count();
     }
