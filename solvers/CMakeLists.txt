@@ -5,7 +5,7 @@
 tunnelsam_library(solvers_tags NO_HEADERS
   SOURCES tag_slam.cc marginal_covariance.cc
   PUBLIC_DEPS tunnelsam::frontends_tags
-  PRIVATE_DEPS spdlog::spdlog ${TUNNELSAM_CHOLMOD_LIBRARY})
+  PRIVATE_DEPS spdlog::spdlog LAPACK::LAPACK ${TUNNELSAM_CHOLMOD_LIBRARY})
 target_include_directories(tunnelsam_solvers_tags SYSTEM PRIVATE ${TUNNELSAM_CHOLMOD_INCLUDE})
 tunnelsam_library(solvers
   SOURCES factor_config.cc state_store.cc factor_builder.cc map_builder.cc marginalizer.cc estimator.cc

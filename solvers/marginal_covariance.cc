@@ -15,6 +15,9 @@
 #include <utility>
 #include <vector>
 
+extern "C" void dtrtri_(const char* uplo, const char* diag, const int* n, double* a, const int* lda,
+                        int* info, size_t uplo_len, size_t diag_len);
+
 namespace tunnelsam {
 namespace {
 
@@ -322,8 +325,15 @@ Status ComputeMarginalCovariances(ceres::Problem* problem, const std::vector<dou
   // block down (L^-1 is lower triangular). The whole product cost nk^3 (test_13: 600 tag
   // columns, a fifth of the covariance step).
   if (nk > 0) {
-    const Eigen::MatrixXd Linv =
-        Lkk.triangularView<Eigen::UnitLower>().solve(Eigen::MatrixXd::Identity(nk, nk));
+    // LAPACK's triangular inverse (n^3 / 3 flops; Eigen's solve against the identity does
+    // not skip the zero upper half of the right-hand side: n^3, 19 ms of test_13's 0.12 s).
+    Eigen::MatrixXd Linv = Lkk;
+    {
+      const char uplo = 'L', diag = 'U';
+      int info = 0;
+      dtrtri_(&uplo, &diag, &nk, Linv.data(), &nk, &info, 1, 1);
+      if (info != 0) return Status::Error("marginal covariance: dtrtri failed");
+    }
     const Eigen::VectorXd d_inv = D.tail(nk).cwiseInverse();
     int o = 0;
     for (double* b : wanted) {

@@ -8,8 +8,10 @@
 #include <cmath>
 #include <deque>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <set>
+#include <unordered_map>
 #include <utility>
 
 #include "core/common/progress.h"
@@ -72,6 +74,97 @@ class StopAtGate final : public ceres::IterationCallback {
 Matrix6d DiagSqrtInfo(double rot_sigma, double pos_sigma) {
   return PosePriorFactor::SqrtInformation(Eigen::Vector3d::Constant(rot_sigma),
                                           Eigen::Vector3d::Constant(pos_sigma));
+}
+
+// The final batch's Schur solver. Ceres eliminates an independent set of the variable
+// blocks (mostly the per-frame poses) and factorises the reduced system over the rest. Where
+// that is small and dense, a dense Cholesky of it beats the sparse one (test_13: 113 tags,
+// boards and extrinsics, 678 columns: linear solver 0.30 -> 0.26 s of the final batch); where
+// it is not,
+// dense Schur is ruinous (test_2, ~3000 columns: 2.2 s against 0.13; test_11 264 s against
+// 0.20). The set is found as Ceres finds it (greedy, lowest degree first; Ceres does not
+// expose its own).
+constexpr int kMaxDenseSchurDim = 1000;
+
+void ChooseSchurSolver(ceres::Problem* p, ceres::Solver::Options* so,
+                       int max_dense_dim = kMaxDenseSchurDim) {
+  so->linear_solver_type = ceres::SPARSE_SCHUR;
+  std::vector<double*> all, blocks;
+  p->GetParameterBlocks(&all);
+  std::unordered_map<const double*, int> index;
+  for (double* b : all) {
+    if (p->IsParameterBlockConstant(b)) continue;
+    index[b] = static_cast<int>(blocks.size());
+    blocks.push_back(b);
+  }
+  std::vector<std::vector<int>> nbr(blocks.size());
+  std::vector<ceres::ResidualBlockId> ids;
+  p->GetResidualBlocks(&ids);
+  std::vector<double*> pbs;
+  std::vector<int> vars;
+  for (ceres::ResidualBlockId id : ids) {
+    p->GetParameterBlocksForResidualBlock(id, &pbs);
+    vars.clear();
+    for (double* b : pbs) {
+      const auto it = index.find(b);
+      if (it != index.end()) vars.push_back(it->second);
+    }
+    for (int a : vars) {
+      for (int b : vars) {
+        if (a != b) nbr[a].push_back(b);
+      }
+    }
+  }
+  for (auto& n : nbr) {
+    std::sort(n.begin(), n.end());
+    n.erase(std::unique(n.begin(), n.end()), n.end());
+  }
+  std::vector<int> order(blocks.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = static_cast<int>(i);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return nbr[a].size() < nbr[b].size(); });
+  std::vector<char> state(blocks.size(), 0);  // 0 free, 1 eliminated, 2 next to one
+  int reduced = 0;
+  for (int v : order) {
+    if (state[v] != 0) continue;
+    state[v] = 1;
+    for (int w : nbr[v]) state[w] = 2;
+  }
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    if (state[i] != 1) reduced += p->ParameterBlockTangentSize(blocks[i]);
+  }
+  if (reduced > max_dense_dim) return;
+  // ... and dense: at least half its block pairs filled (test_13's tags are all seen together;
+  // test_22's 62 remaining blocks, a chain of frames, fill a fraction and took 8.1 -> 11.8 ms
+  // with dense Schur).
+  std::vector<int> f_of(blocks.size(), -1);
+  int nf = 0;
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    if (state[i] != 1) f_of[i] = nf++;
+  }
+  std::vector<char> filled(static_cast<size_t>(nf) * nf, 0);
+  auto fill = [&](int a, int b) { filled[static_cast<size_t>(f_of[a]) * nf + f_of[b]] = 1; };
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    if (state[i] == 1) {
+      for (int a : nbr[i]) {
+        for (int b : nbr[i]) fill(a, b);
+      }
+    } else {
+      fill(static_cast<int>(i), static_cast<int>(i));
+      for (int w : nbr[i]) {
+        if (state[w] != 1) fill(static_cast<int>(i), w);
+      }
+    }
+  }
+  const size_t n_filled = std::count(filled.begin(), filled.end(), 1);
+  spdlog::debug(
+      "tags: Schur: {} of {} blocks eliminated, reduced system {} columns, {:.0f} % filled",
+      blocks.size() - nf, blocks.size(), reduced, 100.0 * n_filled / filled.size());
+  if (2 * n_filled < filled.size()) return;
+  // Ceres computes its own set again (not passed: a ParameterBlockOrdering orders a group's
+  // blocks by address, so the elimination order — and the rounding — would change with the
+  // heap layout, run to run).
+  so->linear_solver_type = ceres::DENSE_SCHUR;
 }
 
 double Percentile(std::vector<double> v, double q) {
@@ -1135,6 +1228,7 @@ void TagSlam::Impl::Refine(int iterations) {
   so.max_num_iterations = iterations;
   so.num_threads = cfg.threads;
   so.logging_type = ceres::SILENT;
+  ChooseSchurSolver(&p, &so);
   ceres::Solver::Summary sum;
   ceres::Solve(so, &p, &sum);
 }
@@ -1148,7 +1242,7 @@ ceres::Solver::Options TagSlam::Impl::FinalSolverOptions() const {
   // test_14 0.44 s per iteration against 0.57 s for sparse normal Cholesky; iterative
   // Schur took 2.6 s. (test_13, 2026-12-20: linear solver 0.38 s over 8 iterations against
   // 0.35 s for dense Schur and 0.48 s for sparse normal Cholesky; dense Schur took 2.4 s
-  // on test_2.)
+  // on test_2; see ChooseSchurSolver.)
   so.linear_solver_type = ceres::SPARSE_SCHUR;
   so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   so.max_num_iterations = cfg.max_iterations;
@@ -1181,7 +1275,8 @@ Status TagSlam::Impl::FinalBatch(TagSlamReport* rep) {
                          ")");
   }
 
-  const ceres::Solver::Options so = FinalSolverOptions();
+  ceres::Solver::Options so = FinalSolverOptions();
+  ChooseSchurSolver(&p, &so);
   ceres::Solver::Summary sum;
   const auto t0 = std::chrono::steady_clock::now();
   ceres::Solve(so, &p, &sum);
@@ -1352,8 +1447,10 @@ Status TagSlam::Impl::SolveFrom(const TagSlamSolution& start, TagSlamSolution* o
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem p(po);
   if (BuildProblem(&p, nullptr, nullptr, false) == 0) return Status::Error("no variables to solve");
+  ceres::Solver::Options so = FinalSolverOptions();
+  ChooseSchurSolver(&p, &so);
   ceres::Solver::Summary sum;
-  ceres::Solve(FinalSolverOptions(), &p, &sum);
+  ceres::Solve(so, &p, &sum);
   if (!sum.IsSolutionUsable()) {
     return Status::Error("the solve from the given start failed: " + sum.message);
   }

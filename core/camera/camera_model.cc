@@ -4,6 +4,7 @@
 
 #include <Eigen/LU>
 #include <algorithm>
+#include <cmath>
 #include <sstream>
 
 namespace tunnelsam {
@@ -86,6 +87,7 @@ Status CameraModel::Create(DistortionModel model, const Eigen::Vector4d& intrins
       }
     }
   }
+  c.cos_max_angle_ = std::cos(c.max_angle_);
   *out = std::move(c);
   return Status::Ok();
 }
@@ -94,14 +96,75 @@ std::vector<double> CameraModel::DistortionCoefficients() const {
   return std::vector<double>(dist_, dist_ + num_dist_);
 }
 
+// d uv / d p by hand (the tag factors' hot path: ProjectPoint through a 3-wide Jet was ~14 %
+// of test_13's Jacobian evaluations, its atan2 and the Jet arithmetic); the chain rule of
+// ProjectPoint's formulas. false where ProjectPoint's own special cases apply (the optical
+// axis of the equidistant model, a point behind a pinhole): the caller then uses the Jet.
+bool CameraModel::AnalyticPointJacobian(const Eigen::Vector3d& p, Eigen::Vector2d* uv,
+                                        Eigen::Matrix<double, 2, 3>* J) const {
+  const double* k = dist_;
+  const double fx = intr_[0], fy = intr_[1];
+  double mx, my;
+  Eigen::Matrix<double, 2, 3> Jm;  // d (mx, my) / d p
+  if (model_ == DistortionModel::kEquidistant) {
+    const double r2 = p.x() * p.x() + p.y() * p.y();
+    if (r2 < 1e-20) return false;
+    const double r = std::sqrt(r2), rho2 = r2 + p.z() * p.z();
+    const double th = std::atan2(r, p.z()), t2 = th * th;
+    const double thd = th * (1 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))));
+    const double dthd = 1 + t2 * (3 * k[0] + t2 * (5 * k[1] + t2 * (7 * k[2] + t2 * 9 * k[3])));
+    const double ux = p.x() / r, uy = p.y() / r;
+    mx = thd * p.x() / r;  // as ProjectPoint rounds it
+    my = thd * p.y() / r;
+    // d th / d p = (z x / (r rho^2), z y / (r rho^2), -r / rho^2); d (x / r) / d (x, y) =
+    // (y^2, -x y) / r^3, d (y / r) / d (x, y) = (-x y, x^2) / r^3.
+    const Eigen::RowVector3d dth(p.z() * ux / rho2, p.z() * uy / rho2, -r / rho2);
+    const double r3 = r2 * r;
+    Jm.row(0) = dthd * ux * dth;
+    Jm.row(1) = dthd * uy * dth;
+    Jm(0, 0) += thd * p.y() * p.y() / r3;
+    Jm(0, 1) -= thd * p.x() * p.y() / r3;
+    Jm(1, 0) -= thd * p.x() * p.y() / r3;
+    Jm(1, 1) += thd * p.x() * p.x() / r3;
+  } else {
+    if (!(p.z() > 1e-12)) return false;
+    const double iz = 1 / p.z(), x = p.x() / p.z(), y = p.y() / p.z();  // as ProjectPoint
+    Eigen::Matrix<double, 2, 3> Jxy;                                    // d (x, y) / d p
+    Jxy << iz, 0, -x * iz, 0, iz, -y * iz;
+    Eigen::Matrix2d Jd = Eigen::Matrix2d::Identity();  // d (mx, my) / d (x, y)
+    if (model_ == DistortionModel::kRadtan) {
+      const double r2 = x * x + y * y;
+      const double radial = 1 + r2 * (k[0] + r2 * (k[1] + r2 * k[4]));
+      const double dradial = k[0] + r2 * (2 * k[1] + r2 * 3 * k[4]);  // d radial / d r2
+      mx = x * radial + 2 * k[2] * x * y + k[3] * (r2 + 2 * x * x);
+      my = y * radial + k[2] * (r2 + 2 * y * y) + 2 * k[3] * x * y;
+      Jd(0, 0) = radial + 2 * x * x * dradial + 2 * k[2] * y + 6 * k[3] * x;
+      Jd(0, 1) = 2 * x * y * dradial + 2 * k[2] * x + 2 * k[3] * y;
+      Jd(1, 0) = Jd(0, 1);
+      Jd(1, 1) = radial + 2 * y * y * dradial + 6 * k[2] * y + 2 * k[3] * x;
+    } else {
+      mx = x;
+      my = y;
+    }
+    Jm = Jd * Jxy;
+  }
+  (*uv)[0] = fx * mx + intr_[2];
+  (*uv)[1] = fy * my + intr_[3];
+  J->row(0) = fx * Jm.row(0);
+  J->row(1) = fy * Jm.row(1);
+  return true;
+}
+
 bool CameraModel::Project(const Eigen::Vector3d& p, Eigen::Vector2d* uv,
                           Eigen::Matrix<double, 2, 3>* J_uv_p, ParamJacobian* J_params) const {
   if (!p.allFinite()) return false;
-  const double angle = std::atan2(p.head<2>().norm(), p.z());
-  if (angle > max_angle_) return false;
+  // The angle from the optical axis beyond max_angle_ (cos is decreasing on [0, pi]); an
+  // atan2 here was ~5 % of a tag batch's Jacobian evaluations.
+  if (p.z() < cos_max_angle_ * p.norm()) return false;
   if (!J_uv_p && !J_params) {
     return ProjectPoint(model_, intr_, dist_, p.data(), uv->data());
   }
+  if (!J_params && AnalyticPointJacobian(p, uv, J_uv_p)) return true;
   if (!J_params) {
     // Only d uv / d p: a 3-wide Jet (the 12-wide one below was 8 % of a tag batch; the
     // first three derivative components are the same arithmetic either way).

@@ -107,13 +107,16 @@ class CameraModel {
   bool MaskAllows(const Eigen::Vector2d& uv) const;
 
  private:
+  bool AnalyticPointJacobian(const Eigen::Vector3d& p, Eigen::Vector2d* uv,
+                             Eigen::Matrix<double, 2, 3>* J) const;
   DistortionModel model_ = DistortionModel::kNone;
   int width_ = 0, height_ = 0;
   int num_dist_ = 0;
   double intr_[4] = {1, 1, 0, 0};
   double dist_[5] = {0, 0, 0, 0, 0};
   double max_angle_ = M_PI / 2;
-  double max_radius_ = 1e9;  // radtan: largest undistorted radius where r_d(r) increases
+  double cos_max_angle_ = 0;  // cos(max_angle_): the validity test without an atan2
+  double max_radius_ = 1e9;   // radtan: largest undistorted radius where r_d(r) increases
   std::vector<uint8_t> mask_;
 };
 

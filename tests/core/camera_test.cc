@@ -114,6 +114,39 @@ TEST(CameraModel, ProjectJacobiansAgainstCentralDifferences) {
   }
 }
 
+TEST(CameraModel, AnalyticPointJacobianMatchesTheJets) {
+  // Project with only d uv / d p takes the hand-written chain rule; with the parameter
+  // Jacobian too, the 12-wide Jet. Same pixels (bit for bit: the residuals must not move),
+  // the same Jacobian to rounding, for every model, also far off-axis and near the axis.
+  CameraModel pinhole;
+  ASSERT_TRUE(CameraModel::Create(DistortionModel::kNone, Eigen::Vector4d(400, 410, 320, 240), {},
+                                  640, 480, &pinhole)
+                  .ok());
+  for (const CameraModel& c : {Fisheye(), Radtan(), pinhole}) {
+    std::mt19937_64 rng(5);
+    std::uniform_real_distribution<double> u(-1, 1);
+    int checked = 0;
+    for (int i = 0; i < 200; ++i) {
+      Eigen::Vector3d p(u(rng), u(rng), 1.0 + 0.5 * u(rng));
+      if (i % 4 == 0) p.head<2>() *= 1e-6;
+      if (c.model() == DistortionModel::kEquidistant && i % 4 == 1) p.z() = -0.2;  // > 90°
+      Eigen::Vector2d uv, uv_jet, uv_plain;
+      Eigen::Matrix<double, 2, 3> J, J_jet;
+      CameraModel::ParamJacobian Jp;
+      const bool ok = c.Project(p, &uv, &J);
+      ASSERT_EQ(ok, c.Project(p, &uv_jet, &J_jet, &Jp)) << p.transpose();
+      ASSERT_EQ(ok, c.Project(p, &uv_plain)) << p.transpose();
+      if (!ok) continue;
+      ++checked;
+      EXPECT_EQ(uv.x(), uv_plain.x());
+      EXPECT_EQ(uv.y(), uv_plain.y());
+      EXPECT_LT((J - J_jet).norm(), 1e-12 * J_jet.norm())
+          << DistortionModelName(c.model()) << " " << p.transpose();
+    }
+    EXPECT_GT(checked, 100) << DistortionModelName(c.model());
+  }
+}
+
 TEST(CameraModel, UnprojectJacobian) {
   for (const CameraModel& c : {Fisheye(), Radtan()}) {
     for (const Eigen::Vector2d& uv :
