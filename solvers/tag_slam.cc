@@ -8,7 +8,6 @@
 #include <cmath>
 #include <deque>
 #include <functional>
-#include <memory>
 #include <optional>
 #include <set>
 #include <unordered_map>
@@ -80,14 +79,12 @@ Matrix6d DiagSqrtInfo(double rot_sigma, double pos_sigma) {
 // blocks (mostly the per-frame poses) and factorises the reduced system over the rest. Where
 // that is small and dense, a dense Cholesky of it beats the sparse one (test_13: 113 tags,
 // boards and extrinsics, 678 columns: linear solver 0.30 -> 0.26 s of the final batch); where
-// it is not,
-// dense Schur is ruinous (test_2, ~3000 columns: 2.2 s against 0.13; test_11 264 s against
-// 0.20). The set is found as Ceres finds it (greedy, lowest degree first; Ceres does not
-// expose its own).
+// it is not, dense Schur is ruinous (test_2, ~3000 columns: 2.2 s against 0.13; test_11 264 s
+// against 0.20). The set is estimated as Ceres finds it (greedy, lowest degree first; Ceres
+// does not expose its own).
 constexpr int kMaxDenseSchurDim = 1000;
 
-void ChooseSchurSolver(ceres::Problem* p, ceres::Solver::Options* so,
-                       int max_dense_dim = kMaxDenseSchurDim) {
+void ChooseSchurSolver(ceres::Problem* p, ceres::Solver::Options* so) {
   so->linear_solver_type = ceres::SPARSE_SCHUR;
   std::vector<double*> all, blocks;
   p->GetParameterBlocks(&all);
@@ -133,7 +130,7 @@ void ChooseSchurSolver(ceres::Problem* p, ceres::Solver::Options* so,
   for (size_t i = 0; i < blocks.size(); ++i) {
     if (state[i] != 1) reduced += p->ParameterBlockTangentSize(blocks[i]);
   }
-  if (reduced > max_dense_dim) return;
+  if (reduced > kMaxDenseSchurDim) return;
   // ... and dense: at least half its block pairs filled (test_13's tags are all seen together;
   // test_22's 62 remaining blocks, a chain of frames, fill a fraction and took 8.1 -> 11.8 ms
   // with dense Schur).
