@@ -10,10 +10,11 @@
 // back on their previous pose. The frame's new values are refined with the already known
 // ones held fixed, and a frame whose corner error (GTSAM's 0.5 r^2) exceeds
 // max_subgraph_error is dropped (TagSLAM's subgraph gate). Finally all accepted factors go
-// into one Levenberg-Marquardt solve (Ceres, sparse Cholesky by SuiteSparse), TagSLAM's
-// published result being a final full batch too. Covariances of tags, static bodies and
-// extrinsics follow (ceres::Covariance); a rank-deficient problem is reported by naming the
-// variables without enough constraints instead of failing.
+// into one Levenberg-Marquardt solve (Ceres' Schur complement: SuiteSparse, or dense where
+// the reduced system is small and dense), TagSLAM's published result being a final full
+// batch too. Covariances of tags, static bodies and extrinsics follow
+// (ComputeMarginalCovariances); a rank-deficient problem is reported by naming the variables
+// without enough constraints instead of failing.
 #pragma once
 
 #include <Eigen/Core>
