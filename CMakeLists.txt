@@ -29,7 +29,7 @@ find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(fmt REQUIRED)
-find_package(LAPACK REQUIRED)  # dpstrf (rank-revealing Cholesky) in the marginaliser
+find_package(LAPACK REQUIRED)  # dpstrf in the marginaliser, dtrtri in the marginal covariances
 # CHOLMOD directly (libsuitesparse-dev): the supernodal factor behind the marginal covariances
 # (solvers/marginal_covariance.cc); Ceres uses it too.
 find_path(TUNNELSAM_CHOLMOD_INCLUDE cholmod.h PATH_SUFFIXES suitesparse REQUIRED)

@@ -1281,9 +1281,10 @@ Status Estimator::SolveBatch(BatchReport* report) {
     if (round + 1 == config_.batch.rounds && config_.batch.covariance_every > 0) {
       const auto tc = Clock::now();
       // ComputeMarginalCovariances (CHOLMOD, the wanted poses ordered last) rather than
-      // ceres::Covariance's SuiteSparse QR: on bench/estimator_bench.sh's 60 s flight 2.5 s
-      // for the QR; both give the tangent-space marginals with the robust losses applied
-      // (tests/solvers/marginal_covariance_test.cc compares them).
+      // ceres::Covariance's SuiteSparse QR: on bench/estimator_bench.sh's 60 s flight 0.3 s
+      // against 2.5 s; both give the tangent-space marginals with the robust losses applied
+      // (tests/solvers/marginal_covariance_test.cc compares them; here the sigmas within
+      // 0.56 %, the regulariser's share).
       std::vector<double*> wanted;
       for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every) {
         wanted.push_back(kfs[i]->state.pose);
