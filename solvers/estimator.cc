@@ -57,12 +57,12 @@ bool WindowConfig::IsValid(std::string* why) const {
       (trust_region_strategy != "levenberg_marquardt" && trust_region_strategy != "dogleg") ||
       !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
-      !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
+      !(zupt_max_rate >= 0) || !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
           "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
-          "reassociate_tolerance and fit_chord >= 0, "
+          "reassociate_tolerance, fit_chord and zupt_max_rate >= 0, "
           "trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
           "min_knot_inlier_fraction in [0, 1]";
     }
@@ -690,10 +690,12 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   }
   // The scan placed its new knots from this keyframe's (predicted) pose.
   for (int id : new_knots) BindSlidePrior(id, knot_priors_.at(id).k0, kf);
-  kf->still = config_.factors.zero_velocity.enabled &&
-              pred.v_W.norm() <= config_.window.zupt_max_speed &&
-              ImuStillOver(imu_, t - static_cast<int64_t>(config_.window.zupt_window * 1e9), t_end,
-                           config_.static_init);
+  const Eigen::Vector3d gyro_bias = bias.gyro;
+  kf->still =
+      config_.factors.zero_velocity.enabled && pred.v_W.norm() <= config_.window.zupt_max_speed &&
+      ImuStillOver(imu_, t - static_cast<int64_t>(config_.window.zupt_window * 1e9), t_end,
+                   config_.static_init, config_.window.zupt_max_rate > 0 ? &gyro_bias : nullptr,
+                   config_.window.zupt_max_rate);
   rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);
@@ -780,14 +782,30 @@ std::set<int> Estimator::PriorKnotIds() const {
   return IdsInPrior(prior_blocks_, store_.knots(), [](auto& st) { return st.block; });
 }
 
-void Estimator::SyncMapFromStore() {
+int Estimator::SyncMapFromStore(std::string* why) {
+  // All knots at once: the batch slides runs of knots along straight stretches (the slide its
+  // weak prior leaves free), by more than a chord's tolerance relative to a neighbour's old
+  // value, and one SetKnot after another then rejected every knot of the run and reset it to
+  // the window's value — silently, with the poses kept at the batch's (seed 10 of the 60 s
+  // flight: 21 knots at the gate, the own-map z error 0.16 -> 6.6 cm).
+  std::map<int, Knot> next;
   for (const auto& [id, ks] : store_.knots()) {
     if (id >= map_.front_id() && id <= map_.back_id() && !frozen_.count(id)) {
-      if (!map_.SetKnot(id, ks->ToKnot()).ok()) {
-        ks->Set(map_.knot(id));  // an inconsistent update: keep the map's value
-      }
+      next[id] = ks->ToKnot();
     }
   }
+  const Status all = map_.SetKnots(next);
+  if (all.ok()) return 0;
+  // Knots that do not make a chain together: keep each move where it fits its neighbours.
+  int kept = 0;
+  for (const auto& [id, k] : next) {
+    if (!map_.SetKnot(id, k).ok()) {
+      store_.knot(id)->Set(map_.knot(id));  // an inconsistent update: keep the map's value
+      ++kept;
+    }
+  }
+  if (why) *why = all.message();
+  return kept;
 }
 
 void Estimator::Reactivate(int id) {
@@ -941,7 +959,10 @@ void Estimator::SolveWindow(ScanReport* rep) {
       rep->observability_ms += Ms(to, Clock::now());
     }
   }
-  SyncMapFromStore();
+  std::string why;
+  if (const int kept = SyncMapFromStore(&why)) {
+    spdlog::debug("window: {} knot moves kept back ({})", kept, why);
+  }
   MaybeRegisterTagMap();
 }
 
@@ -1312,7 +1333,13 @@ Status Estimator::SolveBatch(BatchReport* report) {
   for (const auto& [id, T] : tag_map_) {
     if (MapTag(id)) frozen_tags_.insert(id);
   }
-  SyncMapFromStore();
+  std::string why;
+  if (const int kept = SyncMapFromStore(&why)) {
+    spdlog::warn(
+        "batch: {} knots kept at their window values, their moves do not make a chain "
+        "({})",
+        kept, why);
+  }
   for (Keyframe* kf : kfs) kf->local.reset();  // one joint solution: the final map holds
   rep.keyframes = static_cast<int>(kfs.size());
   rep.knots = static_cast<int>(knots.size());

@@ -113,6 +113,11 @@ struct WindowConfig {
   // 1 m/s the 60 s flights took updates at up to 0.95 m/s (seed 4 tore its map after them);
   // 0.1 refused the final rest once the velocity had drifted to 0.11 m/s (seed 6).
   double zupt_max_speed = 0.3;  // [m/s]
+  // ... and whose mean rotation rate (gyro minus its estimated bias) over that interval is at
+  // most this [rad/s] (0: not tested). A steady turn passes the std-dev test: with it
+  // untested, every one of seeds 1-4 of the 60 s flight took false updates (true speed
+  // 0.12-0.25 m/s, turning at ~7 deg/s) at the take-off or at the gate.
+  double zupt_max_rate = 0.01;
   int observability_every = 5;  // marginal information of the newest pose every n-th scan (0 off)
   // A scan whose fitted knots have a median radial inlier fraction below this does not show
   // a circular tube (the model every factor assumes): a logged skip, not a wrong estimate.
@@ -148,6 +153,8 @@ struct WindowConfig {
     v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
     v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
     v("zupt_max_speed", zupt_max_speed, "zero velocity: not above this predicted speed [m/s]");
+    v("zupt_max_rate", zupt_max_rate,
+      "zero velocity: not above this mean rotation rate (gyro - bias) [rad/s] (0: untested)");
     v("min_knot_inlier_fraction", min_knot_inlier_fraction,
       "skip scans whose knots' median radial inlier fraction is below this (not circular)");
     v("observability_every", observability_every,
@@ -395,7 +402,9 @@ class Estimator {
   void SolveWindow(ScanReport* rep);
   void Marginalise();
   void AssociateWindow(const KnotChain& chain, int id_offset, ScanAssociationStats* stats);
-  void SyncMapFromStore();
+  // The map takes the store's knots (except frozen ones); returns how many moves were kept
+  // back because they do not make a consistent chain (`why`: the first such pair).
+  int SyncMapFromStore(std::string* why = nullptr);
   std::set<int> PriorKnotIds() const;
   // The first keyframe's gauge, velocity and bias priors (window, marginaliser, batch).
   int AddInitialPriors(FactorSink* sink,

@@ -163,6 +163,35 @@ Status KnotChain::SetKnot(int id, const Knot& k) {
   return Status::Ok();
 }
 
+Status KnotChain::SetKnots(const std::map<int, Knot>& ks) {
+  std::deque<Knot> next = knots_;
+  for (const auto& [id, k] : ks) {
+    if (id < front_id() || id > back_id()) {
+      return Status::Error("SetKnots: no knot with id " + std::to_string(id));
+    }
+    if (Status st = CheckKnot(k); !st.ok()) {
+      return Status::Error("SetKnots: knot " + std::to_string(id) + ": " + st.message());
+    }
+    next[id - front_id_] = k;
+  }
+  // Every segment with a changed end, against the new values on both sides.
+  std::vector<int> segs;
+  for (const auto& [id, k] : ks) {
+    const int i = id - front_id_;
+    if (i > 0 && (segs.empty() || segs.back() != i - 1)) segs.push_back(i - 1);
+    if (i + 1 < static_cast<int>(next.size())) segs.push_back(i);
+  }
+  for (int j : segs) {
+    const std::string what = "SetKnots (knots " + std::to_string(front_id_ + j) + ", " +
+                             std::to_string(front_id_ + j + 1) + ")";
+    if (Status st = CheckNeighbour(next[j], next[j + 1], what.c_str()); !st.ok()) return st;
+  }
+  knots_ = std::move(next);
+  for (int j : segs) segments_[j] = MakeSegment(knots_[j], knots_[j + 1]);
+  RebuildArcLengths();
+  return Status::Ok();
+}
+
 void KnotChain::RebuildArcLengths() {
   // s = 0 at knot id 0 (or at the front knot if id 0 is not in the chain).
   std::deque<double> s(knots_.size(), 0.0);

@@ -14,6 +14,7 @@
 
 #include <Eigen/Core>
 #include <deque>
+#include <map>
 #include <optional>
 #include <string>
 #include <vector>
@@ -108,6 +109,11 @@ class KnotChain {
   Status PushFront(const Knot& k);
   // Replaces a knot (estimators move knots); same checks against both neighbours.
   Status SetKnot(int id, const Knot& k);
+  // Replaces several knots at once (by id), checked as the chain they make together: an
+  // estimator that slid a run of knots along the spine moves each by more than its chord's
+  // tolerance relative to its old neighbours, so one SetKnot after another would reject
+  // them. All or nothing: on an error (naming the knot pair) the chain is unchanged.
+  Status SetKnots(const std::map<int, Knot>& knots);
 
   // Evaluation at a global parameter u (clamped to [front_id, back_id]).
   Eigen::Vector3d Position(double u) const;

@@ -38,12 +38,14 @@ bool Still(const Stats& st, const StaticInitConfig& c) {
 }  // namespace
 
 bool ImuStillOver(const std::vector<ImuSample>& s, int64_t t0_ns, int64_t t1_ns,
-                  const StaticInitConfig& c) {
+                  const StaticInitConfig& c, const Eigen::Vector3d* gyro_bias, double max_rate) {
   auto at = [](const ImuSample& a, int64_t t) { return a.t_ns < t; };
   const size_t b = std::lower_bound(s.begin(), s.end(), t0_ns, at) - s.begin();
   const size_t e = std::lower_bound(s.begin(), s.end(), t1_ns + 1, at) - s.begin();
   if (s.empty() || s.front().t_ns > t0_ns || s.back().t_ns < t1_ns || e < b + 10) return false;
-  return Still(WindowStats(s, b, e), c);
+  const Stats st = WindowStats(s, b, e);
+  if (gyro_bias && !((st.mean_g - *gyro_bias).norm() <= max_rate)) return false;
+  return Still(st, c);
 }
 
 Status FindStaticInit(const std::vector<ImuSample>& s, const StaticInitConfig& c,

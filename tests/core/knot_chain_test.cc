@@ -360,6 +360,46 @@ TEST(KnotChain, GrowsAtBothEndsWithStableArcLength) {
   EXPECT_FALSE(c.SetKnot(7, {}).ok());
 }
 
+// A run of knots slid along a straight tube (what a batch solve does with the slide its
+// weak prior leaves free): knots 4, 5 by 0.1, 0.2 m, knots 6-9 by 0.3 m. Updated one by one,
+// knot 6 is 0.2 m from the old knot 7, outside the 50 % chord tolerance, and is refused;
+// the run as a whole is a valid chain and SetKnots takes it. An inconsistent set leaves
+// the chain unchanged.
+TEST(KnotChain, SetKnotsMovesARunThatSetKnotRefusesOneByOne) {
+  MapConfig cfg;
+  cfg.chord = 0.5;
+  KnotChain c(cfg);
+  for (int i = 0; i < 10; ++i) {
+    ASSERT_TRUE(c.PushBack({Eigen::Vector3d(0.5 * i, 0, 0), Eigen::Vector3d::UnitX(), 1.0}).ok());
+  }
+  auto slide = [](int id) { return std::min(0.3, 0.1 * (id - 3)); };
+  std::map<int, Knot> slid;
+  for (int id = 4; id <= 9; ++id) {
+    slid[id] = {Eigen::Vector3d(0.5 * id + slide(id), 0, 0), Eigen::Vector3d::UnitX(), 1.0};
+  }
+  {
+    KnotChain one = c;
+    EXPECT_TRUE(one.SetKnot(4, slid[4]).ok());
+    EXPECT_TRUE(one.SetKnot(5, slid[5]).ok());
+    EXPECT_FALSE(one.SetKnot(6, slid[6]).ok());
+  }
+  ASSERT_TRUE(c.SetKnots(slid).ok());
+  for (int id = 4; id <= 9; ++id) EXPECT_EQ(c.knot(id).r.x(), 0.5 * id + slide(id));
+  EXPECT_NEAR(c.ArcLength(9), 4.8, 1e-12);
+  EXPECT_NEAR(c.Position(6.5).x(), 3.55, 1e-12);  // segments rebuilt from the new knots
+  // Knot 6 slid back and knot 7 put behind it: the chord between them points backwards.
+  const KnotChain before = c;
+  std::map<int, Knot> bad = {{6, {Eigen::Vector3d(3.2, 0, 0), Eigen::Vector3d::UnitX(), 1.0}},
+                             {7, {Eigen::Vector3d(3.0, 0, 0), Eigen::Vector3d::UnitX(), 1.0}}};
+  const Status st = c.SetKnots(bad);
+  ASSERT_FALSE(st.ok());
+  EXPECT_NE(st.message().find("knots 6, 7"), std::string::npos) << st.message();
+  for (int id = 0; id <= 9; ++id) EXPECT_EQ(c.knot(id).r, before.knot(id).r) << id;
+  EXPECT_EQ(c.ArcLength(9), before.ArcLength(9));
+  EXPECT_FALSE(c.SetKnots({{12, slid[4]}}).ok());  // no such knot
+  EXPECT_TRUE(c.SetKnots({}).ok());
+}
+
 TEST(KnotChain, KnotMetricAndClosestToKnot) {
   const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), 1};
   const Knot b{Eigen::Vector3d(3, 4, 0), Eigen::Vector3d(0, 1, 0), 1};

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include "core/common/gravity.h"
 #include "datasets/imu_simulator.h"
 #include "datasets/scene.h"
@@ -106,6 +108,38 @@ TEST(StaticInitializer, StillnessOverAnIntervalIsTheRestOnly) {
   EXPECT_FALSE(ImuStillOver(s.imu, -100'000'000, 400'000'000, c));
   EXPECT_FALSE(ImuStillOver(s.imu, s.imu.back().t_ns - 100, s.imu.back().t_ns + 100, c));
   EXPECT_FALSE(ImuStillOver({}, 0, 1, c));
+}
+
+// A steady turn in place (yaw at 0.12 rad/s, ~7 deg/s, as the simulated multirotor turns at
+// the gate) has no more gyro spread than rest: only the rotation-rate test against the gyro
+// bias tells the two apart. Rest passes it with a bias estimate a few mrad/s off.
+TEST(StaticInitializer, ASteadyTurnIsNotStillAgainstTheGyroBias) {
+  const Eigen::Vector3d bg(1.6e-3, -0.7e-3, 0.4e-3);
+  std::mt19937 rng(7);
+  std::normal_distribution<double> n01;
+  auto stream = [&](double yaw_rate) {
+    std::vector<ImuSample> imu;
+    for (int i = 0; i <= 200; ++i) {  // 1 s at 200 Hz, the simulator's noise per sample
+      ImuSample m;
+      m.t_ns = i * 5'000'000LL;
+      m.acc =
+          Eigen::Vector3d(0, 0, kGravity) + 0.028 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+      m.gyro = bg + Eigen::Vector3d(0, 0, yaw_rate) +
+               0.0024 * Eigen::Vector3d(n01(rng), n01(rng), n01(rng));
+      imu.push_back(m);
+    }
+    return imu;
+  };
+  const StaticInitConfig c;
+  const std::vector<ImuSample> turn = stream(0.12), rest = stream(0.0);
+  EXPECT_TRUE(ImuStillOver(turn, 0, 1'000'000'000, c));  // the spread test alone is fooled
+  EXPECT_FALSE(ImuStillOver(turn, 0, 1'000'000'000, c, &bg, 0.01));
+  EXPECT_TRUE(ImuStillOver(rest, 0, 1'000'000'000, c, &bg, 0.01));
+  const Eigen::Vector3d off = bg + Eigen::Vector3d(3e-3, -3e-3, 3e-3);
+  EXPECT_TRUE(ImuStillOver(rest, 0, 1'000'000'000, c, &off, 0.01));
+  // A turn at 0.6 deg/s is still to a 0.01 rad/s test, at 1.2 deg/s it is not.
+  EXPECT_TRUE(ImuStillOver(stream(0.008), 0, 1'000'000'000, c, &bg, 0.01));
+  EXPECT_FALSE(ImuStillOver(stream(0.02), 0, 1'000'000'000, c, &bg, 0.01));
 }
 
 }  // namespace
