@@ -787,7 +787,7 @@ int Estimator::SyncMapFromStore(std::string* why) {
   // weak prior leaves free), by more than a chord's tolerance relative to a neighbour's old
   // value, and one SetKnot after another then rejected every knot of the run and reset it to
   // the window's value — silently, with the poses kept at the batch's (seed 10 of the 60 s
-  // flight: 21 knots at the gate, the own-map z error 0.16 -> 6.6 cm).
+  // flight: 21 knots at the gate refused, own-map z error 6.6 cm instead of 0.16).
   std::map<int, Knot> next;
   for (const auto& [id, ks] : store_.knots()) {
     if (id >= map_.front_id() && id <= map_.back_id() && !frozen_.count(id)) {

@@ -56,8 +56,8 @@ Status FindStaticInit(const std::vector<ImuSample>& imu, const StaticInitConfig&
 // `imu` in time order. The zero-velocity detector of the estimator. With `gyro_bias` (a
 // current estimate), also the mean rotation rate |mean(gyro) - gyro_bias| must be at most
 // `max_rate` [rad/s]: a steady turn has no gyro spread at all, and the std-dev test alone
-// passed a multirotor yawing at 7 deg/s while it drifted at 0.15 m/s (every seed of the 60 s
-// flights had such false stops, at the take-off and at the gate).
+// passed a multirotor yawing at 7 deg/s while it drifted at 0.15 m/s (seeds 1-4 of the 60 s
+// flight had such false stops, at the take-off and at the gate).
 bool ImuStillOver(const std::vector<ImuSample>& imu, int64_t t0_ns, int64_t t1_ns,
                   const StaticInitConfig& config, const Eigen::Vector3d* gyro_bias = nullptr,
                   double max_rate = 0);

@@ -297,14 +297,17 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
 // without tags, for the defaults and the latency options (window.fit_chord 1 m with
 // knots.slab 0.5, window.reassociate_tolerance 1 cm; until 2026-12-23 the second set was
 // the settings before 2026-12-20: Levenberg-Marquardt restarted at Ceres' radius every scan,
-// tag detections dropped with their keyframes); docs/ESTIMATOR.md has the tables.
+// tag detections dropped with their keyframes), and tunnel_tags.revisit "constant" (a frozen
+// tag seen again is a fixed landmark); docs/ESTIMATOR.md and docs/TAGS.md have the tables.
 TEST(EstimatorTags, DISABLED_SeedSweep) {
   EstimatorConfig fast;
   fast.window.fit_chord = 1.0;
   fast.knots.slab = 0.5;
   fast.window.reassociate_tolerance = 0.01;
-  const std::pair<const char*, EstimatorConfig> configs[] = {{"defaults", EstimatorConfig()},
-                                                             {"latency", fast}};
+  EstimatorConfig revisit;
+  revisit.tags.revisit = "constant";
+  const std::pair<const char*, EstimatorConfig> configs[] = {
+      {"defaults", EstimatorConfig()}, {"latency", fast}, {"constant", revisit}};
   for (int seed = 1; seed <= 6; ++seed) {
     const auto f = MakeFlight(seed);
     const Streams streams = MakeStreams(*f, seed);
