@@ -1,6 +1,7 @@
 // Spinning and planar lidar simulation against a Scene. Every firing is cast from the pose
 // the robot has at that firing's time (points are measured while the robot moves) and
-// reported in the lidar frame at the scan's start with its own time offset t. Range noise,
+// reported, like a real driver's points, in the lidar frame at that firing's time, with its
+// offset t from the scan's start (the estimator de-skews them to the start). Range noise,
 // angular jitter, dropouts on the drainage strip and wet patches (and multipath returns
 // from the water), max range.
 #pragma once
