@@ -144,24 +144,7 @@ Status KnotChain::PushFront(const Knot& k) {
   return Status::Ok();
 }
 
-Status KnotChain::SetKnot(int id, const Knot& k) {
-  if (id < front_id() || id > back_id()) {
-    return Status::Error("SetKnot: no knot with id " + std::to_string(id));
-  }
-  if (Status st = CheckKnot(k); !st.ok()) return st;
-  const int i = id - front_id_;
-  if (i > 0) {
-    if (Status st = CheckNeighbour(knots_[i - 1], k, "SetKnot"); !st.ok()) return st;
-  }
-  if (i + 1 < static_cast<int>(knots_.size())) {
-    if (Status st = CheckNeighbour(k, knots_[i + 1], "SetKnot"); !st.ok()) return st;
-  }
-  knots_[i] = k;
-  if (i > 0) segments_[i - 1] = MakeSegment(knots_[i - 1], knots_[i]);
-  if (i < static_cast<int>(segments_.size())) segments_[i] = MakeSegment(knots_[i], knots_[i + 1]);
-  RebuildArcLengths();
-  return Status::Ok();
-}
+Status KnotChain::SetKnot(int id, const Knot& k) { return SetKnots({{id, k}}); }
 
 Status KnotChain::SetKnots(const std::map<int, Knot>& ks) {
   std::deque<Knot> next = knots_;
