@@ -104,31 +104,48 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
   }
 
   bool Evaluate(double const* const* x, double* residuals, double** jacobians) const override {
-    using Vec3 = Eigen::Vector3d;
-    const double* pose = x[0];
-    const double* ka = x[1];
-    const double* kb = x[2];
-    const Eigen::Map<const Vec3> p(pose);
-    const Eigen::Map<const Eigen::Quaterniond> q(pose + 3);
-    const Vec3 w = q * p_B_ + p;
-    // Control points, with their Jacobian w.r.t. (r_a, t_a, r_b, t_b) when needed.
     const bool need_knots = jacobians && (jacobians[1] || jacobians[2]);
-    Vec3 P[4];
+    Eigen::Vector3d P[4];
     Eigen::Matrix<double, 3, 12> dP[4];
-    if (need_knots) {
+    ControlPoints(x[1], x[2], need_knots, P, dP);
+    EvaluatePoint(p_B_, inv_sigma_, P, dP, x, residuals, jacobians);
+    return true;
+  }
+
+  // The segment's control points of knots a, b [r, t, rho]; with their Jacobian w.r.t.
+  // (r_a, t_a, r_b, t_b) when with_jacobian (dP is left alone otherwise).
+  static void ControlPoints(const double* ka, const double* kb, bool with_jacobian,
+                            Eigen::Vector3d P[4], Eigen::Matrix<double, 3, 12> dP[4]) {
+    using Vec3 = Eigen::Vector3d;
+    if (with_jacobian) {
       SegmentControlPoints(ka, kb, P, dP);
     } else {
       BezierControlPoints<double>(Vec3(ka[0], ka[1], ka[2]), Vec3(ka[3], ka[4], ka[5]).normalized(),
                                   Vec3(kb[0], kb[1], kb[2]), Vec3(kb[3], kb[4], kb[5]).normalized(),
                                   P);
     }
+  }
+
+  // The residual of the body-frame point p_B (and its ambient Jacobians where asked) given
+  // the segment's control points P (and dP when jacobians[1] or [2] is asked for).
+  static void EvaluatePoint(const Eigen::Vector3d& p_B, double inv_sigma,
+                            const Eigen::Vector3d P[4], const Eigen::Matrix<double, 3, 12> dP[4],
+                            double const* const* x, double* residuals, double** jacobians) {
+    using Vec3 = Eigen::Vector3d;
+    const double* pose = x[0];
+    const double* ka = x[1];
+    const double* kb = x[2];
+    const Eigen::Map<const Vec3> p(pose);
+    const Eigen::Map<const Eigen::Quaterniond> q(pose + 3);
+    const Vec3 w = q * p_B + p;
+    const bool need_knots = jacobians && (jacobians[1] || jacobians[2]);
     const double u = cylinder_detail::ClosestParameter(P, w);
     const Vec3 B = BezierPoint(P, u);
     const Vec3 e = w - B;
     const double dist = e.norm();
     const double rho_a = ka[6], rho_b = kb[6];
-    residuals[0] = (dist - SegmentRadius(rho_a, rho_b, u)) * inv_sigma_;
-    if (!jacobians) return true;
+    residuals[0] = (dist - SegmentRadius(rho_a, rho_b, u)) * inv_sigma;
+    if (!jacobians) return;
     const Vec3 n = dist > 1e-12 ? Vec3(e / dist) : Vec3::Zero();
     // du*/dw and du*/dP_i (zero at a clamped end, as in the residual's definition).
     const Vec3 d1 = BezierDerivative(P, u);
@@ -139,12 +156,12 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
     const double b[4] = {g * g * g, 3 * g * g * u, 3 * g * u * u, u * u * u};
     const double db[4] = {-3 * g * g, 3 * g * g - 6 * g * u, 6 * g * u - 3 * u * u, 3 * u * u};
     // dr/dw = (n - slope du/dw) / sigma, du/dw = B' / g'.
-    const Vec3 dr_dw = (n - (interior ? slope / gp : 0.0) * d1) * inv_sigma_;
+    const Vec3 dr_dw = (n - (interior ? slope / gp : 0.0) * d1) * inv_sigma;
     if (jacobians[0]) {
       Eigen::Map<Eigen::Matrix<double, 1, 7>> J(jacobians[0]);
       J.head<3>() = dr_dw.transpose();
       // w = v + 2 s (u x v) + 2 u x (u x v) for q = (u, s), v = p_B (Eigen's product).
-      const Vec3 uq = q.vec(), v = p_B_;
+      const Vec3 uq = q.vec(), v = p_B;
       const double s = q.w();
       Eigen::Matrix3d vx;
       vx << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
@@ -159,20 +176,19 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
       for (int i = 0; i < 4; ++i) {
         Vec3 dr_dP = -b[i] * n;
         if (interior) dr_dP += slope * (b[i] * d1 - db[i] * e) / gp;
-        dr_dx += (dr_dP * inv_sigma_).transpose() * dP[i];
+        dr_dx += (dr_dP * inv_sigma).transpose() * dP[i];
       }
       if (jacobians[1]) {
         Eigen::Map<Eigen::Matrix<double, 1, 7>> J(jacobians[1]);
         J.head<6>() = dr_dx.head<6>();
-        J(6) = -g * inv_sigma_;
+        J(6) = -g * inv_sigma;
       }
       if (jacobians[2]) {
         Eigen::Map<Eigen::Matrix<double, 1, 7>> J(jacobians[2]);
         J.head<6>() = dr_dx.tail<6>();
-        J(6) = -u * inv_sigma_;
+        J(6) = -u * inv_sigma;
       }
     }
-    return true;
   }
 
  private:

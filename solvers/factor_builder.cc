@@ -3,10 +3,12 @@
 #include <ceres/ceres.h>
 
 #include <cmath>
+#include <map>
+#include <memory>
 
 #include "core/geometry/manifolds.h"
 #include "factors/bias_random_walk_factor.h"
-#include "factors/cylinder_point_factor.h"
+#include "factors/cylinder_segment_factor.h"
 #include "factors/gauge_prior_factor.h"
 #include "factors/imu_factor.h"
 #include "factors/keyframe_tag_factor.h"
@@ -182,14 +184,22 @@ int FactorBuilder::AddCylinder(FactorSink* sink, KeyframeState* kf,
                                const std::vector<PointAssociation>& assoc,
                                StateStore* store) const {
   if (!factors_.cylinder.enabled) return 0;
+  // One residual block per segment (CylinderSegmentFactor), its points in association order.
+  std::map<int, std::unique_ptr<CylinderSegmentFactor>> blocks;
   int n = 0;
   for (const PointAssociation& a : assoc) {
-    KnotState* ka = store->knot(a.segment);
-    KnotState* kb = store->knot(a.segment + 1);
-    if (!ka || !kb || a.point < 0 || a.point >= static_cast<int>(points.size())) continue;
-    sink->Add(CylinderPointFactor::Create(points[a.point].p_L, T_B_L_, a.sigma),
-              factors_.cylinder.MakeLoss(), {kf->pose, ka->block, kb->block});
+    if (!store->knot(a.segment) || !store->knot(a.segment + 1) || a.point < 0 ||
+        a.point >= static_cast<int>(points.size())) {
+      continue;
+    }
+    auto& f = blocks[a.segment];
+    if (!f) f = std::make_unique<CylinderSegmentFactor>(T_B_L_, factors_.cylinder.MakeLoss());
+    f->AddPoint(points[a.point].p_L, a.sigma);
     ++n;
+  }
+  for (auto& [segment, f] : blocks) {
+    sink->Add(f.release(), nullptr,
+              {kf->pose, store->knot(segment)->block, store->knot(segment + 1)->block});
   }
   return n;
 }

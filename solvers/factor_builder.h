@@ -107,7 +107,9 @@ class FactorBuilder {
                                           const std::vector<ScanPoint>& points,
                                           const KnotChain& chain,
                                           ScanAssociationStats* stats) const;
-  // factors.cylinder: a CylinderPointFactor on (pose, knot a, knot b) per association.
+  // factors.cylinder: the associations' CylinderPointFactor residuals, one
+  // CylinderSegmentFactor block (robust loss inside) per segment on (pose, knot a, knot b).
+  // Returns the number of points.
   int AddCylinder(FactorSink* sink, KeyframeState* kf, const std::vector<ScanPoint>& points,
                   const std::vector<PointAssociation>& assoc, StateStore* store) const;
   // SelectScanPoints + Associate (against the store's chain) + AddCylinder.

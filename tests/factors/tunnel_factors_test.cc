@@ -7,8 +7,10 @@
 #include "core/geometry/so3.h"
 #include "datasets/analytic_spine.h"
 #include "factors/cylinder_point_factor.h"
+#include "factors/cylinder_segment_factor.h"
 #include "factors/knot_bend_change_factor.h"
 #include "factors/knot_chain_factor.h"
+#include "factors/knot_manifold.h"
 #include "factors/knot_slide_prior.h"
 #include "factors/knot_slide_relative_prior.h"
 #include "factors/normal_tangent_factor.h"
@@ -200,6 +202,108 @@ TEST(CylinderPointFactor, MemoisedSegmentsFollowTheKnotValues) {
   ka[1] -= 0.02;
   ka[4] -= 0.01;
   EXPECT_EQ(check(ka, kb), r0);
+}
+
+// One CylinderSegmentFactor with the loss inside against one CylinderPointFactor block per
+// point with Ceres' loss: the same cost, gradient and Gauss-Newton matrix (so the same
+// steps), with and without a robust loss, with outliers the loss down-weights; and a solve
+// of the pose from a perturbed start ends at the same values and cost (the pose with both
+// knots is not determined by one segment's points: there the two runs drift apart in the
+// null space at rounding level).
+TEST(CylinderSegmentFactor, SameCostGradientAndStepsAsOneBlockPerPoint) {
+  const KnotChain c = Bend(1.5, 1.9);
+  const int seg = 3;
+  const Pose T_B_L(so3::ExpQuat(Eigen::Vector3d(0.1, 0.2, -0.1)), Eigen::Vector3d(0.05, 0, 0.1));
+  const Pose T(so3::ExpQuat(Eigen::Vector3d(0.02, -0.03, 0.3)), c.Position(seg + 0.4));
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n(0, 1);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<double> sigmas;
+  for (int i = 0; i < 40; ++i) {
+    const double f = 0.05 + 0.9 * (i + 0.5) / 40;
+    const double ang = 2 * M_PI * i / 7.3;
+    const Eigen::Matrix3d A = c.FrameA(seg + f);
+    // Every 8th point 20 cm inside the wall (an obstacle): the Cauchy loss down-weights it.
+    const double rho = c.knot(seg).rho + 0.4 * f * (c.knot(seg + 1).rho - c.knot(seg).rho) +
+                       (i % 8 == 0 ? -0.2 : 0.01 * n(rng));
+    const Eigen::Vector3d w =
+        c.Position(seg + f) + rho * (std::cos(ang) * A.col(1) + std::sin(ang) * A.col(2));
+    pts.push_back((T * T_B_L).Inverse() * w);
+    sigmas.push_back(0.01 + 0.002 * (i % 3));
+  }
+  for (const std::string loss : {"cauchy", "none"}) {
+    auto make_loss = [&]() -> ceres::LossFunction* {
+      return loss == "none" ? nullptr : new ceres::CauchyLoss(2.5);
+    };
+    double pose[2][7], ka[2][7], kb[2][7];
+    ceres::Problem problems[2];
+    for (int v = 0; v < 2; ++v) {
+      PoseArray(Pose(so3::ExpQuat(Eigen::Vector3d(0.01, 0, -0.02)) * T.q,
+                     T.p + Eigen::Vector3d(0.03, -0.02, 0.04)),
+                pose[v]);
+      KnotArray(c.knot(seg), ka[v]);
+      KnotArray(c.knot(seg + 1), kb[v]);
+      ka[v][1] += 0.01, kb[v][6] += 0.02;
+      ceres::Problem& pr = problems[v];
+      pr.AddParameterBlock(pose[v], 7, new PoseManifold);
+      pr.AddParameterBlock(ka[v], 7, new KnotManifold);
+      pr.AddParameterBlock(kb[v], 7, new KnotManifold);
+    }
+    auto* seg_f = new CylinderSegmentFactor(T_B_L, make_loss());
+    for (size_t i = 0; i < pts.size(); ++i) {
+      problems[0].AddResidualBlock(CylinderPointFactor::Create(pts[i], T_B_L, sigmas[i]),
+                                   make_loss(), pose[0], ka[0], kb[0]);
+      seg_f->AddPoint(pts[i], sigmas[i]);
+    }
+    EXPECT_EQ(seg_f->num_residuals(), static_cast<int>(pts.size()) + 1);
+    problems[1].AddResidualBlock(seg_f, nullptr, pose[1], ka[1], kb[1]);
+    double cost[2];
+    std::vector<double> grad[2];
+    Eigen::MatrixXd H[2];
+    for (int v = 0; v < 2; ++v) {
+      ceres::CRSMatrix J;
+      ASSERT_TRUE(
+          problems[v].Evaluate(ceres::Problem::EvaluateOptions(), &cost[v], nullptr, &grad[v], &J));
+      Eigen::MatrixXd Jd = Eigen::MatrixXd::Zero(J.num_rows, J.num_cols);
+      for (int r = 0; r < J.num_rows; ++r) {
+        for (int k = J.rows[r]; k < J.rows[r + 1]; ++k) Jd(r, J.cols[k]) = J.values[k];
+      }
+      H[v] = Jd.transpose() * Jd;
+    }
+    SCOPED_TRACE(loss);
+    EXPECT_NEAR(cost[1], cost[0], 1e-12 * cost[0]);
+    ASSERT_EQ(grad[0].size(), grad[1].size());
+    const double gmax =
+        Eigen::Map<const Eigen::VectorXd>(grad[0].data(), grad[0].size()).lpNorm<Eigen::Infinity>();
+    for (size_t k = 0; k < grad[0].size(); ++k) EXPECT_NEAR(grad[1][k], grad[0][k], 1e-10 * gmax);
+    EXPECT_LT((H[1] - H[0]).norm(), 1e-10 * H[0].norm());
+    if (loss == "cauchy") {  // the loss acted: without it the cost is larger
+      double plain = 0;
+      for (size_t i = 0; i < pts.size(); ++i) {
+        std::unique_ptr<ceres::CostFunction> f(
+            CylinderPointFactor::Create(pts[i], T_B_L, sigmas[i]));
+        double r = 0;
+        const double* x[3] = {pose[0], ka[0], kb[0]};
+        ASSERT_TRUE(f->Evaluate(x, &r, nullptr));
+        plain += 0.5 * r * r;
+      }
+      EXPECT_GT(plain, 2 * cost[0]);
+    }
+    double final_cost[2];
+    for (int v = 0; v < 2; ++v) {
+      problems[v].SetParameterBlockConstant(ka[v]);
+      problems[v].SetParameterBlockConstant(kb[v]);
+      ceres::Solver::Options so;
+      so.max_num_iterations = 20;
+      so.function_tolerance = so.gradient_tolerance = so.parameter_tolerance = 0;
+      ceres::Solver::Summary sum;
+      ceres::Solve(so, &problems[v], &sum);
+      final_cost[v] = sum.final_cost;
+      EXPECT_LT(sum.final_cost, 0.9 * sum.initial_cost);
+    }
+    EXPECT_NEAR(final_cost[1], final_cost[0], 1e-10 * final_cost[0]);
+    for (int k = 0; k < 7; ++k) EXPECT_NEAR(pose[1][k], pose[0][k], 1e-9);
+  }
 }
 
 TEST(TunnelFactors, JacobiansAgainstNumericDifferentiation) {
