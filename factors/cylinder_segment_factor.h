@@ -33,13 +33,13 @@ namespace tunnelsam {
 
 class CylinderSegmentFactor final : public ceres::CostFunction {
  public:
-  // One point: p_L in the lidar frame, sigma along the tunnel normal [m]. The loss (may be
-  // null) is owned.
+  // T_B_L: the lidar in the body frame; the loss (may be null) is owned.
   CylinderSegmentFactor(const Pose& T_B_L, ceres::LossFunction* loss) : T_B_L_(T_B_L), loss_(loss) {
     mutable_parameter_block_sizes()->assign({7, 7, 7});
     set_num_residuals(1);
   }
 
+  // One more point: p_L in the lidar frame, sigma along the tunnel normal [m].
   void AddPoint(const Eigen::Vector3d& p_L, double sigma) {
     points_.push_back({T_B_L_ * p_L, 1.0 / sigma});
     set_num_residuals(static_cast<int>(points_.size()) + 1);
