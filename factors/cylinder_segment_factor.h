@@ -10,7 +10,7 @@
 // once.
 //
 // The loss inside the block reproduces Ceres' per-block loss exactly for one-row blocks
-// (internal/ceres/corrector.cc): row i carries the corrected residual sqrt(rho'_i) r_i and
+// (factors/robust_correction.h): row i carries the corrected residual sqrt(rho'_i) r_i and
 // Jacobian sqrt(rho'_i) J_i (for the concave losses we offer, rho'' <= 0; the general Triggs
 // correction is applied where rho'' > 0), so J^T J and J^T r, hence every Gauss-Newton step,
 // equal the per-point blocks'. The cost 0.5 sum rho(r_i^2) differs from 0.5 sum (corrected
@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "factors/cylinder_point_factor.h"
+#include "factors/robust_correction.h"
 
 namespace tunnelsam {
 
@@ -61,18 +62,12 @@ class CylinderSegmentFactor final : public ceres::CostFunction {
       CylinderPointFactor::EvaluatePoint(points_[i].p_B, points_[i].inv_sigma, P, dP, x,
                                          residuals + i, jacobians ? row : nullptr);
       if (!loss_) continue;
-      const double r = residuals[i], s = r * r;
-      double rho[3];
-      loss_->Evaluate(s, rho);
-      const double sqrt_rho1 = std::sqrt(std::max(rho[1], 0.0));
-      double residual_scale = sqrt_rho1, jacobian_scale = sqrt_rho1;
-      if (s > 0 && rho[2] > 0 && rho[1] > 0) {  // Triggs' correction, one row
-        const double alpha = 1 - std::sqrt(1 + 2 * s * rho[2] / rho[1]);
-        residual_scale = sqrt_rho1 / (1 - alpha);
-        jacobian_scale = sqrt_rho1 * (1 - alpha);
-      }
-      residuals[i] = residual_scale * r;
-      cost_gap += rho[0] - residuals[i] * residuals[i];
+      const double r = residuals[i];
+      const RobustCorrection c = CorrectionFor(*loss_, r * r);
+      // One row: J - (alpha / r^2) r r J = (1 - alpha) J.
+      const double jacobian_scale = c.sqrt_rho1 * (1 - c.alpha);
+      residuals[i] = c.residual_scale * r;
+      cost_gap += c.rho - residuals[i] * residuals[i];
       if (jacobians) {
         for (int k = 0; k < 3; ++k) {
           if (!row[k]) continue;

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <cstddef>
 
+#include "factors/robust_correction.h"
+
 // LAPACK (Fortran; gfortran's hidden length of the character argument last).
 extern "C" void dpstrf_(const char* uplo, const int* n, double* a, const int* lda, int* piv,
                         int* rank, const double* tol, double* work, int* info, size_t uplo_len);
@@ -36,29 +38,20 @@ void Marginalizer::Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
 
 namespace {
 
-// Ceres' robust-loss correction (internal/ceres/corrector.cc, Triggs et al. 1999): scales
-// residual and Jacobian so that J^T J and J^T r are the robustified Gauss-Newton terms.
+// The robust-loss correction of a whole block (factors/robust_correction.h).
 void ApplyLoss(const ceres::LossFunction* loss, Eigen::VectorXd* r,
                std::vector<RowMatrix>* jacobians) {
   if (!loss) return;
   const double sq = r->squaredNorm();
-  double rho[3];
-  loss->Evaluate(sq, rho);
-  const double sqrt_rho1 = std::sqrt(std::max(rho[1], 0.0));
-  double alpha = 0;
-  if (sq > 0 && rho[2] > 0) {
-    const double D = 1 + 2 * sq * rho[2] / rho[1];
-    alpha = 1 - std::sqrt(std::max(D, 0.0));
-  }
-  const double residual_scale = sqrt_rho1 / (1 - alpha);
+  const RobustCorrection c = CorrectionFor(*loss, sq);
   for (RowMatrix& J : *jacobians) {
-    if (sq > 0 && alpha != 0) {
-      J = sqrt_rho1 * (J - (alpha / sq) * (*r) * (r->transpose() * J));
+    if (sq > 0 && c.alpha != 0) {
+      J = c.sqrt_rho1 * (J - (c.alpha / sq) * (*r) * (r->transpose() * J));
     } else {
-      J *= sqrt_rho1;
+      J *= c.sqrt_rho1;
     }
   }
-  *r *= residual_scale;
+  *r *= c.residual_scale;
 }
 
 struct Scaled {
