@@ -20,7 +20,9 @@ rm -rf "$W/estimate"
 import json, sys
 s = json.load(open(sys.argv[1]))
 l, b = s["latency"], s.get("batch", {})
-print(f"machine: {open('/proc/cpuinfo').read().split('model name')[1].split(':')[1].splitlines()[0].strip()}")
+import os
+blas = os.path.realpath('/usr/lib/x86_64-linux-gnu/libblas.so.3')
+print(f"machine: {open('/proc/cpuinfo').read().split('model name')[1].split(':')[1].splitlines()[0].strip()}; BLAS {blas}")
 print(f"window: {l['n']} scans, latency per scan p50 {l['p50_ms']:.1f} ms, p90 {l['p90_ms']:.1f} ms, "
       f"p99 {l['p99_ms']:.1f} ms, max {l['max_ms']:.1f} ms; window wall {s['window_wall_s']:.1f} s")
 if b:

@@ -2,9 +2,13 @@
 # Installs every Debian 12 package tunnelsam needs (run as root on a fresh machine).
 # Idempotent: packages already present are skipped by apt.
 set -euo pipefail
+# libopenblas0-serial: Debian's libceres3 pulls in ATLAS (a generic build) as the BLAS/LAPACK
+# alternative; single-threaded OpenBLAS (priority 90 > 35) takes it over, which makes the
+# window's Ceres / CHOLMOD solve ~1 ms a scan faster (docs/ESTIMATOR.md, "Latency").
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libceres-dev libsuitesparse-dev liblapack-dev libgoogle-glog-dev libgflags-dev
+  libopenblas0-serial
   libpcl-dev libopencv-dev libapriltag-dev
   libyaml-cpp-dev libcli11-dev nlohmann-json3-dev libfmt-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev

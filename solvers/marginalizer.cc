@@ -136,23 +136,44 @@ Status Marginalizer::Compute(std::unique_ptr<MarginalizationPriorFactor>* prior,
       return Status::Error("marginalisation: a residual block failed to evaluate");
     }
     ApplyLoss(res->loss.get(), &r, &Ja);
-    // Tangent-space Jacobians of the variable blocks.
-    std::vector<std::pair<int, Eigen::MatrixXd>> Jt;
+    // Tangent-space Jacobians of the variable blocks side by side (Jc), then one product
+    // Jc^T Jc scattered into H by blocks: the previous prior's residual reaches ~25 blocks,
+    // and one product per pair of them (625 small GEMMs) cost more than the arithmetic.
+    std::vector<const Block*> var(sizes.size(), nullptr);  // null: a constant
+    std::vector<int> at(sizes.size(), 0);                  // column offset in Jc
+    int width = 0;
     for (size_t i = 0; i < sizes.size(); ++i) {
       auto it = blocks_.find(res->blocks[i]);
-      if (it == blocks_.end()) continue;  // a constant
-      const Block& b = it->second;
+      if (it == blocks_.end()) continue;
+      var[i] = &it->second;
+      at[i] = width;
+      width += it->second.tangent;
+    }
+    Eigen::MatrixXd Jc(nr, width);
+    for (size_t i = 0; i < sizes.size(); ++i) {
+      if (!var[i]) continue;
+      const Block& b = *var[i];
       if (b.manifold) {
         RowMatrix P(b.ambient, b.tangent);
         b.manifold->PlusJacobian(res->blocks[i], P.data());
-        Jt.emplace_back(b.offset, Ja[i] * P);
+        Jc.middleCols(at[i], b.tangent).noalias() = Ja[i] * P;
       } else {
-        Jt.emplace_back(b.offset, Ja[i]);
+        Jc.middleCols(at[i], b.tangent) = Ja[i];
       }
     }
-    for (const auto& [oi, Ji] : Jt) {
-      g.segment(oi, Ji.cols()) += Ji.transpose() * r;
-      for (const auto& [oj, Jj] : Jt) H.block(oi, oj, Ji.cols(), Jj.cols()) += Ji.transpose() * Jj;
+    Eigen::MatrixXd Hc = Eigen::MatrixXd::Zero(width, width);
+    Hc.selfadjointView<Eigen::Lower>().rankUpdate(Jc.transpose());
+    const Eigen::MatrixXd Hf = Hc.selfadjointView<Eigen::Lower>();
+    const Eigen::VectorXd gc = Jc.transpose() * r;
+    for (size_t i = 0; i < sizes.size(); ++i) {
+      if (!var[i]) continue;
+      const int oi = var[i]->offset, wi = var[i]->tangent;
+      g.segment(oi, wi) += gc.segment(at[i], wi);
+      for (size_t j = 0; j < sizes.size(); ++j) {
+        if (!var[j]) continue;
+        H.block(oi, var[j]->offset, wi, var[j]->tangent) +=
+            Hf.block(at[i], at[j], wi, var[j]->tangent);
+      }
     }
   }
   if (!H.allFinite()) return Status::Error("marginalisation: non-finite information");
