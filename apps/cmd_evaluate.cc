@@ -323,7 +323,9 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
                 {"outside_truth", me.outside},
                 {"radius_pct", QJson(me.radius_pct)},
                 {"spine_distance_m", QJson(me.spine_distance)},
-                {"inclination_deg", QJson(me.inclination_deg)}};
+                {"inclination_deg", QJson(me.inclination_deg)},
+                {"inclination_shape_deg", QJson(me.inclination_shape_deg)},
+                {"profile_shift_m", me.profile_shift_m}};
   }
   if (Status st = EvaluateTags(o, d, ev, intrinsic, &j); !st.ok()) {
     return spdlog::error("{}", st.message()), 2;
@@ -405,11 +407,14 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   if (j.contains("map")) {
     report += fmt::format(
         "\nMap: {} knots ({} beyond the truth); radius error RMSE {:.3f} %, spine distance "
-        "RMSE {:.2f} cm, inclination RMSE {:.3f} deg.\n",
+        "RMSE {:.2f} cm, inclination RMSE {:.3f} deg (the inclination profile's shape: "
+        "{:.3f} deg RMSE after the best shift along the spine, {:+.2f} m).\n",
         j["map"]["knots"].get<size_t>(), j["map"]["outside_truth"].get<size_t>(),
         j["map"]["radius_pct"]["rmse"].get<double>(),
         100 * j["map"]["spine_distance_m"]["rmse"].get<double>(),
-        j["map"]["inclination_deg"]["rmse"].get<double>());
+        j["map"]["inclination_deg"]["rmse"].get<double>(),
+        j["map"]["inclination_shape_deg"]["rmse"].get<double>(),
+        j["map"]["profile_shift_m"].get<double>());
   }
   if (intrinsic.valid) {
     report += fmt::format(

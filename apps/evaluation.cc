@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/geometry/so3.h"
 
@@ -253,7 +254,8 @@ MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const std::vector<doub
                           const Pose& A, const KnotChain& truth) {
   MapEvaluation m;
   m.knots = knots.size();
-  std::vector<double> rad, dist, inc;
+  std::vector<double> rad, dist, inc, inc_est, s_true;
+  auto elevation = [](const Eigen::Vector3d& t) { return std::asin(std::clamp(t.z(), -1.0, 1.0)); };
   for (size_t i = 0; i < knots.size(); ++i) {
     const Knot& k = knots[i];
     const Eigen::Vector3d r = A * k.r, t = (A.q * k.t).normalized();
@@ -265,13 +267,40 @@ MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const std::vector<doub
     rad.push_back(100 * (k.rho - sp.radius) / sp.radius);
     dist.push_back(sp.distance);
     const double sign = t.dot(sp.tangent) < 0 ? -1.0 : 1.0;  // a knot may point backwards
-    inc.push_back(Deg(std::asin(std::clamp(sign * t.z(), -1.0, 1.0)) -
-                      std::asin(std::clamp(sp.tangent.z(), -1.0, 1.0))));
+    inc_est.push_back(elevation(sign * t));
+    s_true.push_back(sp.s);
+    inc.push_back(Deg(inc_est.back() - elevation(sp.tangent)));
     m.per_knot.push_back({i < s.size() ? s[i] : NAN, sp.s, rad.back(), dist.back(), inc.back()});
   }
   m.radius_pct = Summarise(rad);
   m.spine_distance = Summarise(dist);
   m.inclination_deg = Summarise(inc);
+  // Best shift by a 1 cm grid search (the profile is piecewise smooth; a few hundred
+  // evaluations of ~100 knots).
+  const double s_lo = truth.ArcLength(truth.front_id()), s_hi = truth.ArcLength(truth.back_id());
+  double best = std::numeric_limits<double>::infinity();
+  std::vector<double> best_errors;
+  for (int step = -100 * static_cast<int>(MapEvaluation::kMaxProfileShift);
+       step <= 100 * static_cast<int>(MapEvaluation::kMaxProfileShift); ++step) {
+    const double d = 0.01 * step;
+    std::vector<double> e;
+    double sq = 0;
+    for (size_t i = 0; i < inc_est.size(); ++i) {
+      const double s = s_true[i] + d;
+      if (s < s_lo || s > s_hi) continue;
+      e.push_back(Deg(inc_est[i] - elevation(truth.AtArcLength(s).tangent)));
+      sq += e.back() * e.back();
+    }
+    // Only shifts that keep nine tenths of the knots compare like with like.
+    if (e.empty() || e.size() * 10 < inc_est.size() * 9) continue;
+    const double rms = std::sqrt(sq / e.size());
+    if (rms < best - 1e-12 || (rms <= best + 1e-12 && std::abs(d) < std::abs(m.profile_shift_m))) {
+      best = rms;
+      m.profile_shift_m = d;
+      best_errors = std::move(e);
+    }
+  }
+  m.inclination_shape_deg = Summarise(best_errors);
   return m;
 }
 

@@ -72,6 +72,13 @@ struct TrajectoryEvaluation {
 struct MapEvaluation {
   size_t knots = 0, outside = 0;  // outside: beyond the true map's ends
   Quantiles radius_pct, spine_distance, inclination_deg;
+  // The map's inclination profile against the truth's after the one shift along the true
+  // spine that fits it best (within +-kMaxProfileShift): the shape of a bend apart from where
+  // the (axially drifting) trajectory placed it. A map that is right but 0.6 m late in a 12 m
+  // radius bend is 2.9 deg off in inclination_deg and ~0 here, with profile_shift_m 0.6.
+  Quantiles inclination_shape_deg;
+  double profile_shift_m = 0;
+  static constexpr double kMaxProfileShift = 2.0;  // [m]
   struct KnotError {
     double s = 0;  // the knot's arc length in the estimated map [m]
     double s_true = 0, radius_pct = 0, distance = 0, inclination_deg = 0;

@@ -37,14 +37,15 @@ echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); con
 import json, sys
 w, n = sys.argv[1], int(sys.argv[2])
 print("| seed | arc-length RMSE [cm] | axial NEES | own-map y / z [cm] | yaw own map [deg] | "
-      "world z [cm] | roll / pitch [deg] | radius [%] | inclination [deg] | gate distance [cm] | "
+      "world z [cm] | roll / pitch [deg] | radius [%] | inclination [deg] | "
+      "inclination's shape [deg] (best shift [m]) | gate distance [cm] | "
       "walls | gate distance in real time, RMSE / max [cm] |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 for s in range(1, n + 1):
     try:
         j = json.load(open(f"{w}/odometry_{s}/evaluation/summary.json"))
     except (OSError, ValueError) as e:
-        print(f"| {s} | failed: {e} ||||||||")
+        print(f"| {s} | failed: {e} |||||||||")
         continue
     o, mp = j["own_map"], j["map"]
     print(f"| {s} | {100 * o['axial_travelled_m']['rmse']:.1f} | {o['axial_nees']:.0f} | "
@@ -52,6 +53,7 @@ for s in range(1, n + 1):
           f"{o['yaw_deg']['rmse']:.2f} | {100 * j['cross_section_z_m']['rmse']:.1f} | "
           f"{j['roll_deg']['rmse']:.2f} / {j['pitch_deg']['rmse']:.2f} | "
           f"{mp['radius_pct']['rmse']:.2f} | {mp['inclination_deg']['rmse']:.2f} | "
+          f"{mp['inclination_shape_deg']['rmse']:.2f} ({mp['profile_shift_m']:+.2f}) | "
           + (f"{100 * j['walls']['distance_error_m']['rmse']:.1f} ({j['walls']['keyframes_with_wall']} kf) | "
              f"{j['walls']['walls']} |"
              if j.get("walls", {}).get("keyframes_with_wall") else "- | - |")

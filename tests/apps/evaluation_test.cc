@@ -173,6 +173,42 @@ TEST(Evaluation, RpeOfAYawDriftAndMapErrors) {
   }
 }
 
+// A map that is right but placed 0.6 m along the spine from the truth (what axial drift does
+// to a window's map): in the bend every knot's inclination is off by about the bend's
+// curvature times the shift, but the profile's shape is not, and the shift is found.
+TEST(Evaluation, InclinationProfileShapeApartFromAnAxialShift) {
+  const Fixture f = Make();
+  const KnotChain& truth = f.scene.spine();
+  const double shift = 0.6;
+  std::vector<Knot> knots;
+  for (double s = 1.0; s < truth.ArcLength(truth.back_id()) - 1.0; s += 0.5) {
+    const SpinePoint sp = truth.AtArcLength(s);
+    const SpinePoint ahead = truth.AtArcLength(s + shift);
+    Knot k;
+    k.r = ahead.position;  // the truth's shape, each knot 0.6 m further along
+    k.t = sp.tangent;
+    k.rho = sp.radius;
+    knots.push_back(k);
+  }
+  const MapEvaluation me = EvaluateMap(knots, {}, Pose(), truth);
+  // center-hill: a 30 deg bend of radius 12 m, i.e. 0.6 m / 12 m = 2.9 deg inside it.
+  EXPECT_GT(me.inclination_deg.max, 2.5);
+  EXPECT_GT(me.inclination_deg.rmse, 0.5);
+  EXPECT_NEAR(me.profile_shift_m, -shift, 0.02);
+  EXPECT_LT(me.inclination_shape_deg.rmse, 0.05);
+  EXPECT_GE(me.inclination_shape_deg.n * 10, knots.size() * 9);
+  // Unshifted: no shift, the same figures both ways.
+  std::vector<Knot> exact;
+  for (double s = 1.0; s < truth.ArcLength(truth.back_id()) - 1.0; s += 0.5) {
+    const SpinePoint sp = truth.AtArcLength(s);
+    exact.push_back(Knot{sp.position, sp.tangent, sp.radius});
+  }
+  const MapEvaluation m0 = EvaluateMap(exact, {}, Pose(), truth);
+  EXPECT_NEAR(m0.profile_shift_m, 0.0, 1e-9);
+  EXPECT_LT(m0.inclination_deg.max, 0.01);
+  EXPECT_LT(m0.inclination_shape_deg.max, 0.01);
+}
+
 TEST(Evaluation, BadInput) {
   const Fixture f = Make();
   TrajectoryEvaluation ev;
