@@ -74,8 +74,10 @@ struct MapEvaluation {
   Quantiles radius_pct, spine_distance, inclination_deg;
   // The map's inclination profile against the truth's after the one shift along the true
   // spine that fits it best (within +-kMaxProfileShift): the shape of a bend apart from where
-  // the (axially drifting) trajectory placed it. A map that is right but 0.6 m late in a 12 m
-  // radius bend is 2.9 deg off in inclination_deg and ~0 here, with profile_shift_m 0.6.
+  // the (axially drifting) trajectory placed it. profile_shift_m = d: each knot is compared
+  // with the truth at its true arc length + d. A map that is right but has its 12 m radius
+  // bend 0.6 m further along than the truth is 2.9 deg off in inclination_deg and ~0 here,
+  // with d = -0.6.
   Quantiles inclination_shape_deg;
   double profile_shift_m = 0;
   static constexpr double kMaxProfileShift = 2.0;  // [m]
