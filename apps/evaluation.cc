@@ -276,30 +276,39 @@ MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const std::vector<doub
   m.spine_distance = Summarise(dist);
   m.inclination_deg = Summarise(inc);
   // Best shift by a 1 cm grid search (the profile is piecewise smooth; a few hundred
-  // evaluations of ~100 knots).
+  // evaluations of ~100 knots). Along a straight tube every shift fits alike: the smallest
+  // shift whose fit is within kShapeTolerance of the best is taken, so a map without a bend
+  // reports 0 and its plain inclination error.
   const double s_lo = truth.ArcLength(truth.front_id()), s_hi = truth.ArcLength(truth.back_id());
-  double best = std::numeric_limits<double>::infinity();
-  std::vector<double> best_errors;
-  for (int step = -100 * static_cast<int>(MapEvaluation::kMaxProfileShift);
-       step <= 100 * static_cast<int>(MapEvaluation::kMaxProfileShift); ++step) {
-    const double d = 0.01 * step;
+  auto errors_at = [&](double d) {
     std::vector<double> e;
-    double sq = 0;
     for (size_t i = 0; i < inc_est.size(); ++i) {
       const double s = s_true[i] + d;
-      if (s < s_lo || s > s_hi) continue;
-      e.push_back(Deg(inc_est[i] - elevation(truth.AtArcLength(s).tangent)));
-      sq += e.back() * e.back();
+      if (s >= s_lo && s <= s_hi) {
+        e.push_back(Deg(inc_est[i] - elevation(truth.AtArcLength(s).tangent)));
+      }
     }
     // Only shifts that keep nine tenths of the knots compare like with like.
-    if (e.empty() || e.size() * 10 < inc_est.size() * 9) continue;
-    const double rms = std::sqrt(sq / e.size());
-    if (rms < best - 1e-12 || (rms <= best + 1e-12 && std::abs(d) < std::abs(m.profile_shift_m))) {
-      best = rms;
-      m.profile_shift_m = d;
-      best_errors = std::move(e);
-    }
+    return e.size() * 10 >= inc_est.size() * 9 ? e : std::vector<double>();
+  };
+  const int steps = static_cast<int>(100 * MapEvaluation::kMaxProfileShift);
+  std::vector<std::pair<double, double>> fits;  // (shift, RMSE)
+  double best = std::numeric_limits<double>::infinity();
+  for (int step = -steps; step <= steps; ++step) {
+    const std::vector<double> e = errors_at(0.01 * step);
+    if (e.empty()) continue;
+    const double rms = Summarise(e).rmse;
+    fits.emplace_back(0.01 * step, rms);
+    best = std::min(best, rms);
   }
+  bool found = false;
+  for (const auto& [d, rms] : fits) {
+    if (rms > best + MapEvaluation::kShapeTolerance) continue;
+    if (!found || std::abs(d) < std::abs(m.profile_shift_m)) m.profile_shift_m = d;
+    found = true;
+  }
+  const std::vector<double> best_errors =
+      found ? errors_at(m.profile_shift_m) : std::vector<double>();
   m.inclination_shape_deg = Summarise(best_errors);
   return m;
 }

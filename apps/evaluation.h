@@ -81,6 +81,8 @@ struct MapEvaluation {
   Quantiles inclination_shape_deg;
   double profile_shift_m = 0;
   static constexpr double kMaxProfileShift = 2.0;  // [m]
+  // Shifts whose RMSE is within this of the best fit alike; the smallest of them is taken.
+  static constexpr double kShapeTolerance = 0.01;  // [deg]
   struct KnotError {
     double s = 0;  // the knot's arc length in the estimated map [m]
     double s_true = 0, radius_pct = 0, distance = 0, inclination_deg = 0;

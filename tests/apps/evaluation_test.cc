@@ -207,6 +207,19 @@ TEST(Evaluation, InclinationProfileShapeApartFromAnAxialShift) {
   EXPECT_NEAR(m0.profile_shift_m, 0.0, 1e-9);
   EXPECT_LT(m0.inclination_deg.max, 0.01);
   EXPECT_LT(m0.inclination_shape_deg.max, 0.01);
+  // The level section only (before the bend at 45 m), tangents tilted +-0.2 deg by turns:
+  // every shift fits alike, so none is reported and the shape error is the plain one.
+  std::vector<Knot> level;
+  for (double s = 1.0; s < 40.0; s += 0.5) {
+    const SpinePoint sp = truth.AtArcLength(s);
+    const double tilt = (level.size() % 2 ? 0.2 : -0.2) * M_PI / 180;
+    const Eigen::Vector3d side = sp.tangent.cross(Eigen::Vector3d::UnitZ()).normalized();
+    level.push_back(Knot{sp.position, Eigen::AngleAxisd(tilt, side) * sp.tangent, sp.radius});
+  }
+  const MapEvaluation ml = EvaluateMap(level, {}, Pose(), truth);
+  EXPECT_NEAR(ml.inclination_deg.rmse, 0.2, 0.01);
+  EXPECT_NEAR(ml.profile_shift_m, 0.0, 1e-9);
+  EXPECT_NEAR(ml.inclination_shape_deg.rmse, ml.inclination_deg.rmse, 1e-6);
 }
 
 TEST(Evaluation, BadInput) {
