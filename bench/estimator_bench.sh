@@ -3,17 +3,18 @@
 # IMU, seed 1), `tunnelsam batch` (the sliding window, then the full batch), `evaluate` on
 # both. Prints per-scan latency (frontend + solve, median / p90 / p99), the batch's wall
 # time, the process's peak memory and both evaluation reports. One thread throughout; run
-# it on an otherwise idle machine. Usage: bash bench/estimator_bench.sh [work dir]
+# it on an otherwise idle machine. Usage: bash bench/estimator_bench.sh [work dir] [config.yaml]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/estimator_bench}
+CFG=${2:-}
 T=./build/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
 [ -d "$W/flight" ] || "$T" simulate --preset center-hill --duration 60 --seed 1 --cameras 0 \
   --out "$W/flight" > "$W/simulate.log" 2>&1
 rm -rf "$W/estimate"
-"$T" batch "$W/flight" --out "$W/estimate" > "$W/batch.log" 2>&1
+"$T" ${CFG:+--config "$CFG"} batch "$W/flight" --out "$W/estimate" > "$W/batch.log" 2>&1
 "$T" evaluate "$W/estimate/window" --gt "$W/flight" > /dev/null 2>&1
 "$T" evaluate "$W/estimate" --gt "$W/flight" > /dev/null 2>&1
 /usr/bin/python3 - "$W/estimate/summary.json" <<'PY'
