@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/estimator_bench}
 CFG=${2:-}
-T=./build/apps/tunnelsam
+T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
 [ -d "$W/flight" ] || "$T" simulate --preset center-hill --duration 60 --seed 1 --cameras 0 \

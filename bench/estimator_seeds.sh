@@ -16,7 +16,7 @@ N=${2:-3}
 CFG=${3:-}
 MODE=${4:-odometry}
 [ "$MODE" = odometry ] || [ "$MODE" = batch ] || { echo "mode: odometry or batch" >&2; exit 2; }
-T=./build/apps/tunnelsam
+T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
 one() {  # seed

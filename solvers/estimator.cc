@@ -658,6 +658,8 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     return reject("no tunnel in the scan (" + (st.ok() ? fit.failure : st.message()) + ")");
   }
   rep->knots_fitted = static_cast<int>(fit.knots.size());
+  spdlog::debug("scan at {:.3f} s: {} knots; forward stop: {}; backward stop: {}", t * 1e-9,
+                fit.knots.size(), fit.stop_forward, fit.stop_backward);
   {
     std::vector<double> f;
     for (const FittedKnot& k : fit.knots) f.push_back(k.inlier_fraction);
@@ -673,6 +675,12 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   MapUpdate upd;
   if (Status st = ExtendMap(fit, T_W_L, config_.map_builder, &map_, &upd); !st.ok()) {
     spdlog::debug("map not extended: {}", st.message());
+  }
+  if (upd.bridged > 0) {
+    spdlog::info(
+        "scan at {:.3f} s: the map's end joined to the scan's chain across a gap ({} "
+        "of {} new knots)",
+        t * 1e-9, upd.bridged, upd.added_back + upd.added_front);
   }
   rep->knots_added = static_cast<int>(map_.size()) - before;
   const std::vector<int> new_knots = AddKnotsFromMap();

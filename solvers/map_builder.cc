@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "core/map/bezier_segment.h"
+
 namespace tunnelsam {
 namespace {
 
@@ -13,8 +15,10 @@ double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 
 bool MapBuilderConfig::IsValid(std::string* why) const {
   if (!(max_tangent_jump_deg > 0 && max_radius_jump > 0 && max_end_offset > 0 && max_range > 0 &&
-        max_new_knots_per_scan >= 1)) {
-    if (why) *why = "map builder: limits must be > 0 and max_new_knots_per_scan >= 1";
+        max_new_knots_per_scan >= 1 && max_bridge >= 0)) {
+    if (why) {
+      *why = "map builder: limits must be > 0 (max_bridge >= 0), max_new_knots_per_scan >= 1";
+    }
     return false;
   }
   return true;
@@ -89,18 +93,54 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
   const bool flipped =
       mid.tangent.dot(scan_chain.Tangent(scan_chain.front_id() + 0.5 * (scan_chain.size() - 1))) <
       0;
+  auto sample_as_map = [&](double s) {  // oriented like the map
+    Knot k = sample(s);
+    if (flipped) k.t = -k.t;
+    return k;
+  };
   auto extend = [&](bool at_back) {
     int added = 0;
+    // Along the scan chain, the map's direction at this end (+1: increasing arc length).
+    const double step = at_back != flipped ? 1 : -1;
+    const double s_near = step > 0 ? scan_chain.s_front() : scan_chain.s_back();
     for (int n = 0; n < c.max_new_knots_per_scan; ++n) {
       const Knot& end = at_back ? map->knot(map->back_id()) : map->knot(map->front_id());
+      const Eigen::Vector3d e = at_back ? end.t : Eigen::Vector3d(-end.t);  // extension direction
       const SpinePoint sp = scan_chain.ClosestPoint(end.r);
-      if (sp.beyond_end || sp.distance > c.max_end_offset) break;
-      // One chord further along the map's direction, on the scan's chain.
-      const bool forward_in_scan = at_back != flipped;
-      const double s_new = sp.s + (forward_in_scan ? 1 : -1) * map->chord();
-      if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
-      Knot k = sample(s_new);
-      if (flipped) k.t = -k.t;
+      Knot k;
+      const bool bridging = sp.beyond_end && std::abs(sp.s - s_near) < 1e-6 && c.max_bridge > 0;
+      if (bridging) {
+        // The map ends short of where the scan's chain begins: a stretch no scan fitted (a
+        // person or scaffolding at the wall, a lidar dropout) while the robot moved on.
+        // Without a bridge the map would never grow again. The gap is bridged with the
+        // map's own segment shape (a Bezier from the map's end to the chain's first knot)
+        // when the chain's end tangent passes the map's end closely.
+        const Knot b = sample_as_map(s_near);
+        const Eigen::Vector3d be = at_back ? b.t : Eigen::Vector3d(-b.t);
+        const Eigen::Vector3d d = b.r - end.r;
+        const double gap = d.dot(e);
+        const double lateral = (d - be * d.dot(be)).norm();
+        if (!(gap > 0 && gap <= c.max_bridge && lateral <= c.max_end_offset)) break;
+        if (gap < map->chord()) {  // the new knot is on the scan's chain
+          const double s_new = s_near + step * (map->chord() - gap);
+          if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
+          k = sample_as_map(s_new);
+        } else {  // in the gap
+          Eigen::Vector3d P[4];
+          BezierControlPoints<double>(end.r, e, b.r, be, P);
+          const double f = map->chord() / d.norm();
+          k.r = BezierPoint(P, f);
+          const Eigen::Vector3d dir = BezierDerivative(P, f).normalized();
+          k.t = at_back ? dir : Eigen::Vector3d(-dir);
+          k.rho = SegmentRadius(end.rho, b.rho, f);
+        }
+      } else {
+        if (sp.beyond_end || sp.distance > c.max_end_offset) break;
+        // One chord further along the map's direction, on the scan's chain.
+        const double s_new = sp.s + step * map->chord();
+        if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
+        k = sample_as_map(s_new);
+      }
       if ((k.r - T_W_L.p).norm() > c.max_range) break;  // a closer scan will add it
       if (AngleDeg(k.t, end.t) > c.max_tangent_jump_deg ||
           std::abs(k.rho / end.rho - 1) > c.max_radius_jump) {
@@ -108,6 +148,7 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
       }
       if (!(at_back ? map->PushBack(k) : map->PushFront(k)).ok()) break;
       ++added;
+      if (bridging) ++up->bridged;
     }
     return added;
   };

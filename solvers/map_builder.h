@@ -4,10 +4,10 @@
 // with knots re-sampled from their chain at one chord beyond the map's end (so the map keeps
 // its own spacing). A candidate is accepted only if it continues the map smoothly (tangent
 // and radius jumps below the limits) — a scan's chain that disagrees with the map near the
-// end adds nothing. A new knot's tangent is the scan chain's chord over one chord length
-// around it: positions are accurate everywhere, but the fitted tangents next to the sensor
-// are weak (a VLP-16 sees only the side walls there) and would bend the map. Knots the map
-// has are not changed here (the smoother moves them).
+// end adds nothing; one that begins a little beyond the map's end is bridged. A new knot's tangent
+// is the scan chain's chord over one chord length around it: positions are accurate everywhere, but
+// the fitted tangents next to the sensor are weak (a VLP-16 sees only the side walls there) and
+// would bend the map. Knots the map has are not changed here (the smoother moves them).
 #pragma once
 
 #include <string>
@@ -26,6 +26,9 @@ struct MapBuilderConfig {
   double max_range = 5.0;            // new knots only this close to the sensor [m]: far knots are a
                                      // scan's least accurate, and the robot will get closer
   int max_new_knots_per_scan = 8;    // per end
+  // A scan's chain that begins this far at most beyond the map's end (along the map's end
+  // tangent) is joined to it by knots across the gap; 0: only chains that overlap the end.
+  double max_bridge = 2.0;  // [m]
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -35,11 +38,13 @@ struct MapBuilderConfig {
     v("max_end_offset", max_end_offset, "scan chain distance from the map's end knot [m]");
     v("max_range", max_range, "new knots only this close to the sensor [m]");
     v("max_new_knots_per_scan", max_new_knots_per_scan, "new knots per end and scan");
+    v("max_bridge", max_bridge, "join a scan chain beginning this far beyond the map's end [m]");
   }
 };
 
 struct MapUpdate {
   int added_front = 0, added_back = 0;
+  int bridged = 0;  // of the added knots, those placed across a gap before the scan's chain
   bool initialised = false;
   std::string skipped;  // why nothing was added, if so
 };

@@ -119,6 +119,27 @@ struct TangentWatsonPrior {
   }
 };
 
+// An extension knot's prior towards its prediction, the previous knot: its tangent for the
+// knot's tangent and chord direction (2 + 2 residuals in the tangent's s2::TangentBasis) and
+// its radius.
+struct PredictionPrior {
+  Eigen::Matrix<double, 3, 2> basis;
+  double rho = 0, inv_sigma_dir = 0, inv_sigma_rho = 0;
+  template <typename T>
+  bool operator()(const T* d, const T* t, const T* r, T* res) const {
+    const Eigen::Matrix<T, 2, 1> et =
+        basis.transpose().cast<T>() * Eigen::Map<const Eigen::Matrix<T, 3, 1>>(t).normalized();
+    const Eigen::Matrix<T, 2, 1> ed =
+        basis.transpose().cast<T>() * Eigen::Map<const Eigen::Matrix<T, 3, 1>>(d).normalized();
+    res[0] = et[0] * inv_sigma_dir;
+    res[1] = et[1] * inv_sigma_dir;
+    res[2] = ed[0] * inv_sigma_dir;
+    res[3] = ed[1] * inv_sigma_dir;
+    res[4] = (r[0] - rho) * inv_sigma_rho;
+    return true;
+  }
+};
+
 struct KnotSolution {
   Knot knot;
   Eigen::Matrix<double, 6, 6> cov = Eigen::Matrix<double, 6, 6>::Identity();
@@ -131,19 +152,32 @@ struct KnotSolution {
 template <class Position>
 KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Position& pos,
                        const SlabGirdle& wf, const KnotFitConfig& c, double* a, Eigen::Vector3d* t,
-                       double* rho, KnotFitStats* stats) {
+                       double* rho, KnotFitStats* stats, const Knot* pred = nullptr) {
   KnotSolution out;
   ceres::Problem::Options po;
   po.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   UnitVectorManifold unit;
   auto* cost = new knot_fit::SlabCostAnalytic<Position>(&cl.pts, &idx, c.robust_scale, pos);
-  problem.AddResidualBlock(cost, nullptr, a, t->data(), rho);
-  if (c.watson_gamma > 0 && wf.well_defined && wf.kappa < 0) {
+  // Data blocks only: the knot's covariance is that of its own slab (the prediction prior
+  // below is a regulariser of the fit, not a measurement).
+  std::vector<ceres::ResidualBlockId> data_blocks;
+  data_blocks.push_back(problem.AddResidualBlock(cost, nullptr, a, t->data(), rho));
+  if (Position::kDim == 3 && pred && c.prediction_sigma_deg > 0) {
+    PredictionPrior pp;
+    pp.basis = s2::TangentBasis(pred->t);
+    pp.rho = pred->rho;
+    pp.inv_sigma_dir = 180 / (M_PI * c.prediction_sigma_deg);
+    pp.inv_sigma_rho = c.prediction_sigma_radius > 0 ? 1 / c.prediction_sigma_radius : 0;
     problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<PredictionPrior, 5, 3, 3, 1>(new PredictionPrior(pp)),
+        nullptr, a, t->data(), rho);
+  }
+  if (c.watson_gamma > 0 && wf.well_defined && wf.kappa < 0) {
+    data_blocks.push_back(problem.AddResidualBlock(
         new ceres::AutoDiffCostFunction<TangentWatsonPrior, 3, 3>(
             new TangentWatsonPrior{WatsonTangentPrior(wf.mode, wf.kappa, c.watson_gamma)}),
-        nullptr, t->data());
+        nullptr, t->data()));
   }
   problem.SetManifold(t->data(), &unit);
   if (Position::kDim == 3) problem.SetManifold(a, &unit);
@@ -202,6 +236,7 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
   constexpr int kA = 2;  // tangent size of the position block (S^2 or R^2)
   ceres::Problem::EvaluateOptions eo;
   eo.parameter_blocks = {a, t->data(), rho};
+  eo.residual_blocks = data_blocks;
   eo.apply_loss_function = false;
   eo.num_threads = 1;
   ceres::CRSMatrix crs;
@@ -394,14 +429,16 @@ void FitChain(const Cloud& cl, const KnotFitConfig& c, const Eigen::Vector3d& ax
       Eigen::Vector3d ti = prev.t;
       double rhoi = prev.rho;
       const ChordPosition cp{prev.r, dir * c.chord};
-      KnotSolution ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats);
+      KnotSolution ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats, &prev);
       // Re-select the slab around the solved knot and solve again when it moved enough to
       // change the slab noticeably.
       if (ks.ok && c.reselect &&
           ((ks.knot.r - r_pred).norm() > kReselectShift * c.chord ||
            AngleBetween(ti, prev.t) > kReselectAngle)) {
         idx = SelectSlab(cl, ks.knot.r, ti, half, c.max_points_per_knot, &total);
-        if (total >= c.min_points) ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats);
+        if (total >= c.min_points) {
+          ks = SolveKnot(cl, idx, cp, wf, c, d, &ti, &rhoi, &res->stats, &prev);
+        }
       }
       res->stats.ms_knots += Ms(tk);
       if (!ks.ok || total < c.min_points) {
@@ -625,6 +662,9 @@ bool KnotFitConfig::IsValid(std::string* why) const {
         max_radius_jump > 0 && min_inlier_fraction >= 0 && min_inlier_fraction <= 1 &&
         outlier_distance > 0)) {
     return fail("stop thresholds out of range");
+  }
+  if (!(prediction_sigma_deg >= 0 && prediction_sigma_radius >= 0)) {
+    return fail("prediction sigmas must be >= 0 (0: off)");
   }
   if (!(segment_normal_tau > 0 && segment_normal_tau < 1 && segment_radius_tau > 0)) {
     return fail("segment thresholds out of range");

@@ -43,11 +43,15 @@ struct KnotFitConfig {
   double normal_sigma_floor = 0.05;  // [rad] added in quadrature to each normal's sigma
   double range_sigma_floor = 0.005;  // [m] added in quadrature to each point's sigma
   double robust_scale = 2.5;         // Cauchy scale of the radial and normal residuals [sigma]
-  bool reselect = true;            // re-select an extension's slab around its solution, solve again
-  int max_iterations = 6;          // Ceres iterations per solve
-  double watson_gamma = 1.0;       // weight of C_W (eq. 7.29)
-  double min_girdle_spread = 0.1;  // C_W only when the normals' middle eigenvalue is this
-  double min_scan_spread = 0.02;   // a scan whose normals' middle eigenvalue is below: no tunnel
+  bool reselect = true;    // re-select an extension's slab around its solution, solve again
+  int max_iterations = 6;  // Ceres iterations per solve
+  // Extension knots: a prior towards the prediction from the previous knot (its tangent for
+  // the tangent and the chord direction, its radius); 0 = off (docs/ESTIMATOR.md, "Latency").
+  double prediction_sigma_deg = 0;     // on the tangent and the chord direction [deg]
+  double prediction_sigma_radius = 0;  // on the radius [m]
+  double watson_gamma = 1.0;           // weight of C_W (eq. 7.29)
+  double min_girdle_spread = 0.1;      // C_W only when the normals' middle eigenvalue is this
+  double min_scan_spread = 0.02;  // a scan whose normals' middle eigenvalue is below: no tunnel
   // Stop rules of §7.4 (per direction).
   double stop_kappa = -5;        // girdle concentration of the slab's normals about t above this
   double min_mode_ratio = 0.05;  // W_m(t) / W_m(mu) below this
@@ -76,6 +80,10 @@ struct KnotFitConfig {
     v("robust_scale", robust_scale, "Cauchy scale of radial and normal residuals [sigma]");
     v("reselect", reselect, "re-select an extension knot's slab after solving and re-solve");
     v("max_iterations", max_iterations, "Ceres iterations per solve");
+    v("prediction_sigma_deg", prediction_sigma_deg,
+      "extension knots: prior sigma of tangent and chord towards the prediction [deg], 0 off");
+    v("prediction_sigma_radius", prediction_sigma_radius,
+      "extension knots: prior sigma of the radius towards the previous one [m], 0 off");
     v("watson_gamma", watson_gamma, "weight of the Watson tangent prior (eq. 7.29)");
     v("min_scan_spread", min_scan_spread, "no tunnel if the scan's normals spread less");
     v("min_girdle_spread", min_girdle_spread, "C_W only if the normals' middle eigenvalue >= this");

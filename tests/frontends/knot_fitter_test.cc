@@ -8,6 +8,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <random>
 
 #include "core/geometry/so3.h"
@@ -168,6 +169,52 @@ TEST(KnotFitter, CenterHillAccuracyBothFitters) {
       EXPECT_EQ(beyond, 0u);
     }
   }
+}
+
+// The extension knots' prediction prior (knots.prediction_sigma_*, off by default): on the
+// center-hill scans of the accuracy test it makes the fits more accurate (measured: median
+// radius 0.105 -> 0.081 %, tangent 0.340 -> 0.313 deg), and a knot's covariance stays that of
+// its own slab: even a prior far stronger than the data (0.05 deg) leaves it as it was.
+TEST(KnotFitter, PredictionPriorSharpensFitsAndStaysOutOfTheCovariance) {
+  const auto f = MakeFlight("center-hill", 60);
+  const KnotChain& truth = f->scene.spine();
+  struct Errors {
+    std::vector<double> rad, tan;
+    std::map<std::pair<int, int>, double> tangent_var;  // (scan, knot index) -> trace
+  };
+  auto run = [&](double sigma_deg, double sigma_radius) {
+    KnotFitConfig kc;
+    kc.prediction_sigma_deg = sigma_deg;
+    kc.prediction_sigma_radius = sigma_radius;
+    Errors e;
+    for (int i = 0; i < 12; ++i) {
+      const ScanFit s = FitAt(*f, 4.0 + 4.5 * i, kc, 100 + i);
+      for (const FittedKnot& k : s.fit.knots) {
+        const KnotError ke = CompareKnot(ToWorld(s.T_W_L, k.knot), truth);
+        if (ke.beyond_end) continue;
+        e.rad.push_back(100 * ke.radius_rel);
+        e.tan.push_back(ke.tangent_deg);
+        if (k.index != 0) e.tangent_var[{i, k.index}] = k.covariance.block<2, 2>(3, 3).trace();
+      }
+    }
+    return e;
+  };
+  const Errors off = run(0, 0), on = run(1, 0.01), stiff = run(0.05, 0.01);
+  std::printf("prediction prior off / on: median radius %.3f / %.3f %%, tangent %.3f / %.3f deg\n",
+              Median(off.rad), Median(on.rad), Median(off.tan), Median(on.tan));
+  EXPECT_LT(Median(on.rad), Median(off.rad));
+  EXPECT_LT(Median(on.tan), Median(off.tan));
+  std::vector<double> ratio;
+  for (const auto& [key, v] : stiff.tangent_var) {
+    if (auto it = off.tangent_var.find(key); it != off.tangent_var.end()) {
+      ratio.push_back(v / it->second);
+    }
+  }
+  ASSERT_GT(ratio.size(), 100u);
+  // The 0.05 deg prior alone has a tangent variance ~1e-6 rad^2, far below the slabs'.
+  std::printf("tangent variance with a 0.05 deg prior / without: median %.3f\n", Median(ratio));
+  EXPECT_GT(Median(ratio), 0.5);
+  EXPECT_LT(Median(ratio), 2.0);
 }
 
 // Hovering in front of the gate: the chain must end before it, with sane tangents, while

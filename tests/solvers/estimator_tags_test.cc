@@ -294,20 +294,23 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
 // Not a test (run with --gtest_also_run_disabled_tests): the window's estimate is chaotic
 // (rounding-level changes move it by centimetres), so settings are compared over seeds of the
 // same kind of flight rather than on one. Prints the axial error in view per seed, with and
-// without tags, for the defaults and the latency options (window.fit_chord 1 m with
-// knots.slab 0.5, window.reassociate_tolerance 1 cm; until 2026-12-23 the second set was
-// the settings before 2026-12-20: Levenberg-Marquardt restarted at Ceres' radius every scan,
-// tag detections dropped with their keyframes), and tunnel_tags.revisit "constant" (a frozen
-// tag seen again is a fixed landmark); docs/ESTIMATOR.md and docs/TAGS.md have the tables.
+// without tags, for the defaults, 1 m knots (+-0.5 m slabs) with and without the knot fits'
+// prediction prior (knots.prediction_sigma_*: 1 deg, 1 cm), and tunnel_tags.revisit
+// "constant" (a frozen tag seen again is a fixed landmark); docs/ESTIMATOR.md and
+// docs/TAGS.md have the tables.
 TEST(EstimatorTags, DISABLED_SeedSweep) {
-  EstimatorConfig fast;
-  fast.window.fit_chord = 1.0;
-  fast.knots.slab = 0.5;
-  fast.window.reassociate_tolerance = 0.01;
+  EstimatorConfig metre;
+  metre.map.chord = 1.0;
+  metre.knots.slab = 0.5;
+  EstimatorConfig metre_prior = metre;
+  metre_prior.knots.prediction_sigma_deg = 1;
+  metre_prior.knots.prediction_sigma_radius = 0.01;
   EstimatorConfig revisit;
   revisit.tags.revisit = "constant";
-  const std::pair<const char*, EstimatorConfig> configs[] = {
-      {"defaults", EstimatorConfig()}, {"latency", fast}, {"constant", revisit}};
+  const std::pair<const char*, EstimatorConfig> configs[] = {{"defaults", EstimatorConfig()},
+                                                             {"1 m", metre},
+                                                             {"1 m prior", metre_prior},
+                                                             {"constant", revisit}};
   for (int seed = 1; seed <= 6; ++seed) {
     const auto f = MakeFlight(seed);
     const Streams streams = MakeStreams(*f, seed);

@@ -7,6 +7,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
+#include <tuple>
 
 #include "datasets/lidar_simulator.h"
 #include "tests/sim_flight.h"
@@ -87,6 +89,113 @@ void GrowMap(double fit_chords) {
 TEST(MapBuilder, GrowsTheTrueMapFromScans) { GrowMap(1); }
 
 TEST(MapBuilder, GrowsTheTrueMapFromFitsAtTwiceItsSpacing) { GrowMap(2); }
+
+// A 12 m radius bend in the x-z plane (the center-hill bend's radius), arc length s from the
+// origin along +x.
+constexpr double kBendRadius = 12;
+Knot OnBend(double s) {
+  Knot k;
+  const double a = s / kBendRadius;
+  k.r = Eigen::Vector3d(kBendRadius * std::sin(a), 0, kBendRadius * (1 - std::cos(a)));
+  k.t = Eigen::Vector3d(std::cos(a), 0, std::sin(a));
+  k.rho = 1.5;
+  return k;
+}
+// A scan's fit over s0 .. s1 from a lidar at `sensor` (its axes those of W), reversed (index
+// order and tangents) if `reversed`, shifted by `offset` in W.
+KnotFitResult ScanChainOnBend(double s0, double s1, const Eigen::Vector3d& sensor, bool reversed,
+                              const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
+  KnotFitResult fit;
+  fit.chord = 0.5;
+  for (double s = s0; s <= s1 + 1e-9; s += fit.chord) {
+    FittedKnot f;
+    f.knot = OnBend(s);
+    f.knot.r += offset - sensor;
+    if (reversed) f.knot.t = -f.knot.t;
+    fit.knots.push_back(f);
+  }
+  if (reversed) std::reverse(fit.knots.begin(), fit.knots.end());
+  return fit;
+}
+KnotChain MapOnBend(double s0, double s1) {
+  MapConfig mc;
+  mc.chord = 0.5;
+  KnotChain map(mc);
+  for (double s = s0; s <= s1 + 1e-9; s += map.chord()) EXPECT_TRUE(map.PushBack(OnBend(s)).ok());
+  return map;
+}
+// Largest distance of the map's knots from the bend, largest tangent error [deg].
+std::pair<double, double> BendErrors(const KnotChain& map) {
+  double dist = 0, tan = 0;
+  const Eigen::Vector3d centre(0, 0, kBendRadius);
+  for (const Knot& k : map.knots()) {
+    const Eigen::Vector3d q = k.r - centre;
+    dist = std::max({dist, std::abs(q.norm() - kBendRadius), std::abs(k.r.y())});
+    const Eigen::Vector3d t_true = q.cross(Eigen::Vector3d::UnitY()).normalized();
+    tan = std::max(tan, std::acos(std::min(1.0, k.t.dot(t_true))) * 180 / M_PI);
+  }
+  return {dist, tan};
+}
+
+// A scan whose chain begins a little beyond the map's end (a stretch no scan fitted, a
+// dropout) extends the map across the gap along the bend; a gap beyond max_bridge, or a
+// chain whose end tangent misses the map's end, adds nothing.
+TEST(MapBuilder, BridgesAGapBeforeTheScansChain) {
+  for (const bool reversed : {false, true}) {
+    for (const double gap : {0.3, 1.3}) {
+      SCOPED_TRACE(testing::Message() << "gap " << gap << " m, reversed chain " << reversed);
+      // At the map's back: map over s = 0 .. 3 m, the scan's chain from 3 + gap.
+      KnotChain map = MapOnBend(0, 3);
+      const double s0 = 3 + gap, s1 = s0 + 5;
+      Pose T_W_L;
+      T_W_L.p = OnBend(s0 + 2.5).r;
+      MapUpdate up;
+      ASSERT_TRUE(ExtendMap(ScanChainOnBend(s0, s1, T_W_L.p, reversed), T_W_L, MapBuilderConfig(),
+                            &map, &up)
+                      .ok());
+      EXPECT_GE(up.added_back, 4) << up.skipped;
+      EXPECT_GE(up.bridged, 1);
+      EXPECT_EQ(up.added_front, 0);
+      EXPECT_GT(map.ClosestPoint(OnBend(s0 + 1).r).s, 3 + gap);  // the map reaches the chain
+      auto [dist, tan] = BendErrors(map);
+      EXPECT_LT(dist, 0.005);
+      EXPECT_LT(tan, 0.5);
+      for (int id = map.front_id(); id < map.back_id(); ++id) {
+        EXPECT_NEAR((map.knot(id + 1).r - map.knot(id).r).norm(), map.chord(), 0.3 * map.chord());
+      }
+      // At the map's front: map over s = 6 .. 9 m, the scan's chain ending at 6 - gap.
+      KnotChain front = MapOnBend(6, 9);
+      T_W_L.p = OnBend(6 - gap - 2.5).r;
+      ASSERT_TRUE(ExtendMap(ScanChainOnBend(1 - gap, 6 - gap, T_W_L.p, reversed), T_W_L,
+                            MapBuilderConfig(), &front, &up)
+                      .ok());
+      EXPECT_GE(up.added_front, 4) << up.skipped;
+      EXPECT_GE(up.bridged, 1);
+      std::tie(dist, tan) = BendErrors(front);
+      EXPECT_LT(dist, 0.005);
+      EXPECT_LT(tan, 0.5);
+    }
+  }
+  // Map over s = 0 .. 3 m, the scan's chain over s0 .. s0 + 5 m seen from s0 + 2.5 m.
+  auto added = [](double s0, const MapBuilderConfig& c,
+                  const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
+    KnotChain map = MapOnBend(0, 3);
+    Pose T_W_L;
+    T_W_L.p = OnBend(s0 + 2.5).r;
+    MapUpdate up;
+    EXPECT_TRUE(
+        ExtendMap(ScanChainOnBend(s0, s0 + 5, T_W_L.p, false, offset), T_W_L, c, &map, &up).ok());
+    return up.added_back + up.added_front;
+  };
+  const MapBuilderConfig defaults;
+  EXPECT_GT(added(3.3, defaults), 0);
+  EXPECT_EQ(added(5.5, defaults), 0);  // 2.5 m > max_bridge
+  // The chain's end tangent passes 0.3 m beside the map's end.
+  EXPECT_EQ(added(3.3, defaults, Eigen::Vector3d(0, 0.3, 0)), 0);
+  MapBuilderConfig no_bridge;
+  no_bridge.max_bridge = 0;
+  EXPECT_EQ(added(3.3, no_bridge), 0);
+}
 
 TEST(MapBuilder, BadInputIsASkip) {
   KnotChain map;
