@@ -18,7 +18,8 @@ target_include_directories(tunnelsam_app_lib SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(tunnelsam_app_lib PRIVATE ${PCL_DEFINITIONS})
 
 add_executable(tunnelsam-full main_full.cc)
-target_link_libraries(tunnelsam-full PRIVATE tunnelsam_app_lib)
+target_link_libraries(tunnelsam-full PRIVATE tunnelsam_app_lib ${PCL_LIBRARIES})  # PCL's console level
+target_include_directories(tunnelsam-full SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(tunnelsam-full PRIVATE TUNNELSAM_VERSION="${PROJECT_VERSION}")
 add_executable(tunnelsam main.cc)
 target_link_libraries(tunnelsam PRIVATE tunnelsam_tags_app_lib)
