@@ -163,11 +163,12 @@ KnotSolution SolveKnot(const Cloud& cl, const std::vector<int>& idx, const Posit
   // below is a regulariser of the fit, not a measurement).
   std::vector<ceres::ResidualBlockId> data_blocks;
   data_blocks.push_back(problem.AddResidualBlock(cost, nullptr, a, t->data(), rho));
-  if (Position::kDim == 3 && pred && c.prediction_sigma_deg > 0) {
+  if (Position::kDim == 3 && pred &&
+      (c.prediction_sigma_deg > 0 || c.prediction_sigma_radius > 0)) {
     PredictionPrior pp;
     pp.basis = s2::TangentBasis(pred->t);
     pp.rho = pred->rho;
-    pp.inv_sigma_dir = 180 / (M_PI * c.prediction_sigma_deg);
+    pp.inv_sigma_dir = c.prediction_sigma_deg > 0 ? 180 / (M_PI * c.prediction_sigma_deg) : 0;
     pp.inv_sigma_rho = c.prediction_sigma_radius > 0 ? 1 / c.prediction_sigma_radius : 0;
     problem.AddResidualBlock(
         new ceres::AutoDiffCostFunction<PredictionPrior, 5, 3, 3, 1>(new PredictionPrior(pp)),
