@@ -22,13 +22,13 @@
 namespace tunnelsam::app {
 
 struct Config {
-  MapConfig map;                       // generalized-cylinder map geometry
-  InfoConfig info;                     // dataset inspection
-  SimulationConfig sim;                // synthetic flights
-  ImuPreintegrationConfig imu;         // IMU preintegration
-  StaticInitConfig static_init;        // static initialisation
-  LidarPreprocessConfig lidar;         // scan preprocessing
-  KnotFitConfig knots;                 // per-scan knot fitting (chord from map.chord)
+  MapConfig map = EstimatorMapDefaults();            // map geometry (the estimator's: 1 m knots)
+  InfoConfig info;                                   // dataset inspection
+  SimulationConfig sim;                              // synthetic flights
+  ImuPreintegrationConfig imu;                       // IMU preintegration
+  StaticInitConfig static_init;                      // static initialisation
+  LidarPreprocessConfig lidar;                       // scan preprocessing
+  KnotFitConfig knots = EstimatorKnotFitDefaults();  // per-scan knot fits (chord: map.chord)
   EndWallConfig end_walls;             // end walls (gates) in the scans: axial measurements
   FactorsConfig factors;               // factor families of the graph (switches for ablations)
   MapBuilderConfig map_builder;        // growing the world map from per-scan knots

@@ -10,7 +10,6 @@
 
 #include "core/geometry/so3.h"
 #include "factors/knot_slide_prior.h"
-#include "factors/knot_slide_relative_prior.h"
 #include "factors/vector_prior_factor.h"
 #include "frontends/tags/tag_view_pose.h"
 #include "solvers/marginal_covariance.h"
@@ -500,9 +499,17 @@ std::vector<TagPose> Estimator::Tags() const {
     t.id = id;
     t.size = ts->size;
     t.T_body_tag = ts->T_W_tag();
+    if (auto c = tag_covariance_.find(id); c != tag_covariance_.end()) {
+      t.rotation_sigma = c->second.diagonal().head<3>().cwiseSqrt();
+      t.position_sigma = c->second.diagonal().tail<3>().cwiseSqrt();
+    }
     out.push_back(t);
   }
   return out;
+}
+
+std::map<int, Eigen::Matrix<double, 6, 6>> Estimator::TagCovariances() const {
+  return tag_covariance_;
 }
 
 std::map<int, int> Estimator::TagKeyframeCounts() const {
@@ -581,31 +588,12 @@ std::vector<int> Estimator::AddKnotsFromMap() {
   for (int id = map_.front_id(); id <= map_.back_id() && !map_.empty(); ++id) {
     if (store_.knot(id)) continue;
     if (store_.AddKnot(id, map_.knot(id), nullptr).ok()) {
-      BindSlidePrior(id, map_.knot(id), nullptr);  // bound to its keyframe once that exists
+      knot_priors_[id] = map_.knot(id);
       knot_initial_[id] = map_.knot(id);
       added.push_back(id);
     }
   }
   return added;
-}
-
-void Estimator::BindSlidePrior(int id, const Knot& k, Keyframe* kf) {
-  SlidePrior sp;
-  sp.k0 = k;
-  if (kf && config_.window.relative_knot_prior) {
-    sp.kf = kf;
-    sp.d0 = k.r - kf->state.T_W_B().p;
-  }
-  knot_priors_[id] = sp;
-}
-
-ceres::CostFunction* Estimator::SlidePriorCost(const SlidePrior& sp, std::vector<double*>* blocks,
-                                               double* knot_block) const {
-  const double sigma = config_.window.knot_prior_sigma;
-  *blocks = {knot_block};
-  if (!sp.kf) return KnotPrior(sp.k0, sigma);
-  blocks->push_back(sp.kf->state.pose);
-  return new KnotSlideRelativePrior(sp.d0, sp.k0.t, sigma);
 }
 
 Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
@@ -683,7 +671,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
         t * 1e-9, upd.bridged, upd.added_back + upd.added_front);
   }
   rep->knots_added = static_cast<int>(map_.size()) - before;
-  const std::vector<int> new_knots = AddKnotsFromMap();
+  AddKnotsFromMap();
   if (map_.size() < 2) return reject("no map yet");
   Keyframe* kf = window_.back().get();
   if (!starting) {
@@ -696,8 +684,6 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     window_.push_back(std::move(nk));
     kf = window_.back().get();
   }
-  // The scan placed its new knots from this keyframe's (predicted) pose.
-  for (int id : new_knots) BindSlidePrior(id, knot_priors_.at(id).k0, kf);
   const Eigen::Vector3d gyro_bias = bias.gyro;
   kf->still =
       config_.factors.zero_velocity.enabled && pred.v_W.norm() <= config_.window.zupt_max_speed &&
@@ -828,7 +814,7 @@ void Estimator::Reactivate(int id) {
   // loop closure to the map of the first pass. Relative to the newest keyframe instead (no
   // axial claim at all) the 12 seeds of the 60 s flight lost on the return: arc-length RMSE
   // mean 39 -> 46 cm (docs/ESTIMATOR.md, "Slide priors relative to the placing keyframe").
-  if (KnotState* k = store_.knot(id)) BindSlidePrior(id, k->ToKnot(), nullptr);
+  if (KnotState* k = store_.knot(id)) knot_priors_[id] = k->ToKnot();
   for (int a : {id - 1, id}) {
     const int other = a == id ? a + 1 : a;
     if (!frozen_.count(other)) absorbed_pairs_.erase(a);
@@ -908,9 +894,8 @@ void Estimator::SolveWindow(ScanReport* rep) {
       }
       auto kp = knot_priors_.find(id);
       if (kp != knot_priors_.end() && config_.factors.prior.enabled) {
-        std::vector<double*> blocks;
-        ceres::CostFunction* c = SlidePriorCost(kp->second, &blocks, store_.knot(id)->block);
-        sink.Add(c, nullptr, blocks);
+        sink.Add(KnotPrior(kp->second, config_.window.knot_prior_sigma), nullptr,
+                 {store_.knot(id)->block});
       }
     }
     if (prior_) problem.AddResidualBlock(prior_->Clone(), nullptr, prior_blocks_);
@@ -1138,29 +1123,15 @@ void Estimator::Marginalise() {
       absorb(id, 2, &absorbed_pairs_);
       absorb(id, 3, &absorbed_triples_);
     }
-    // Slide priors leave with their knot or with the keyframe they are relative to. One whose
-    // knot nothing in this marginalisation holds (placed ahead, not associated yet) moves to
-    // the next keyframe with the same mean: p_old + d0 = p_next + d0'.
-    for (auto it = knot_priors_.begin(); it != knot_priors_.end();) {
-      const int id = it->first;
-      SlidePrior& sp = it->second;
-      if (sp.kf != &old && !drop.count(id)) {
-        ++it;
-        continue;
+    // Slide priors leave with their knot (dropped knots are variable and not frozen).
+    for (int id : drop) {
+      auto it = knot_priors_.find(id);
+      if (it == knot_priors_.end()) continue;
+      if (config_.factors.prior.enabled) {
+        m.Add(KnotPrior(it->second, config_.window.knot_prior_sigma), nullptr,
+              {store_.knot(id)->block});
       }
-      if (variable.count(id) && !frozen_.count(id)) {
-        if (config_.factors.prior.enabled) {
-          std::vector<double*> blocks;
-          ceres::CostFunction* c = SlidePriorCost(sp, &blocks, store_.knot(id)->block);
-          m.Add(c, nullptr, blocks);
-        }
-        it = knot_priors_.erase(it);
-      } else {
-        Keyframe* next = window_[1].get();
-        sp.d0 += old.state.T_W_B().p - next->state.T_W_B().p;
-        sp.kf = next;
-        ++it;
-      }
+      knot_priors_.erase(it);
     }
     MarginalizationReport mr;
     std::unique_ptr<MarginalizationPriorFactor> prior;
@@ -1318,12 +1289,23 @@ Status Estimator::SolveBatch(BatchReport* report) {
       for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every) {
         wanted.push_back(kfs[i]->state.pose);
       }
+      // ... and every variable tag's (not a registered map's fixed ones).
+      std::vector<int> tag_ids;
+      for (const auto& [id, ts] : store_.tags()) {
+        if (problem.HasParameterBlock(ts->pose) && !problem.IsParameterBlockConstant(ts->pose)) {
+          tag_ids.push_back(id);
+          wanted.push_back(ts->pose);
+        }
+      }
       MarginalCovariances mc;
       const Status cs = ComputeMarginalCovariances(&problem, wanted, &mc);
+      tag_covariance_.clear();
       if (cs.ok()) {
-        for (size_t i = 0, k = 0; i < kfs.size(); i += config_.batch.covariance_every, ++k) {
+        size_t k = 0;
+        for (size_t i = 0; i < kfs.size(); i += config_.batch.covariance_every, ++k) {
           kfs[i]->covariance = Eigen::Matrix<double, 6, 6>(mc.covariance[k]);
         }
+        for (int id : tag_ids) tag_covariance_[id] = mc.covariance[k++];
         if (mc.weak_directions > 0) {
           spdlog::warn(
               "batch: {} directions nothing determines (weakest pivot {:.3g}); their "

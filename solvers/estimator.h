@@ -96,13 +96,6 @@ struct WindowConfig {
   // A new knot's prior on its slide along the spine (KnotSlidePrior, the gauge a straight
   // tube leaves free) [m].
   double knot_prior_sigma = 0.25;
-  // true: a new knot's slide prior relative to the keyframe whose scan placed it
-  // (KnotSlideRelativePrior), invariant to shifting robot and map together along the axis;
-  // false (default): absolute (KnotSlidePrior), an axial claim made from the drifting pose.
-  // Revisited knots keep the absolute prior either way. Relative: 12 seeds of the 60 s flight,
-  // NEES mean 51 -> 44 but arc length 38 -> 43 cm, and the tags test over its bounds
-  // (docs/ESTIMATOR.md, "Slide priors relative to the placing keyframe").
-  bool relative_knot_prior = false;
   // Zero-velocity updates (factors.zero_velocity): a keyframe whose IMU was still over
   // [t - zupt_window, sweep end] (static_init's thresholds) and whose predicted speed is
   // below zupt_max_speed gets v = 0 (sigma zupt_sigma). Only these tell a robot at rest in a
@@ -148,8 +141,6 @@ struct WindowConfig {
     v("init_acc_bias_sigma", init_acc_bias_sigma, "first keyframe accelerometer bias prior");
     v("init_gyro_bias_sigma", init_gyro_bias_sigma, "first keyframe gyro bias prior [rad/s]");
     v("knot_prior_sigma", knot_prior_sigma, "new knot's prior along its tangent (slide) [m]");
-    v("relative_knot_prior", relative_knot_prior,
-      "knot slide prior relative to the keyframe that placed the knot (false: absolute)");
     v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
     v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
     v("zupt_max_speed", zupt_max_speed, "zero velocity: not above this predicted speed [m/s]");
@@ -261,12 +252,31 @@ struct EstimatorTagsConfig {
   }
 };
 
+// The estimator's map: knots every 1 m (the map library's default is 0.5 m). Each scan's
+// knot fits: +-0.5 m slabs (slab is in chords) and the prediction prior (sigma 1 deg on the
+// tangent and chord direction, 1 cm on the radius). Against 0.5 m knots without the prior,
+// 24 seeds of the 60 s flight (bench/estimator_seeds.sh): arc length +1.1 +- 3.5 cm, NEES
+// 45 -> 30, own-map z 0.41 -> 0.37 cm, inclination max 0.99 -> 0.65 deg; per-scan latency
+// p50 18.0 -> 12.1 ms, p99 29.0 -> 17.4 ms (bench/estimator_bench.sh); docs/ESTIMATOR.md.
+inline MapConfig EstimatorMapDefaults() {
+  MapConfig m;
+  m.chord = 1.0;
+  return m;
+}
+inline KnotFitConfig EstimatorKnotFitDefaults() {
+  KnotFitConfig k;
+  k.slab = 0.5;
+  k.prediction_sigma_deg = 1;
+  k.prediction_sigma_radius = 0.01;
+  return k;
+}
+
 struct EstimatorConfig {
-  MapConfig map;
+  MapConfig map = EstimatorMapDefaults();
   ImuPreintegrationConfig imu;
   StaticInitConfig static_init;
   LidarPreprocessConfig lidar;
-  KnotFitConfig knots;  // chord taken from map.chord
+  KnotFitConfig knots = EstimatorKnotFitDefaults();  // chord taken from map.chord
   EndWallConfig walls;  // end walls (gates) as axial measurements (factors.wall)
   FactorsConfig factors;
   MapBuilderConfig map_builder;
@@ -382,8 +392,13 @@ class Estimator {
     int keyframes = 0;  // keyframes that saw it
   };
   std::vector<Wall> Walls() const;
-  // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values.
+  // The tag landmarks (T_W_tag in TagSLAM's tag frame) at their current values; after
+  // SolveBatch with batch.covariance_every > 0 with their sigmas (tag-frame tangent, as
+  // TagSLAM writes them).
   std::vector<TagPose> Tags() const;
+  // The last SolveBatch's marginal covariances of its variable tags, tangent [dphi, drho] of
+  // PoseManifold (drho in the tag frame: world-frame position covariance R S_rho R^T).
+  std::map<int, Eigen::Matrix<double, 6, 6>> TagCovariances() const;
   // Per tag id: how many keyframes saw it (a tag seen by one keyframe is mapped from that
   // view alone and constrains nothing else).
   std::map<int, int> TagKeyframeCounts() const;
@@ -448,21 +463,13 @@ class Estimator {
   std::set<int> frozen_;            // marginalised knots (constants)
   std::set<int> absorbed_pairs_;    // chain factors (a, a + 1) already in a prior, by a
   std::set<int> absorbed_triples_;  // bend-change factors (a .. a + 2) already in a prior
-  // A knot's slide prior not absorbed yet: its value at placement and, when relative, the
-  // window keyframe it is relative to and the offset d0 = r0 - p (KnotSlideRelativePrior).
-  struct SlidePrior {
-    Knot k0;
-    Keyframe* kf = nullptr;  // null: absolute (KnotSlidePrior at k0.r)
-    Eigen::Vector3d d0 = Eigen::Vector3d::Zero();
-  };
-  std::map<int, SlidePrior> knot_priors_;
-  ceres::CostFunction* SlidePriorCost(const SlidePrior& sp, std::vector<double*>* blocks,
-                                      double* knot_block) const;
-  void BindSlidePrior(int id, const Knot& k, Keyframe* kf);
+  // A knot's slide prior not absorbed yet: its value at placement (KnotSlidePrior at its r).
+  std::map<int, Knot> knot_priors_;
   Pose T0_;                                       // the first keyframe's priors: gauge mean,
   Eigen::Vector3d v0_ = Eigen::Vector3d::Zero();  // velocity and
   ImuBias b0_;                                    // bias means
   std::map<int, Knot> knot_initial_;  // every knot's initial value (the batch's knot priors)
+  std::map<int, Eigen::Matrix<double, 6, 6>> tag_covariance_;  // the last batch's
   std::unique_ptr<MarginalizationPriorFactor> prior_;
   double trust_region_ = 0;  // the last window solve's final trust region radius (0: none)
   std::vector<double*> prior_blocks_;

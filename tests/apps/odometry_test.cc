@@ -177,9 +177,6 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     std::printf("zero-velocity keyframes: %d, fastest true speed among them %.3f m/s\n", still,
                 fastest_still);
   }
-  // The option `window.relative_knot_prior` (off by default; measured in docs/ESTIMATOR.md):
-  // the same flight, the same cross-section accuracy; knots' slide priors handed from
-  // keyframe to keyframe as they leave the window.
   // `odometry` with a config, evaluated: its evaluation summary.
   auto run_with = [&](const std::string& name, const std::string& yaml) {
     std::ofstream(top + "/" + name + ".yaml") << yaml;
@@ -190,27 +187,14 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     EXPECT_EQ(o.code, 0) << o.out;
     return ReadJson(top + "/" + name + "/evaluation/summary.json");
   };
-  {
-    const auto rel = run_with("relative", "window:\n  relative_knot_prior: true\n");
-    const auto& own = rel["own_map"];
-    std::printf("relative slide priors: own map %.2f / %.2f cm, arc length %.1f cm, NEES %.1f\n",
-                100 * own["cross_section_y_m"]["rmse"].get<double>(),
-                100 * own["cross_section_z_m"]["rmse"].get<double>(),
-                100 * own["axial_travelled_m"]["rmse"].get<double>(),
-                own["axial_nees"].get<double>());
-    for (const char* k : {"cross_section_y_m", "cross_section_z_m"}) {
-      EXPECT_LE(own[k]["rmse"].get<double>(), 0.03) << k;
-    }
-    EXPECT_LE(own["axial_travelled_m"]["rmse"].get<double>(), 0.3);
-    EXPECT_LE(rel["map"]["inclination_deg"]["rmse"].get<double>(), 0.5);
-  }
-  // The latency options (off by default; measured in docs/ESTIMATOR.md): knot fits at 1 m
-  // (+-0.5 m slabs) re-sampled into the 0.5 m map, and older keyframes keeping their point
+  // The options of a 0.5 m map (off by default; measured in docs/ESTIMATOR.md): knot fits at
+  // 1 m (+-0.5 m slabs) re-sampled into the 0.5 m map, and older keyframes keeping their point
   // associations while nothing moved by 1 cm: the same thresholds as the defaults, and the
   // map at its own spacing.
   {
-    const auto fast = run_with(
-        "fast", "window:\n  fit_chord: 1.0\n  reassociate_tolerance: 0.01\nknots:\n  slab: 0.5\n");
+    const auto fast = run_with("fast",
+                               "map:\n  chord: 0.5\nwindow:\n  fit_chord: 1.0\n  "
+                               "reassociate_tolerance: 0.01\nknots:\n  slab: 0.5\n");
     const auto& own = fast["own_map"];
     std::printf(
         "latency options: own map %.2f / %.2f cm, roll %.3f deg, inclination %.2f deg, arc "
@@ -381,7 +365,20 @@ TEST(Odometry, TagsFromRenderedImages) {
     EXPECT_GE(tags["keyframes_in_view"].get<int>(), 15);
     EXPECT_GE(tags["mapped"].get<int>(), 5);
     EXPECT_EQ(tags["not_in_truth"].get<int>(), 0);
-    if (d.find("window") != std::string::npos) continue;  // below, against no tags
+    // The batch writes every tag's marginal sigmas (TagSLAM's position_noise /
+    // rotation_noise), the window none.
+    int ids = 0, sigmas = 0;
+    {
+      std::ifstream y(d + "/tags.yaml");
+      for (std::string line; std::getline(y, line);) {
+        ids += line.find("- id:") != std::string::npos;
+        sigmas += line.find("position_noise:") != std::string::npos;
+      }
+    }
+    EXPECT_GE(ids, 5) << d;
+    const bool window = d.find("window") != std::string::npos;
+    EXPECT_EQ(sigmas, window ? 0 : ids) << d;
+    if (window) continue;  // below, against no tags
     EXPECT_LE(tags["axial_in_view_m"]["max"].get<double>(), 0.05);
     EXPECT_LE(tags["own_map_axial_in_view_m"]["max"].get<double>(), 0.05);
     EXPECT_LE(tags["position_error_m"]["median"].get<double>(), 0.02);

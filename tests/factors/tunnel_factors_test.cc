@@ -12,7 +12,6 @@
 #include "factors/knot_chain_factor.h"
 #include "factors/knot_manifold.h"
 #include "factors/knot_slide_prior.h"
-#include "factors/knot_slide_relative_prior.h"
 #include "factors/normal_tangent_factor.h"
 #include "factors/wall_point_factor.h"
 #include "tests/test_util.h"
@@ -460,39 +459,6 @@ TEST(KnotSlidePrior, OnlyTheSlideAlongTheFirstTangent) {
   EXPECT_NEAR(r, 0.1 / 0.25, 1e-12);
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(J[i], t0[i] / 0.25, 1e-12);
   for (int i = 3; i < 7; ++i) EXPECT_EQ(J[i], 0.0);
-}
-
-// The relative form: the knot's slide against the keyframe that placed it. Moving both
-// together (any direction) costs nothing; sliding one against the other costs as the
-// absolute prior does; the keyframe's attitude and the knot's tangent and radius are free.
-TEST(KnotSlideRelativePrior, OnlyTheSlideAgainstItsKeyframe) {
-  const Eigen::Vector3d r0(1, 2, 3), t0 = Eigen::Vector3d(1, 1, 0).normalized();
-  const Eigen::Vector3d p0(-0.5, 1.5, 2.0);
-  KnotSlideRelativePrior f(r0 - p0, 3.0 * t0, 0.25);
-  double k[7] = {r0.x(), r0.y(), r0.z(), t0.x(), t0.y(), t0.z(), 1.5};
-  double pose[7] = {p0.x(), p0.y(), p0.z(), 0, 0, 0, 1};
-  const double* blocks[2] = {k, pose};
-  double r = 1, Jk[7], Jp[7];
-  double* jac[2] = {Jk, Jp};
-  ASSERT_TRUE(f.Evaluate(blocks, &r, jac));
-  EXPECT_NEAR(r, 0, 1e-15);
-  const Eigen::Vector3d shift(0.7, -0.4, 1.1);  // robot and map moved together
-  for (int i = 0; i < 3; ++i) k[i] += shift[i], pose[i] += shift[i];
-  k[3] = 0, k[4] = 0, k[5] = 1, k[6] = 2;  // tangent and radius changed
-  Eigen::Map<Eigen::Vector4d>(pose + 3) = Eigen::Vector4d(0.1, 0.2, 0.3, 0.9).normalized();
-  ASSERT_TRUE(f.Evaluate(blocks, &r, jac));
-  EXPECT_NEAR(r, 0, 1e-12);
-  for (int i = 0; i < 3; ++i) pose[i] -= 0.1 * t0[i];  // the keyframe 10 cm back
-  ASSERT_TRUE(f.Evaluate(blocks, &r, jac));
-  EXPECT_NEAR(r, 0.1 / 0.25, 1e-12);
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_NEAR(Jk[i], t0[i] / 0.25, 1e-12);
-    EXPECT_NEAR(Jp[i], -t0[i] / 0.25, 1e-12);
-  }
-  for (int i = 3; i < 7; ++i) {
-    EXPECT_EQ(Jk[i], 0.0);
-    EXPECT_EQ(Jp[i], 0.0);
-  }
 }
 
 }  // namespace

@@ -11,7 +11,8 @@
 //   final) RMS <= 5 cm, final maximum <= 7 cm; the real-time maximum is the drift of the
 //   take-off before the first tag (unknown tags cannot remove it, up to 9.5 cm here): it
 //   must not grow by more than 2 cm once tags are in view, and stay <= 10 cm;
-// - the tag map: positions within 5 cm of the true tags;
+// - the tag map (batch) against the true tags and its own covariances: every tag the batch
+//   determines to 2 cm within 5 cm, every tag within 5 sigma (Mahalanobis);
 // - without tags (factors.tags off), seed 1 drifts more axially (printed, asserted larger
 //   than with tags);
 // - with the scene's tags as a surveyed map (Estimator::SetTagMap), against the truth through
@@ -20,6 +21,7 @@
 // - bad detections (unknown camera, NaN corners, out-of-order images) are errors.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -99,6 +101,7 @@ struct Result {
   std::optional<Pose> T_W_M;  // the tag map's registration (with a map)
   std::vector<KeyframeEstimate> window, batch;
   std::vector<TagPose> tags;
+  std::map<int, Eigen::Matrix<double, 6, 6>> tag_cov;
   int observations = 0;
 };
 
@@ -174,6 +177,7 @@ Result RunFlight(const Flight& f, const Streams& in, bool with_tags,
   EXPECT_TRUE(est.SolveBatch(&br).ok());
   r.batch = est.Keyframes();
   r.tags = est.Tags();
+  r.tag_cov = est.TagCovariances();
   return r;
 }
 
@@ -236,20 +240,39 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
     EXPECT_LE(rt.max, std::abs(rt.first) + 0.02) << "seed " << seed;
     EXPECT_LE(rt.max, 0.10) << "seed " << seed;
     EXPECT_LE(bat.max, 0.05) << "seed " << seed;
-    // The tag map against the scene's tags (batch frame).
+    // The tag map against the scene's tags (batch frame) and the batch's covariances: a tag
+    // the batch determines (position sigma <= 2 cm along every axis) within 5 cm; every tag
+    // within 5 of its own sigmas (Mahalanobis distance of the world-frame position; chi^2 with
+    // 3 dof exceeds 25 with probability 1.5e-5). The last tags of the line are seen only from
+    // 4-6 m at 15-20 deg, and the batch says so (seed 3's tag 12: sigma 42 cm along the axis).
     const Pose Tb = TruthFromWorld(*f, with.batch);
-    double tag_max = 0, tag_rms = 0;
+    double max_determined = 0, max_mahalanobis = 0;
+    int determined = 0, worst = -1;
     for (const TagPose& t : with.tags) {
       ASSERT_LT(t.id, static_cast<int>(f->scene.tags().size()));
-      const double e = (Tb * t.T_body_tag.p - f->scene.tags()[t.id].T_W_tag.p).norm();
-      tag_max = std::max(tag_max, e);
-      tag_rms += e * e;
+      const Eigen::Vector3d d = Tb * t.T_body_tag.p - f->scene.tags()[t.id].T_W_tag.p;
+      ASSERT_TRUE(with.tag_cov.count(t.id)) << "tag " << t.id;
+      const Eigen::Matrix3d R = (Tb.q * t.T_body_tag.q).toRotationMatrix();
+      const Eigen::Matrix3d S = R * with.tag_cov.at(t.id).block<3, 3>(3, 3) * R.transpose();
+      const double sigma_max =
+          std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(S).eigenvalues().maxCoeff());
+      const double m = std::sqrt(d.dot(S.ldlt().solve(d)));
+      if (m > max_mahalanobis) worst = t.id;
+      max_mahalanobis = std::max(max_mahalanobis, m);
+      if (sigma_max <= 0.02) {
+        ++determined;
+        max_determined = std::max(max_determined, d.norm());
+      }
+      std::printf("seed %d tag %2d: error %.1f cm, largest sigma %.1f cm, Mahalanobis %.2f\n", seed,
+                  t.id, 100 * d.norm(), 100 * sigma_max, m);
     }
-    tag_rms = std::sqrt(tag_rms / std::max<size_t>(1, with.tags.size()));
-    std::printf("seed %d tag map (batch): %zu tags, position error RMS %.1f cm, max %.1f cm\n",
-                seed, with.tags.size(), 100 * tag_rms, 100 * tag_max);
-    EXPECT_GE(with.tags.size(), 10u);
-    EXPECT_LE(tag_max, 0.05) << "seed " << seed;
+    std::printf(
+        "seed %d tag map (batch): %zu tags, %d determined to 2 cm: max error %.1f cm; largest "
+        "Mahalanobis distance %.2f (tag %d)\n",
+        seed, with.tags.size(), determined, 100 * max_determined, max_mahalanobis, worst);
+    EXPECT_GE(determined, 10) << "seed " << seed;
+    EXPECT_LE(max_determined, 0.05) << "seed " << seed;
+    EXPECT_LE(max_mahalanobis, 5.0) << "seed " << seed;
   }
 
   const Result without = RunFlight(*f, streams, false);
@@ -294,23 +317,20 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
 // Not a test (run with --gtest_also_run_disabled_tests): the window's estimate is chaotic
 // (rounding-level changes move it by centimetres), so settings are compared over seeds of the
 // same kind of flight rather than on one. Prints the axial error in view per seed, with and
-// without tags, for the defaults, 1 m knots (+-0.5 m slabs) with and without the knot fits'
-// prediction prior (knots.prediction_sigma_*: 1 deg, 1 cm), and tunnel_tags.revisit
+// without tags, for the defaults (1 m knots, +-0.5 m slabs, the knot fits' prediction prior),
+// the defaults until 2026-12-24 (0.5 m knots, +-0.5 m slabs, no prior) and tunnel_tags.revisit
 // "constant" (a frozen tag seen again is a fixed landmark); docs/ESTIMATOR.md and
 // docs/TAGS.md have the tables.
 TEST(EstimatorTags, DISABLED_SeedSweep) {
-  EstimatorConfig metre;
-  metre.map.chord = 1.0;
-  metre.knots.slab = 0.5;
-  EstimatorConfig metre_prior = metre;
-  metre_prior.knots.prediction_sigma_deg = 1;
-  metre_prior.knots.prediction_sigma_radius = 0.01;
+  EstimatorConfig half;
+  half.map.chord = 0.5;
+  half.knots.slab = 1.0;
+  half.knots.prediction_sigma_deg = 0;
+  half.knots.prediction_sigma_radius = 0;
   EstimatorConfig revisit;
   revisit.tags.revisit = "constant";
-  const std::pair<const char*, EstimatorConfig> configs[] = {{"defaults", EstimatorConfig()},
-                                                             {"1 m", metre},
-                                                             {"1 m prior", metre_prior},
-                                                             {"constant", revisit}};
+  const std::pair<const char*, EstimatorConfig> configs[] = {
+      {"defaults", EstimatorConfig()}, {"0.5 m", half}, {"constant", revisit}};
   for (int seed = 1; seed <= 6; ++seed) {
     const auto f = MakeFlight(seed);
     const Streams streams = MakeStreams(*f, seed);
