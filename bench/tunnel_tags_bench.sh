@@ -15,7 +15,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/tunnel_tags_bench}
 WHICH=${2:-both}
-T=./build/apps/tunnelsam
+T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
 printf "sim:\n  flight:\n    reach_gate: false\n" > "$W/short.yaml"
