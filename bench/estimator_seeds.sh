@@ -5,7 +5,8 @@
 # flight bench/estimator_bench.sh measures in detail; the others show whether its figures
 # carry over; the last columns are `evaluate`'s end-wall scores (distance to the gate while
 # it is in view against the truth: final values, walls found, and in real time). Two flights
-# run at a time (2 cores), so no latency is reported here.
+# run at a time (2 cores), so no latency is reported here. Below the table: mean / median /
+# max of the main columns over the seeds.
 # Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
 #        [odometry|batch, default odometry: `batch` scores the full batch after the window;
 #        outputs in odometry_N either way]
@@ -41,6 +42,7 @@ print("| seed | arc-length RMSE [cm] | axial NEES | own-map y / z [cm] | yaw own
       "inclination's shape [deg] (best shift [m]) | gate distance [cm] | "
       "walls | gate distance in real time, RMSE / max [cm] |")
 print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+cols = {}  # name -> per-seed values, for the summary below the table
 for s in range(1, n + 1):
     try:
         j = json.load(open(f"{w}/odometry_{s}/evaluation/summary.json"))
@@ -48,6 +50,18 @@ for s in range(1, n + 1):
         print(f"| {s} | failed: {e} |||||||||")
         continue
     o, mp = j["own_map"], j["map"]
+    for name, v in (("arc length [cm]", 100 * o["axial_travelled_m"]["rmse"]),
+                    ("axial NEES", o["axial_nees"]),
+                    ("own-map y [cm]", 100 * o["cross_section_y_m"]["rmse"]),
+                    ("own-map z [cm]", 100 * o["cross_section_z_m"]["rmse"]),
+                    ("roll [deg]", j["roll_deg"]["rmse"]), ("pitch [deg]", j["pitch_deg"]["rmse"]),
+                    ("yaw own map [deg]", o["yaw_deg"]["rmse"]),
+                    ("radius [%]", mp["radius_pct"]["rmse"]),
+                    ("inclination [deg]", mp["inclination_deg"]["rmse"])):
+        cols.setdefault(name, []).append(v)
+    if "realtime_distance_error_m" in j.get("walls", {}):
+        cols.setdefault("gate distance in real time [cm]", []).append(
+            100 * j["walls"]["realtime_distance_error_m"]["rmse"])
     print(f"| {s} | {100 * o['axial_travelled_m']['rmse']:.1f} | {o['axial_nees']:.0f} | "
           f"{100 * o['cross_section_y_m']['rmse']:.2f} / {100 * o['cross_section_z_m']['rmse']:.2f} | "
           f"{o['yaw_deg']['rmse']:.2f} | {100 * j['cross_section_z_m']['rmse']:.1f} | "
@@ -60,4 +74,10 @@ for s in range(1, n + 1):
           + (f" {100 * j['walls']['realtime_distance_error_m']['rmse']:.1f} / "
              f"{100 * j['walls']['realtime_distance_error_m']['max']:.1f} |"
              if "realtime_distance_error_m" in j.get("walls", {}) else " - |"))
+if cols:
+    print(f"\nover {len(cols['axial NEES'])} seeds, mean / median / max: " + "; ".join(
+        f"{k} {sum(v) / len(v):.2f} / {sorted(v)[len(v) // 2]:.2f} / {max(v):.2f}"
+        for k, v in cols.items()))
+    print(f"seeds with inclination > 0.5 deg: {sum(x > 0.5 for x in cols['inclination [deg]'])}, "
+          f"roll > 0.3 deg: {sum(x > 0.3 for x in cols['roll [deg]'])}")
 PY
