@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/benchmark_ch8}
 DUR=${2:-40}
-T=./build/apps/tunnelsam
+T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/tunnelsam
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 mkdir -p "$W"
 printf "sim:\n  scene:\n    tag_line_theta_deg: 30\n    tag_line_mirror: true\n  flight:\n    reach_gate: false\n" > "$W/sim.yaml"

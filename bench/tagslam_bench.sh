@@ -11,7 +11,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/tagslam_bench}
 shift || true
-T=./build/apps/tunnelsam
+T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/tunnelsam
 D=../shared/data/tagslam_test
 [ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
 CASES=${*:-"1 2 3 4 11 12 13 14 21 22 20"}
