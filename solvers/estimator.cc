@@ -583,17 +583,14 @@ Status Estimator::Initialise(int64_t t_ns) {
   return Status::Ok();
 }
 
-std::vector<int> Estimator::AddKnotsFromMap() {
-  std::vector<int> added;
+void Estimator::AddKnotsFromMap() {
   for (int id = map_.front_id(); id <= map_.back_id() && !map_.empty(); ++id) {
     if (store_.knot(id)) continue;
     if (store_.AddKnot(id, map_.knot(id), nullptr).ok()) {
-      knot_priors_[id] = map_.knot(id);
+      knot_priors_[id] = map_.knot(id);  // its slide prior at its placement
       knot_initial_[id] = map_.knot(id);
-      added.push_back(id);
     }
   }
-  return added;
 }
 
 Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {

@@ -257,7 +257,7 @@ struct EstimatorTagsConfig {
 // tangent and chord direction, 1 cm on the radius). Against 0.5 m knots without the prior,
 // 24 seeds of the 60 s flight (bench/estimator_seeds.sh): arc length +1.1 +- 3.5 cm, NEES
 // 45 -> 30, own-map z 0.41 -> 0.37 cm, inclination max 0.99 -> 0.65 deg; per-scan latency
-// p50 18.0 -> 12.1 ms, p99 29.0 -> 17.4 ms (bench/estimator_bench.sh); docs/ESTIMATOR.md.
+// p50 18.0 -> 12.0 ms, p99 29.0 -> 17.1 ms (bench/estimator_bench.sh); docs/ESTIMATOR.md.
 inline MapConfig EstimatorMapDefaults() {
   MapConfig m;
   m.chord = 1.0;
@@ -425,7 +425,7 @@ class Estimator {
   int AddInitialPriors(FactorSink* sink,
                        KeyframeState* first) const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
-  std::vector<int> AddKnotsFromMap();  // returns the ids of the knots added
+  void AddKnotsFromMap();  // the map's knots the store does not hold yet
   void Reactivate(int id);
   struct TagObservation;
   void AttachTagFrames(int64_t t_end, ScanReport* rep);
