@@ -46,7 +46,8 @@ struct KnotFitConfig {
   bool reselect = true;    // re-select an extension's slab around its solution, solve again
   int max_iterations = 6;  // Ceres iterations per solve
   // Extension knots: a prior towards the prediction from the previous knot (its tangent for
-  // the tangent and the chord direction, its radius); 0 = off (docs/ESTIMATOR.md, "Latency").
+  // the tangent and the chord direction, its radius); 0 = off here, the estimator's defaults
+  // set 1 deg / 1 cm (EstimatorKnotFitDefaults, docs/ESTIMATOR.md "Defaults since 2026-12-24").
   double prediction_sigma_deg = 0;     // on the tangent and the chord direction [deg]
   double prediction_sigma_radius = 0;  // on the radius [m]
   double watson_gamma = 1.0;           // weight of C_W (eq. 7.29)

@@ -20,7 +20,7 @@ void GrowMap(double fit_chords) {
   const auto f = test::MakeSimFlight("center-hill", 60);
   const KnotChain& truth = f->scene.spine();
   MapConfig mc = truth.config();
-  mc.chord = 0.5;  // the estimator's map spacing (the fitter's default); fits at 0.5 or 1 m
+  mc.chord = 0.5;  // a 0.5 m map (the library default; the estimator's is 1 m); fits at 0.5 or 1 m
   KnotFitConfig kc;
   kc.chord = fit_chords * mc.chord;
   kc.slab /= fit_chords;  // the same point sets per knot (+-0.5 m)
