@@ -80,4 +80,46 @@ if cols:
         for k, v in cols.items()))
     print(f"seeds with inclination > 0.5 deg: {sum(x > 0.5 for x in cols['inclination [deg]'])}, "
           f"roll > 0.3 deg: {sum(x > 0.3 for x in cols['roll [deg]'])}")
+
+# Roll against what a static start cannot tell it from: the true accelerometer bias across
+# the tube (horizontal, normal to the direction flown in the first 15 s) at t = 2 s, as the
+# roll b_lat / g it fakes until a yaw turn separates them (the simulator's turn-on bias has
+# sigma 0.05 m/s^2 per axis: 0.29 deg).
+import math
+def truth_rows(s):
+    out = []
+    for line in open(f"{w}/flight_{s}/mav0/state_groundtruth_estimate0/data.csv"):
+        if line.startswith("#"):
+            continue
+        r = [float(x) for x in line.split(",")]
+        if r[0] >= 2e9:
+            out.append(r)
+        if r[0] > 17e9:
+            break
+    return out
+pairs = []
+for s in range(1, n + 1):
+    try:
+        roll = json.load(open(f"{w}/odometry_{s}/evaluation/summary.json"))["roll_deg"]["rmse"]
+        rows = truth_rows(s)
+    except (OSError, ValueError, KeyError):
+        continue
+    qw, qx, qy, qz = rows[0][4:8]
+    R = [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+         [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+         [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]]
+    b = [sum(R[i][k] * rows[0][14 + k] for k in range(3)) for i in range(3)]
+    dx, dy = rows[-1][1] - rows[0][1], rows[-1][2] - rows[0][2]
+    h = math.hypot(dx, dy) or 1.0
+    b_lat = (-dy * b[0] + dx * b[1]) / h
+    pairs.append((roll, math.degrees(abs(b_lat) / 9.81), s))
+if len(pairs) >= 3:
+    xs, ys = [p[1] for p in pairs], [p[0] for p in pairs]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    cov = sum((x - mx) * (y - my) for x, y in zip(xs, ys))
+    r = cov / math.sqrt(sum((x - mx) ** 2 for x in xs) * sum((y - my) ** 2 for y in ys))
+    top = sorted(pairs, reverse=True)[:4]
+    print(f"roll against the true lateral accelerometer bias at take-off (|b_lat| / g): "
+          f"correlation {r:.2f} over {len(pairs)} seeds; largest roll: " + ", ".join(
+              f"seed {s} {roll:.2f} deg (|b_lat| / g {f:.2f} deg)" for roll, f, s in top))
 PY
