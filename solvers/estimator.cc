@@ -608,6 +608,12 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   } else {
     pim = std::make_unique<ImuPreintegration>(noise_, ImuBias(), config_.imu);
     TS_RETURN_IF_ERROR(Predict(*window_.back(), t, &pred, pim.get()));
+    if (pim->bridged() > 0) {
+      spdlog::warn(
+          "scan at {:.3f} s: the IMU prediction bridges {:.3f} s of an IMU dropout (held last "
+          "sample, imu.bridge_max_gap {} s)",
+          t * 1e-9, pim->bridged(), config_.imu.bridge_max_gap);
+    }
   }
   const ImuBias bias = window_.back()->state.Bias();
   // IMU de-skew: the predicted motion over the sweep as a constant twist in L.

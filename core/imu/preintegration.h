@@ -45,13 +45,15 @@ struct ImuPreintegrationConfig {
   // the window allocate without bound); MEMS IMUs saturate at ~35 rad/s and ~16-200 g.
   double max_gyro = 100;    // [rad/s]
   double max_accel = 2000;  // [m/s^2]
-  // Experimental, off by default: a dropout longer than max_gap but at most bridge_max_gap
-  // is bridged instead of being an error (after which every later interval from a keyframe
-  // before it crosses it too, so the odometry stops there): the last sample is held over it
-  // as one step whose noise stands for an unknown acceleration and angular rate of these
-  // standard deviations. Measured (docs/ESTIMATOR.md, Bad input): a 0.5 s dropout during the
-  // hover at the gate is bridged well, one during fast flight makes the window diverge.
-  double bridge_max_gap = 0;        // [s]; <= max_gap: never bridge
+  // A dropout longer than max_gap but at most bridge_max_gap is bridged instead of being an
+  // error (an error ends the odometry: every later interval from a keyframe before the gap
+  // crosses it): the last sample is held over it as one step whose noise stands for an
+  // unknown acceleration and angular rate of these standard deviations. Measured
+  // (docs/ESTIMATOR.md, Bad input): 0.1-0.2 s dropouts at seven points of the 17 s and 60 s
+  // flights (cruise at 4-5 m/s, braking, climb, hover) run through with the cross-section
+  // within 1.9 cm (world) and the own-map one unchanged on the 60 s flight; 0.3 s in fast
+  // flight made it 12 cm, and 0.5 s while braking diverged — hence 0.2 s.
+  double bridge_max_gap = 0.2;      // [s]; <= max_gap: never bridge
   double bridge_accel_sigma = 5.0;  // [m/s^2]
   double bridge_gyro_sigma = 1.0;   // [rad/s]
   bool IsValid(std::string* why) const {

@@ -257,14 +257,16 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
   EXPECT_GT(sum["not_circular_scans"].get<int>(), 10) << sum.dump();
 }
 
-// An IMU dropout of 0.5 s in flight (the samples from 8.0 to 8.5 s removed from the CSV).
-// By default the scans after it are logged skips naming the gap (the preintegration from the
-// last keyframe before it always crosses it), the run ends normally with what came before.
-// With the experimental bridge (imu.bridge_max_gap) the odometry goes on through it; on this
-// flight (fast flight at 8 s) its estimate then diverges (measured 1.3 / 0.9 m cross-section
-// RMSE; a dropout during the 20 s flight's hover at the gate: 0.4 / 2.1 cm), which is why it
-// is off by default — printed, not asserted.
-TEST(Odometry, AnImuDropoutIsALoggedSkip) {
+// IMU dropouts in flight on the 17 s flight (samples removed from the CSV). One of 0.2 s in
+// fast flight (6.0-6.2 s, ~3 m/s) is bridged by default (imu.bridge_max_gap 0.2 s): the
+// odometry runs through it, logs the bridge, and its cross-section error stays within issue
+// 6's 3 cm (measured 1.97 / 1.26 cm RMSE). One of 0.5 s (8.0-8.5 s, braking hard: 1.8 rad/s
+// of pitch rate when it starts) is longer than the bridge: the scans after it are logged
+// skips naming the gap (the preintegration from the last keyframe before it always crosses
+// it), the run ends normally with what came before. Bridging that one too (bridge_max_gap 1)
+// runs on but is off by centimetres to decimetres (the held sample turns the body 50 deg
+// where the robot turned 8; measured 1.94 / 8.79 cm) — printed, not asserted.
+TEST(Odometry, ImuDropoutsAreBridgedUpTo02SecondsThenEndTheOdometry) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";
   RunResult r = Exec("simulate --preset center-hill --duration 17 --cameras 0 --out " + ds);
@@ -275,19 +277,19 @@ TEST(Odometry, AnImuDropoutIsALoggedSkip) {
     std::ifstream in(csv);
     for (std::string l; std::getline(in, l);) lines.push_back(l);
   }
-  size_t removed = 0;
-  {
+  auto drop = [&](long long from, long long to) {  // [ns], exclusive
+    size_t removed = 0;
     std::ofstream out(csv);
     for (const std::string& l : lines) {
       const long long t = l.empty() || l[0] == '#' ? -1 : std::atoll(l.c_str());
-      if (t > 8'000'000'000LL && t < 8'500'000'000LL) {
+      if (t > from && t < to) {
         ++removed;
         continue;
       }
       out << l << "\n";
     }
-  }
-  ASSERT_GT(removed, 90u);  // 200 Hz
+    return removed;
+  };
   auto poses_after = [](const std::string& tum, double t0) {
     std::ifstream in(tum);
     int n = 0;
@@ -296,6 +298,26 @@ TEST(Odometry, AnImuDropoutIsALoggedSkip) {
     }
     return n;
   };
+  auto cross_section = [&](const std::string& out) {
+    RunResult e = Exec("evaluate " + out + " --gt " + ds + " --no-plots");
+    EXPECT_EQ(e.code, 0) << e.out;
+    const auto ev = ReadJson(out + "/evaluation/summary.json");
+    return std::array<double, 2>{ev["cross_section_y_m"]["rmse"].get<double>(),
+                                 ev["cross_section_z_m"]["rmse"].get<double>()};
+  };
+
+  ASSERT_GT(drop(6'000'000'000LL, 6'200'000'000LL), 35u);  // 200 Hz
+  r = Exec("odometry " + ds + " --out " + top + "/short --max-duration 12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("bridges"), std::string::npos) << r.out;
+  EXPECT_GE(poses_after(top + "/short/trajectory.tum", 6.2), 50);  // 58 scans to 12 s
+  const auto cs = cross_section(top + "/short");
+  std::printf("0.2 s dropout bridged: cross-section y / z %.2f / %.2f cm RMSE\n", 100 * cs[0],
+              100 * cs[1]);
+  EXPECT_LE(cs[0], 0.03);
+  EXPECT_LE(cs[1], 0.03);
+
+  ASSERT_GT(drop(8'000'000'000LL, 8'500'000'000LL), 90u);
   r = Exec("-v odometry " + ds + " --out " + top + "/est --max-duration 12");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("exceeds max_gap"), std::string::npos) << r.out;
@@ -307,12 +329,9 @@ TEST(Odometry, AnImuDropoutIsALoggedSkip) {
   ASSERT_EQ(r.code, 0) << r.out;
   const int after = poses_after(top + "/bridged/trajectory.tum", 8.5);
   EXPECT_GE(after, 25) << r.out;  // 35 scans from 8.5 to 12 s
-  r = Exec("evaluate " + top + "/bridged --gt " + ds + " --no-plots");
-  ASSERT_EQ(r.code, 0) << r.out;
-  const auto ev = ReadJson(top + "/bridged/evaluation/summary.json");
-  std::printf("bridged dropout: %d poses after it; cross-section y / z %.2f / %.2f cm RMSE\n",
-              after, 100 * ev["cross_section_y_m"]["rmse"].get<double>(),
-              100 * ev["cross_section_z_m"]["rmse"].get<double>());
+  const auto cb = cross_section(top + "/bridged");
+  std::printf("0.5 s dropout bridged: %d poses after it; cross-section y / z %.2f / %.2f cm RMSE\n",
+              after, 100 * cb[0], 100 * cb[1]);
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off

@@ -223,9 +223,20 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   EXPECT_LT(plain.covariance()(6, 6), 1e-3 * C(6, 6));
   bridged.Reintegrate(ImuBias{});  // keeps the bridged step as a bridge
   EXPECT_NEAR(bridged.covariance()(6, 6), C(6, 6), 1e-12);
-  // Not bridged by default (or with bridge_max_gap at or below the gap): an error naming it.
-  const Status g = bad.IntegrateInterval(gap, 1'000'000'000LL, 1'100'000'000LL);
+  // Bridged by default (bridge_max_gap 0.2 s) too; not beyond bridge_max_gap, nor with it at
+  // or below max_gap: an error naming the gap.
+  ImuPreintegration by_default(Noise(), ImuBias{});
+  ASSERT_TRUE(by_default.IntegrateInterval(gap, 1'000'000'000LL, 1'140'000'000LL).ok());
+  EXPECT_NEAR(by_default.bridged(), 0.105, 1e-12);
+  ImuPreintegrationConfig off;
+  off.bridge_max_gap = 0;
+  ImuPreintegration unbridged(Noise(), ImuBias{}, off);
+  const Status g = unbridged.IntegrateInterval(gap, 1'000'000'000LL, 1'100'000'000LL);
   EXPECT_NE(g.message().find("gap"), std::string::npos) << g.message();
+  std::vector<ImuSample> gap3 = s;
+  for (size_t k = 6; k < gap3.size(); ++k) gap3[k].t_ns += 300'000'000LL;  // 0.3 s
+  const Status g3 = bad.IntegrateInterval(gap3, 1'000'000'000LL, 1'400'000'000LL);
+  EXPECT_NE(g3.message().find("exceeds max_gap"), std::string::npos) << g3.message();
   std::vector<ImuSample> long_gap = s;
   for (size_t k = 6; k < long_gap.size(); ++k) long_gap[k].t_ns += 3'000'000'000LL;
   ImuPreintegration strict(Noise(), ImuBias{}, bridge);
