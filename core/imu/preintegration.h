@@ -49,10 +49,10 @@ struct ImuPreintegrationConfig {
   // error (an error ends the odometry: every later interval from a keyframe before the gap
   // crosses it): the last sample is held over it as one step whose noise stands for an
   // unknown acceleration and angular rate of these standard deviations. Measured
-  // (docs/ESTIMATOR.md, Bad input): 0.1-0.2 s dropouts at seven points of the 17 s and 60 s
-  // flights (cruise at 4-5 m/s, braking, climb, hover) run through with the cross-section
-  // within 1.9 cm (world) and the own-map one unchanged on the 60 s flight; 0.3 s in fast
-  // flight made it 12 cm, and 0.5 s while braking diverged — hence 0.2 s.
+  // (docs/ESTIMATOR.md, Bad input): 0.1-0.2 s dropouts at eight points of the 17 s and 60 s
+  // flights (cruise at 3-5 m/s, braking, climb, hover) run through with the own-map
+  // cross-section within 1.9 cm RMSE; 0.3 s in fast flight made it 4.5 cm (12 cm in the
+  // world frame), 0.5 s at the end of hard braking 8.8 cm — hence 0.2 s.
   double bridge_max_gap = 0.2;      // [s]; <= max_gap: never bridge
   double bridge_accel_sigma = 5.0;  // [m/s^2]
   double bridge_gyro_sigma = 1.0;   // [rad/s]
