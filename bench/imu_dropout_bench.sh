@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# IMU dropouts (issue 6, bad input): `tunnelsam odometry` on simulated center-hill flights
+# (17 s to 14 s, and the 60 s flight; seed 1, no cameras) with IMU samples removed from
+# mav0/imu0/data.csv over short intervals at different phases of the flight (climb, cruise,
+# braking, hover), with the defaults (dropouts up to imu.bridge_max_gap = 0.2 s bridged;
+# longer ones end the odometry) and, for the 0.3 s rows, imu.bridge_max_gap 0.35. `evaluate`
+# on each: world cross-section y / z RMSE, own-map y / z RMSE, axial RMSE, keyframes.
+# Usage: bash bench/imu_dropout_bench.sh [work dir]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+W=${1:-out/imu_dropout_bench}
+T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/tunnelsam
+[ -x "$T" ] || { echo "build first: bash scripts/build.sh" >&2; exit 2; }
+mkdir -p "$W"
+for dur in 17 60; do
+  [ -d "$W/flight_$dur" ] || "$T" simulate --preset center-hill --duration "$dur" --seed 1 \
+    --cameras 0 --out "$W/flight_$dur" > "$W/simulate_$dur.log" 2>&1
+done
+printf "imu:\n  bridge_max_gap: 0.35\n" > "$W/bridge035.yaml"
+one() {  # name flight t0 t1 max-duration [config]
+  local name=$1 src=$W/flight_$2 t0=$3 t1=$4 maxd=$5 cfg=${6:-}
+  local D="$W/$name" S
+  S=$(cd "$src" && pwd)
+  rm -rf "$D"
+  mkdir -p "$D/flight/mav0/imu0"
+  for x in calib dataset.yaml simulation.yaml groundtruth; do ln -s "$S/$x" "$D/flight/$x"; done
+  for x in lidar0 state_groundtruth_estimate0; do ln -s "$S/mav0/$x" "$D/flight/mav0/$x"; done
+  awk -F, -v a="$t0" -v b="$t1" '/^#/ || !($1 > a * 1e9 && $1 < b * 1e9)' \
+    "$S/mav0/imu0/data.csv" > "$D/flight/mav0/imu0/data.csv"
+  "$T" ${cfg:+--config "$cfg"} odometry "$D/flight" --out "$D/est" --max-duration "$maxd" \
+    > "$D/odometry.log" 2>&1 || true
+  "$T" evaluate "$D/est" --gt "$D/flight" --no-plots > "$D/evaluate.log" 2>&1 || true
+}
+one none_17 17 0 0 14 &
+one climb_4.0 17 4.0 4.2 14
+wait
+one cruise_6.0 17 6.0 6.2 14 &
+one braking_7.3 17 7.3 7.5 14
+wait
+one braking_8.0_0.1 17 8.0 8.1 14 &
+one braking_8.0_0.2 17 8.0 8.2 14
+wait
+one climb_5.0_0.3 17 5.0 5.3 14 "$W/bridge035.yaml" &
+one cruise_6.0_0.3 17 6.0 6.3 14 "$W/bridge035.yaml"
+wait
+one none_60 60 0 0 100 &
+one cruise_15.0 60 15.0 15.2 100
+wait
+one braking_25.0 60 25.0 25.2 100 &
+one cruise_45.0 60 45.0 45.2 100
+wait
+echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
+/usr/bin/python3 - "$W" <<'PY'
+import json, sys
+w = sys.argv[1]
+rows = ["none_17", "climb_4.0", "cruise_6.0", "braking_7.3", "braking_8.0_0.1",
+        "braking_8.0_0.2", "climb_5.0_0.3", "cruise_6.0_0.3", "none_60", "cruise_15.0",
+        "braking_25.0", "cruise_45.0"]
+print("| run (flight phase, dropout start [s], length if not 0.2 s) | world y / z [cm] | "
+      "own map y / z [cm] | axial [cm] | keyframes |")
+print("|---|---|---|---|---|")
+for r in rows:
+    try:
+        e = json.load(open(f"{w}/{r}/est/evaluation/summary.json"))
+        s = json.load(open(f"{w}/{r}/est/summary.json"))
+    except (OSError, ValueError) as ex:
+        print(f"| {r} | failed: {ex} | | | |")
+        continue
+    o = e["own_map"]
+    print(f"| {r} | {100 * e['cross_section_y_m']['rmse']:.2f} / "
+          f"{100 * e['cross_section_z_m']['rmse']:.2f} | {100 * o['cross_section_y_m']['rmse']:.2f}"
+          f" / {100 * o['cross_section_z_m']['rmse']:.2f} | {100 * e['axial_m']['rmse']:.1f} | "
+          f"{s.get('keyframes', '?')} |")
+PY
