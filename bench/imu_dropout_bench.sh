@@ -31,31 +31,29 @@ one() {  # name flight t0 t1 max-duration [config]
     > "$D/odometry.log" 2>&1 || true
   "$T" evaluate "$D/est" --gt "$D/flight" --no-plots > "$D/evaluate.log" 2>&1 || true
 }
-one none_17 17 0 0 14 &
-one climb_4.0 17 4.0 4.2 14
-wait
-one cruise_6.0 17 6.0 6.2 14 &
-one braking_7.3 17 7.3 7.5 14
-wait
-one braking_8.0_0.1 17 8.0 8.1 14 &
-one braking_8.0_0.2 17 8.0 8.2 14
-wait
-one climb_5.0_0.3 17 5.0 5.3 14 "$W/bridge035.yaml" &
-one cruise_6.0_0.3 17 6.0 6.3 14 "$W/bridge035.yaml"
-wait
-one none_60 60 0 0 100 &
-one cruise_15.0 60 15.0 15.2 100
-wait
-one braking_25.0 60 25.0 25.2 100 &
-one cruise_45.0 60 45.0 45.2 100
-wait
+# name, flight, dropout start and end [s], --max-duration, config (- for the defaults)
+RUNS=(
+  "none_17 17 0 0 14 -" "climb_4.0 17 4.0 4.2 14 -" "cruise_6.0 17 6.0 6.2 14 -"
+  "braking_7.3 17 7.3 7.5 14 -" "braking_8.0_0.1 17 8.0 8.1 14 -"
+  "braking_8.0_0.2 17 8.0 8.2 14 -" "climb_5.0_0.3 17 5.0 5.3 14 $W/bridge035.yaml"
+  "cruise_6.0_0.3 17 6.0 6.3 14 $W/bridge035.yaml" "none_60 60 0 0 100 -"
+  "cruise_15.0 60 15.0 15.2 100 -" "braking_25.0 60 25.0 25.2 100 -"
+  "cruise_45.0 60 45.0 45.2 100 -"
+)
+NAMES=()
+for ((i = 0; i < ${#RUNS[@]}; i += 2)); do  # two at a time (two cores)
+  for r in "${RUNS[@]:i:2}"; do
+    read -r name fl t0 t1 maxd cfg <<< "$r"
+    NAMES+=("$name")
+    [ "$cfg" = - ] && cfg=
+    one "$name" "$fl" "$t0" "$t1" "$maxd" "$cfg" &
+  done
+  wait
+done
 echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
-/usr/bin/python3 - "$W" <<'PY'
+/usr/bin/python3 - "$W" "${NAMES[@]}" <<'PY'
 import json, sys
-w = sys.argv[1]
-rows = ["none_17", "climb_4.0", "cruise_6.0", "braking_7.3", "braking_8.0_0.1",
-        "braking_8.0_0.2", "climb_5.0_0.3", "cruise_6.0_0.3", "none_60", "cruise_15.0",
-        "braking_25.0", "cruise_45.0"]
+w, rows = sys.argv[1], sys.argv[2:]
 print("| run (flight phase, dropout start [s], length if not 0.2 s) | world y / z [cm] | "
       "own map y / z [cm] | axial [cm] | keyframes |")
 print("|---|---|---|---|---|")
