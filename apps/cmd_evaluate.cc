@@ -267,6 +267,7 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
   j["yaw_deg"] = QJson(ev.yaw_deg);
   const std::string map_path = o.out + "/map.yaml";
   IntrinsicEvaluation intrinsic;
+  AxialConsistency axial;
   std::vector<MapEvaluation::KnotError> knot_errors;
   if (std::filesystem::exists(map_path)) {
     MapFile mf;
@@ -318,6 +319,14 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
                       {"axial_sigma_poses", intrinsic.with_sigma},
                       {"axial_nees", intrinsic.axial_nees},
                       {"axial_within_3sigma", intrinsic.within_3sigma}};
+    }
+    if (Status st = EvaluateAxialConsistency(est, local, d.groundtruth, truth, &axial); !st.ok()) {
+      spdlog::warn("{}: axial consistency skipped: {}", o.out, st.message());
+    } else {
+      j["axial_world"] = {{"error_m", QJson(axial.error)},
+                          {"sigma_poses", axial.with_sigma},
+                          {"nees", axial.nees},
+                          {"within_3sigma", axial.within_3sigma}};
     }
     j["map"] = {{"knots", me.knots},
                 {"outside_truth", me.outside},
@@ -380,6 +389,14 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
     }
     if (!csv) return spdlog::error("{}/own_map_errors.csv: write failed", dir), 2;
   }
+  if (!axial.t.empty()) {
+    std::ofstream csv(dir + "/axial_world.csv");
+    csv << "t,axial_world,sigma_axial\n";
+    for (size_t i = 0; i < axial.t.size(); ++i) {
+      csv << fmt::format("{:.6f},{:.5f},{:.5f}\n", axial.t[i], axial.errors[i], axial.sigmas[i]);
+    }
+    if (!csv) return spdlog::error("{}/axial_world.csv: write failed", dir), 2;
+  }
   std::string report = fmt::format(
       "# Evaluation of {}\n\nAgainst `{}`: {} poses over {:.1f} m ({} outside the truth's "
       "span).\n\n| metric | RMSE | median | p95 | max |\n|---|---|---|---|---|\n",
@@ -428,6 +445,18 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
       report += fmt::format(
           "; against the reported sigma_axial ({} poses): NEES {:.2f}, {:.0f} % within 3 sigma",
           intrinsic.with_sigma, intrinsic.axial_nees, 100 * intrinsic.within_3sigma);
+    }
+    report += ".\n";
+  }
+  if (!axial.t.empty()) {
+    report += fmt::format(
+        "\nAxial position in the world (the estimate placed on the truth by its first pose, "
+        "error along the true spine): RMSE {:.1f} cm, max {:.1f} cm",
+        100 * axial.error.rmse, 100 * axial.error.max);
+    if (axial.with_sigma) {
+      report += fmt::format(
+          "; against the reported sigma_axial ({} poses): NEES {:.2f}, {:.0f} % within 3 sigma",
+          axial.with_sigma, axial.nees, 100 * axial.within_3sigma);
     }
     report += ".\n";
   }

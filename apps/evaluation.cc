@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <optional>
 
 #include "core/geometry/so3.h"
 
@@ -186,6 +188,58 @@ std::vector<LocalEstimate> ProjectOntoMap(const std::vector<StampedPose>& estima
         {static_cast<int64_t>(std::llround(e.t * 1e9)), lp.s, lp.y, lp.z, a.x(), a.y(), a.z()});
   }
   return out;
+}
+
+Status EvaluateAxialConsistency(const std::vector<StampedPose>& estimate,
+                                const std::vector<LocalEstimate>& local,
+                                const std::vector<GroundTruthState>& truth,
+                                const KnotChain& true_map, AxialConsistency* out) {
+  if (true_map.size() < 2) return Status::Error("evaluate: the true map has fewer than 2 knots");
+  std::map<int64_t, double> sigma;
+  for (const LocalEstimate& l : local) sigma[l.t_ns] = l.sigma_axial;
+  AxialConsistency ac;
+  std::optional<Pose> align;
+  std::optional<double> hint;
+  double nees = 0;
+  for (const StampedPose& e : estimate) {
+    const int64_t t_ns = std::llround(e.t * 1e9);
+    Pose g;
+    if (!e.T_W_B.p.allFinite() || !e.T_W_B.q.coeffs().allFinite() ||
+        !InterpolateGroundTruth(truth, t_ns, &g)) {
+      continue;
+    }
+    if (!align) {
+      const double yaw = so3::ToRollPitchYaw(g.q.toRotationMatrix()).z() -
+                         so3::ToRollPitchYaw(e.T_W_B.q.toRotationMatrix()).z();
+      Pose R;
+      R.q = Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()));
+      R.p = g.p - R.q * e.T_W_B.p;
+      align = R;
+    }
+    ClosestPointQuery q;
+    q.u_hint = hint;
+    const SpinePoint sp = true_map.ClosestPoint(g.p, q);
+    hint = sp.u;
+    const double err = true_map.FrameA(sp.u).col(0).dot((*align) * e.T_W_B.p - g.p);
+    auto it = sigma.find(t_ns);
+    const double sa = it == sigma.end() ? NAN : it->second;
+    ac.t.push_back(e.t);
+    ac.errors.push_back(err);
+    ac.sigmas.push_back(sa);
+    if (std::isfinite(sa) && sa > 0) {
+      ++ac.with_sigma;
+      nees += (err / sa) * (err / sa);
+      ac.within_3sigma += std::abs(err) <= 3 * sa;
+    }
+  }
+  if (ac.errors.size() < 3) return Status::Error("evaluate: fewer than 3 poses matched");
+  ac.error = Summarise(ac.errors);
+  if (ac.with_sigma) {
+    ac.nees = nees / ac.with_sigma;
+    ac.within_3sigma /= ac.with_sigma;
+  }
+  *out = std::move(ac);
+  return Status::Ok();
 }
 
 Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,

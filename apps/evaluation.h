@@ -118,6 +118,26 @@ Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,
                          const std::vector<GroundTruthState>& truth, const KnotChain& true_map,
                          IntrinsicEvaluation* out);
 
+// The world position's axial error, the quantity a window's reported sigma_axial describes
+// (the marginal of the newest pose's position along A(s), in a world whose gauge is the first
+// keyframe): the estimate placed on the truth by its first matched pose (translation and yaw;
+// roll and pitch are gravity's in both), each position's error along the true spine's tangent
+// at the true position. The own-map arc length (IntrinsicEvaluation::axial) also moves with
+// the map's own parametrisation (a knot sliding along a straight tube shifts every later s),
+// which no pose sigma covers.
+struct AxialConsistency {
+  Quantiles error;        // over every matched pose [m]
+  size_t with_sigma = 0;  // poses with a finite reported sigma_axial
+  double nees = 0;        // mean (error / sigma_axial)^2 over them (1 if consistent)
+  double within_3sigma = 0;
+  std::vector<double> t, errors, sigmas;  // per matched pose [s], [m], [m] (NaN: none)
+};
+
+Status EvaluateAxialConsistency(const std::vector<StampedPose>& estimate,
+                                const std::vector<LocalEstimate>& local,
+                                const std::vector<GroundTruthState>& truth,
+                                const KnotChain& true_map, AxialConsistency* out);
+
 // `s`: the knots' arc lengths in their map (per_knot's s; may be empty).
 MapEvaluation EvaluateMap(const std::vector<Knot>& knots, const std::vector<double>& s,
                           const Pose& alignment, const KnotChain& truth);

@@ -6,7 +6,8 @@
 # carry over; the last columns are `evaluate`'s end-wall scores (distance to the gate while
 # it is in view against the truth: final values, walls found, and in real time). Two flights
 # run at a time (2 cores), so no latency is reported here. Below the table: mean / median /
-# max of the main columns over the seeds.
+# max of the main columns over the seeds. "world axial": the position error along the tube
+# from the first pose (`evaluate`'s axial_world), the quantity sigma_axial describes.
 # Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
 #        [odometry|batch, default odometry: `batch` scores the full batch after the window;
 #        outputs in odometry_N either way]
@@ -37,11 +38,11 @@ echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); con
 /usr/bin/python3 - "$W" "$N" <<'PY'
 import json, sys
 w, n = sys.argv[1], int(sys.argv[2])
-print("| seed | arc-length RMSE [cm] | axial NEES | own-map y / z [cm] | yaw own map [deg] | "
+print("| seed | arc-length RMSE [cm] | axial NEES | world axial RMSE [cm] / NEES | own-map y / z [cm] | yaw own map [deg] | "
       "world z [cm] | roll / pitch [deg] | radius [%] | inclination [deg] | "
       "inclination's shape [deg] (best shift [m]) | gate distance [cm] | "
       "walls | gate distance in real time, RMSE / max [cm] |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 cols = {}  # name -> per-seed values, for the summary below the table
 for s in range(1, n + 1):
     try:
@@ -49,9 +50,11 @@ for s in range(1, n + 1):
     except (OSError, ValueError) as e:
         print(f"| {s} | failed: {e} |||||||||")
         continue
-    o, mp = j["own_map"], j["map"]
+    o, mp, aw = j["own_map"], j["map"], j["axial_world"]
     for name, v in (("arc length [cm]", 100 * o["axial_travelled_m"]["rmse"]),
                     ("axial NEES", o["axial_nees"]),
+                    ("world axial [cm]", 100 * aw["error_m"]["rmse"]),
+                    ("world axial NEES", aw["nees"]),
                     ("own-map y [cm]", 100 * o["cross_section_y_m"]["rmse"]),
                     ("own-map z [cm]", 100 * o["cross_section_z_m"]["rmse"]),
                     ("roll [deg]", j["roll_deg"]["rmse"]), ("pitch [deg]", j["pitch_deg"]["rmse"]),
@@ -63,6 +66,7 @@ for s in range(1, n + 1):
         cols.setdefault("gate distance in real time [cm]", []).append(
             100 * j["walls"]["realtime_distance_error_m"]["rmse"])
     print(f"| {s} | {100 * o['axial_travelled_m']['rmse']:.1f} | {o['axial_nees']:.0f} | "
+          f"{100 * aw['error_m']['rmse']:.1f} / {aw['nees']:.1f} | "
           f"{100 * o['cross_section_y_m']['rmse']:.2f} / {100 * o['cross_section_z_m']['rmse']:.2f} | "
           f"{o['yaw_deg']['rmse']:.2f} | {100 * j['cross_section_z_m']['rmse']:.1f} | "
           f"{j['roll_deg']['rmse']:.2f} / {j['pitch_deg']['rmse']:.2f} | "

@@ -290,5 +290,42 @@ TEST(Evaluation, OwnMapIsAlignmentFreeAndChecksTheAxialSigma) {
   EXPECT_LT(ev.y.max, 1e-3);
 }
 
+// The world axial error against the reported sigma: a yaw + translation of the whole
+// estimate and a tilt of every attitude are removed by the first-pose alignment (roll and
+// pitch are gravity's, not aligned); positions moved along the true spine's tangent by a
+// known amount show as exactly that error, and a sigma of half of it as NEES 4.
+TEST(Evaluation, WorldAxialErrorFromTheFirstPoseAndItsNees) {
+  const Fixture f = Make();
+  const KnotChain& map = f.scene.spine();
+  Pose T;
+  T.q = Eigen::Quaterniond(Eigen::AngleAxisd(1.1, Eigen::Vector3d::UnitZ()));
+  T.p = Eigen::Vector3d(2, -7, 0.3);
+  const Eigen::Quaterniond tilt(Eigen::AngleAxisd(0.01, Eigen::Vector3d::UnitX()));
+  std::vector<StampedPose> est = f.estimate;
+  std::vector<LocalEstimate> local;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const double e = 0.002 * i;  // 0 at the first pose, 0.8 m at the last
+    const Eigen::Vector3d& p = est[i].T_W_B.p;
+    const Eigen::Vector3d t = map.FrameA(map.ClosestPoint(p).u).col(0);
+    est[i].T_W_B = T * Pose(est[i].T_W_B.q * tilt, p + e * t);
+    LocalEstimate l;
+    l.t_ns = std::llround(est[i].t * 1e9);
+    if (i % 2 == 1) l.sigma_axial = e / 2;  // every other pose reports a sigma
+    local.push_back(l);
+  }
+  AxialConsistency ac;
+  ASSERT_TRUE(EvaluateAxialConsistency(est, local, f.truth, map, &ac).ok());
+  ASSERT_EQ(ac.errors.size(), 400u);
+  for (size_t i = 0; i < ac.errors.size(); ++i) EXPECT_NEAR(ac.errors[i], 0.002 * i, 2e-3);
+  EXPECT_EQ(ac.with_sigma, 200u);
+  EXPECT_NEAR(ac.nees, 4.0, 0.1);
+  EXPECT_DOUBLE_EQ(ac.within_3sigma, 1.0);
+  // The same positions without the axial offsets: no error.
+  for (size_t i = 0; i < est.size(); ++i) est[i].T_W_B = T * f.estimate[i].T_W_B;
+  ASSERT_TRUE(EvaluateAxialConsistency(est, local, f.truth, map, &ac).ok());
+  EXPECT_LT(ac.error.max, 1e-4);
+  EXPECT_LT(ac.nees, 1e-6);
+}
+
 }  // namespace
 }  // namespace tunnelsam::app
