@@ -26,13 +26,19 @@ void ImuPreintegration::Reset() {
 
 void ImuPreintegration::Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
                                   double dt, bool bridge) {
-  raw_.push_back({acc, gyro, dt, bridge});
+  raw_.push_back({acc, gyro, dt, bridge, false});
   if (bridge) bridged_ += dt;
-  Step(acc, gyro, dt, bridge);
+  Step(acc, gyro, dt, bridge, false);
+}
+
+void ImuPreintegration::IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
+                                          double dt) {
+  raw_.push_back({acc, gyro, dt, false, true});
+  Step(acc, gyro, dt, false, true);
 }
 
 void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas,
-                             double dt, bool bridge) {
+                             double dt, bool bridge, bool midpoint) {
   const Eigen::Vector3d a = acc_meas - bias_lin_.acc;
   const Eigen::Vector3d w = gyro_meas - bias_lin_.gyro;
   const Eigen::Vector3d phi = w * dt;
@@ -50,7 +56,16 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
     dRk = so3::Exp(phi);
     Jr = so3::RightJacobian(phi);
   }
-  const Eigen::Vector3d Ra = dR_ * a;  // acceleration in frame i, rotation before the step
+  // The rotation the acceleration is taken in: before the step (hold) or at its middle
+  // (midpoint), with its bias Jacobian.
+  Eigen::Matrix3d Rm = dR_, Rm_dbg = dR_dbg_;
+  if (midpoint) {
+    const Eigen::Vector3d half = 0.5 * phi;
+    const Eigen::Matrix3d Eh = so3::Exp<double>(half);
+    Rm = dR_ * Eh;
+    Rm_dbg = Eh.transpose() * dR_dbg_ - so3::RightJacobian(half) * (0.5 * dt);
+  }
+  const Eigen::Vector3d Ra = Rm * a;  // acceleration in frame i
   const double dt2 = dt * dt;
 
   // Covariance, propagated in frame i (errors e = dR * chart error; see cov_i_ in the
@@ -93,10 +108,10 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
 
   // Bias Jacobians (GTSAM ManifoldPreintegration::update), with the old rotation and the old
   // d_R_d_bg.
-  const Eigen::Matrix3d D_acc_bg = -so3::Hat(Ra) * dR_ * dR_dbg_;
-  dp_dba_ += dv_dba_ * dt - 0.5 * dR_ * dt2;
+  const Eigen::Matrix3d D_acc_bg = -so3::Hat(Ra) * Rm * Rm_dbg;
+  dp_dba_ += dv_dba_ * dt - 0.5 * Rm * dt2;
   dp_dbg_ += dv_dbg_ * dt + 0.5 * D_acc_bg * dt2;
-  dv_dba_ += -dR_ * dt;
+  dv_dba_ += -Rm * dt;
   dv_dbg_ += D_acc_bg * dt;
   dR_dbg_ = dRk.transpose() * dR_dbg_ - Jr * dt;
 
@@ -140,6 +155,7 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
                          std::to_string(t_from) + " ns");
   }
   const int64_t max_gap_ns = static_cast<int64_t>(config_.max_gap * 1e9);
+  const bool midpoint = config_.integration != "hold";
   for (; k < s.size() && s[k].t_ns < t_to; ++k) {
     const int64_t a = std::max(s[k].t_ns, t_from);
     const int64_t next = k + 1 < s.size() ? s[k + 1].t_ns : t_to;
@@ -156,7 +172,15 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
                            std::to_string(config_.bridge_max_gap) + " s");
     }
     const int64_t b = std::min(next, t_to);
-    if (b > a) Integrate(s[k].acc, s[k].gyro, (b - a) * 1e-9, gap);
+    if (b <= a) continue;
+    if (midpoint && !gap && k + 1 < s.size()) {
+      // Linear between samples k and k+1: the mean over [a, b] is the value at its middle.
+      const double f = (0.5 * (a + b) - s[k].t_ns) / static_cast<double>(next - s[k].t_ns);
+      IntegrateMidpoint(s[k].acc + f * (s[k + 1].acc - s[k].acc),
+                        s[k].gyro + f * (s[k + 1].gyro - s[k].gyro), (b - a) * 1e-9);
+    } else {
+      Integrate(s[k].acc, s[k].gyro, (b - a) * 1e-9, gap);
+    }
   }
   return Status::Ok();
 }
@@ -164,7 +188,7 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
 void ImuPreintegration::Reintegrate(const ImuBias& bias_lin) {
   bias_lin_ = bias_lin;
   Reset();
-  for (const Raw& r : raw_) Step(r.acc, r.gyro, r.dt, r.bridge);
+  for (const Raw& r : raw_) Step(r.acc, r.gyro, r.dt, r.bridge, r.midpoint);
 }
 
 void ImuPreintegration::CorrectedDeltas(const ImuBias& bias, Eigen::Matrix3d* dR,

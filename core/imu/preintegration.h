@@ -1,8 +1,14 @@
 // IMU preintegration between two keyframes, GTSAM 4.2 compatible (ManifoldPreintegration,
 // Forster et al. 2017; conventions in docs/IMU.md of the shared docs):
 // * deltas dR, dp, dv in the body frame at i, gravity and initial velocity excluded;
-// * zero-order hold: each sample is held over [t_k, t_k+1), the first and last pieces
-//   clipped to the keyframe times; bias estimate subtracted first;
+// * IntegrateInterval: the midpoint rule by default (VINS-Fusion's choice): each piece
+//   between two samples (clipped to the keyframe times) integrates the mean of the linearly
+//   interpolated samples over it, the acceleration rotated at the piece's middle; second
+//   order in dt. `integration: hold` is GTSAM's zero-order hold (each sample held over
+//   [t_k, t_k+1)), first order: it lags by dt/2, which on the simulator's point-sampled
+//   200 Hz IMU is ~8 cm of axial error in 20 s with exact sensors (1.0-1.5 cm at 1000 Hz;
+//   docs/ESTIMATOR.md). A sample held over a dropout (bridge) or past the last sample is
+//   always a hold. Integrate() is one held step; bias estimate subtracted first;
 // * covariance of [dtheta, dp, dv] in NavState's retract chart
 //   (dR Exp(dtheta), dp + dR dp_err, dv + dR dv_err), Sigma <- A Sigma A^T + B Sa/dt B^T +
 //   C Sg/dt C^T;
@@ -51,12 +57,17 @@ struct ImuPreintegrationConfig {
   // unknown acceleration and angular rate of these standard deviations. Measured
   // (docs/ESTIMATOR.md, Bad input): 0.1-0.2 s dropouts at eight points of the 17 s and 60 s
   // flights (cruise at 3-5 m/s, braking, climb, hover) run through with the own-map
-  // cross-section within 1.9 cm RMSE; 0.3 s in fast flight made it 4.5 cm (12 cm in the
-  // world frame), 0.5 s at the end of hard braking 8.8 cm — hence 0.2 s.
-  double bridge_max_gap = 0.2;      // [s]; <= max_gap: never bridge
-  double bridge_accel_sigma = 5.0;  // [m/s^2]
-  double bridge_gyro_sigma = 1.0;   // [rad/s]
+  // cross-section within 2.8 cm RMSE; 0.3 s in fast flight made it 4.0 cm (9.5 cm in the
+  // world frame), 0.5 s at the end of hard braking 17 cm — hence 0.2 s.
+  double bridge_max_gap = 0.2;           // [s]; <= max_gap: never bridge
+  double bridge_accel_sigma = 5.0;       // [m/s^2]
+  double bridge_gyro_sigma = 1.0;        // [rad/s]
+  std::string integration = "midpoint";  // midpoint | hold (see the top of this file)
   bool IsValid(std::string* why) const {
+    if (integration != "midpoint" && integration != "hold") {
+      if (why) *why = "imu: integration must be midpoint or hold";
+      return false;
+    }
     if (!(max_gap > 0 && reintegrate_gyro_bias > 0 && max_gyro > 0 && max_accel > 0)) {
       if (why) *why = "imu: max_gap, reintegrate_gyro_bias, max_gyro and max_accel must be > 0";
       return false;
@@ -78,6 +89,8 @@ struct ImuPreintegrationConfig {
       "IMU dropouts longer than max_gap up to this are bridged with the bridge sigmas [s]");
     v("bridge_accel_sigma", bridge_accel_sigma, "unknown acceleration over a bridged gap [m/s^2]");
     v("bridge_gyro_sigma", bridge_gyro_sigma, "unknown angular rate over a bridged gap [rad/s]");
+    v("integration", integration,
+      "midpoint (interpolated samples, second order) or hold (GTSAM's zero-order hold)");
   }
 };
 
@@ -96,14 +109,17 @@ class ImuPreintegration {
   // held over a dropout, with the config's bridge sigmas instead of the sensor noise.
   void Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
                  bool bridge = false);
+  // One midpoint step: acc and gyro are the measurements' means over the step (bias not yet
+  // removed); the acceleration is rotated by the rotation at the step's middle.
+  void IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt);
   // Seconds of bridged dropouts in this interval.
   double bridged() const { return bridged_; }
 
-  // Integrates the samples covering [t_from, t_to) under zero-order hold: the sample at or
-  // before t_from is held from t_from (clipped), every sample until the next one, the last
-  // until t_to. Errors (naming the sample) for duplicate or out-of-order stamps, gaps
-  // longer than max_gap (bridged up to bridge_max_gap, see the config), no sample at or
-  // before t_from, or t_to <= t_from.
+  // Integrates the samples covering [t_from, t_to) (config.integration): the pieces between
+  // consecutive samples, the first from t_from, the last until t_to; under hold the sample
+  // at or before t_from is held from t_from, every sample until the next one. Errors (naming the
+  // sample) for duplicate or out-of-order stamps, gaps longer than max_gap (bridged up to
+  // bridge_max_gap, see the config), no sample at or before t_from, or t_to <= t_from.
   Status IntegrateInterval(const std::vector<ImuSample>& samples, int64_t t_from_ns,
                            int64_t t_to_ns);
 
@@ -140,10 +156,11 @@ class ImuPreintegration {
     Eigen::Vector3d acc, gyro;
     double dt;
     bool bridge;
+    bool midpoint;
   };
   void Reset();
   void Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas, double dt,
-            bool bridge);
+            bool bridge, bool midpoint);
 
   ImuNoise noise_;
   ImuBias bias_lin_;

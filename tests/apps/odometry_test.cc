@@ -7,8 +7,12 @@
 // - window: cross-section <= 3 cm, roll <= 0.3 deg, radius <= 1 %;
 // - the axial error does not jump between consecutive keyframes (<= 3 cm);
 // - zero-velocity updates at the rest before take-off, and none while the robot moves.
-// NOT met, only printed (issue 6 notes): the axial error within 3 reported sigmas (NEES far
-// above 1), the window within 20 % of the batch on cross-section.
+// - the axial position (world frame, from the first pose; evaluate's axial_world) within 3
+//   reported sigmas on >= 90 % of the poses and within 5 cm RMSE (window 1.4 / batch 1.7 cm,
+//   NEES 0.1 / 0.4 measured; 12 / 8 cm and NEES 7 / 8 before the midpoint integration).
+// NOT met, only printed (issue 6 notes): the same on the 60 s flight (bench/), the own-map
+// arc-length NEES (it also moves with the map's parametrisation), the window within 20 % of
+// the batch on cross-section.
 // Ctrl-C (SIGINT) writes what was computed; a corrupt scan is a logged skip naming the file.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -72,7 +76,7 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     std::printf(
         "%s: cross-section y %.2f / z %.2f cm RMSE (own map %.2f / %.2f), roll %.3f pitch %.3f "
         "yaw %.3f deg, axial drift %.1f %%, radius %.3f %%, inclination %.2f deg, axial NEES "
-        "%.1f (%.0f %% within 3 sigma)\n",
+        "%.1f (%.0f %% within 3 sigma), world axial %.1f cm RMSE, NEES %.1f\n",
         is_batch ? "batch" : "window", 100 * (*j)["cross_section_y_m"]["rmse"].get<double>(),
         100 * (*j)["cross_section_z_m"]["rmse"].get<double>(),
         100 * own["cross_section_y_m"]["rmse"].get<double>(),
@@ -81,8 +85,12 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
         (*j)["yaw_deg"]["rmse"].get<double>(), (*j)["axial_drift_pct"].get<double>(),
         (*j)["map"]["radius_pct"]["rmse"].get<double>(),
         (*j)["map"]["inclination_deg"]["rmse"].get<double>(), own["axial_nees"].get<double>(),
-        100 * own["axial_within_3sigma"].get<double>());
+        100 * own["axial_within_3sigma"].get<double>(),
+        100 * (*j)["axial_world"]["error_m"]["rmse"].get<double>(),
+        (*j)["axial_world"]["nees"].get<double>());
     EXPECT_EQ((*j)["poses"]["unmatched"].get<int>(), 0);
+    EXPECT_GE((*j)["axial_world"]["within_3sigma"].get<double>(), 0.9);
+    EXPECT_LE((*j)["axial_world"]["error_m"]["rmse"].get<double>(), 0.05);
     EXPECT_LE((*j)["map"]["radius_pct"]["rmse"].get<double>(), 1.0);
     EXPECT_LE((*j)["roll_deg"]["rmse"].get<double>(), 0.3);
     for (const char* k : {"cross_section_y_m", "cross_section_z_m"}) {
@@ -260,12 +268,13 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
 // IMU dropouts in flight on the 17 s flight (samples removed from the CSV). One of 0.2 s in
 // fast flight (6.0-6.2 s, ~3 m/s) is bridged by default (imu.bridge_max_gap 0.2 s): the
 // odometry runs through it, logs the bridge, and its cross-section error stays within issue
-// 6's 3 cm (measured 1.97 / 1.26 cm RMSE). One of 0.5 s (8.0-8.5 s, braking hard: 1.8 rad/s
-// of pitch rate when it starts) is longer than the bridge: the scans after it are logged
-// skips naming the gap (the preintegration from the last keyframe before it always crosses
-// it), the run ends normally with what came before. Bridging that one too (bridge_max_gap 1)
-// runs on but is off by centimetres to decimetres (the held sample turns the body 50 deg
-// where the robot turned 8; measured 1.94 / 8.79 cm) — printed, not asserted.
+// 6's 3 cm (measured 0.98 / 1.67 cm RMSE; 1.97 / 1.26 with the hold integration). One of 0.5 s
+// (8.0-8.5 s, braking hard: 1.8 rad/s of pitch rate when it starts) is longer than the bridge: the
+// scans after it are logged skips naming the gap (the preintegration from the last keyframe before
+// it always crosses it), the run ends normally with what came before. Bridging that one too
+// (bridge_max_gap 1) runs on but is off by centimetres to decimetres (the held sample turns the
+// body 50 deg where the robot turned 8; measured 2.51 / 17.10 cm, 1.94 / 8.79 with the hold
+// integration) — printed, not asserted.
 TEST(Odometry, ImuDropoutsAreBridgedUpTo02SecondsThenEndTheOdometry) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";

@@ -1,5 +1,10 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
 #include "core/common/gravity.h"
 #include "core/geometry/so3.h"
 #include "core/imu/preintegration.h"
@@ -51,6 +56,41 @@ TEST(ImuPreintegration, ConstantRatesAgainstClosedForm) {
   }
 }
 
+// A time-varying motion sampled at points in time (as the simulator and an IMU's data
+// register do): IntegrateInterval's midpoint rule converges in dt^2, GTSAM's hold in dt, both
+// against a 16x finer midpoint reference; at 200 Hz the midpoint error is far below the hold's.
+TEST(ImuPreintegration, MidpointIntervalIsSecondOrder) {
+  auto acc = [](double t) { return Eigen::Vector3d(2 * std::sin(3 * t), -std::cos(2 * t), 9.81); };
+  auto gyro = [](double t) { return Eigen::Vector3d(0.8 * std::cos(4 * t), 0.5, -0.6 * t); };
+  auto run = [&](double rate, const std::string& rule) {
+    std::vector<ImuSample> s;
+    for (int k = 0; k <= static_cast<int>(1.2 * rate); ++k) {
+      ImuSample m;
+      m.t_ns = std::llround(k / rate * 1e9);
+      m.acc = acc(k / rate);
+      m.gyro = gyro(k / rate);
+      s.push_back(m);
+    }
+    ImuPreintegrationConfig c;
+    c.integration = rule;
+    ImuPreintegration p(Noise(), ImuBias{}, c);
+    EXPECT_TRUE(p.IntegrateInterval(s, 1'000'000, 1'001'000'000).ok());
+    return p;
+  };
+  const ImuPreintegration ref = run(3200, "midpoint");
+  auto err = [&](const ImuPreintegration& p) {
+    return (p.delta_p() - ref.delta_p()).norm() + (p.delta_v() - ref.delta_v()).norm() +
+           so3::Log<double>(p.delta_R().transpose() * ref.delta_R()).norm();
+  };
+  const double m200 = err(run(200, "midpoint")), m400 = err(run(400, "midpoint"));
+  const double h200 = err(run(200, "hold")), h400 = err(run(400, "hold"));
+  std::printf("1 s of motion, error vs reference: midpoint %.2e / %.2e, hold %.2e / %.2e\n", m200,
+              m400, h200, h400);
+  EXPECT_NEAR(m200 / m400, 4.0, 0.6);  // second order
+  EXPECT_NEAR(h200 / h400, 2.0, 0.3);  // first order
+  EXPECT_LT(m200, 0.05 * h200);
+}
+
 TEST(ImuPreintegration, CovarianceDiagonalAgainstAnalytic) {
   const ImuNoise nz = Noise();
   ImuPreintegration pim(nz, ImuBias{});
@@ -90,9 +130,16 @@ Seq Motion(int n) {
   }
   return s;
 }
-ImuPreintegration Preintegrate(const Seq& s, const ImuBias& b) {
+// Held steps (Integrate) or midpoint steps (IntegrateMidpoint) of the same samples.
+ImuPreintegration Preintegrate(const Seq& s, const ImuBias& b, bool midpoint = false) {
   ImuPreintegration pim(Noise(), b);
-  for (size_t k = 0; k < s.acc.size(); ++k) pim.Integrate(s.acc[k], s.gyro[k], s.dt);
+  for (size_t k = 0; k < s.acc.size(); ++k) {
+    if (midpoint) {
+      pim.IntegrateMidpoint(s.acc[k], s.gyro[k], s.dt);
+    } else {
+      pim.Integrate(s.acc[k], s.gyro[k], s.dt);
+    }
+  }
   return pim;
 }
 
@@ -101,33 +148,37 @@ TEST(ImuPreintegration, BiasJacobiansAgainstFiniteDifferences) {
   ImuBias b0;
   b0.acc = Eigen::Vector3d(0.05, -0.02, 0.03);
   b0.gyro = Eigen::Vector3d(0.002, 0.001, -0.003);
-  const ImuPreintegration p0 = Preintegrate(s, b0);
-  const double h = 1e-5;
-  Eigen::Matrix3d JR, Jpa, Jpg, Jva, Jvg;
-  for (int i = 0; i < 3; ++i) {
-    ImuBias bp = b0, bm = b0;
-    bp.gyro[i] += h;
-    bm.gyro[i] -= h;
-    const ImuPreintegration pp = Preintegrate(s, bp), pm = Preintegrate(s, bm);
-    JR.col(i) = so3::Log<double>(pm.delta_R().transpose() * pp.delta_R()) / (2 * h);
-    Jpg.col(i) = (pp.delta_p() - pm.delta_p()) / (2 * h);
-    Jvg.col(i) = (pp.delta_v() - pm.delta_v()) / (2 * h);
-    bp = b0;
-    bm = b0;
-    bp.acc[i] += h;
-    bm.acc[i] -= h;
-    const ImuPreintegration qp = Preintegrate(s, bp), qm = Preintegrate(s, bm);
-    Jpa.col(i) = (qp.delta_p() - qm.delta_p()) / (2 * h);
-    Jva.col(i) = (qp.delta_v() - qm.delta_v()) / (2 * h);
+  for (bool mid : {false, true}) {
+    SCOPED_TRACE(mid ? "midpoint" : "hold");
+    const ImuPreintegration p0 = Preintegrate(s, b0, mid);
+    const double h = 1e-5;
+    Eigen::Matrix3d JR, Jpa, Jpg, Jva, Jvg;
+    for (int i = 0; i < 3; ++i) {
+      ImuBias bp = b0, bm = b0;
+      bp.gyro[i] += h;
+      bm.gyro[i] -= h;
+      const ImuPreintegration pp = Preintegrate(s, bp, mid), pm = Preintegrate(s, bm, mid);
+      JR.col(i) = so3::Log<double>(pm.delta_R().transpose() * pp.delta_R()) / (2 * h);
+      Jpg.col(i) = (pp.delta_p() - pm.delta_p()) / (2 * h);
+      Jvg.col(i) = (pp.delta_v() - pm.delta_v()) / (2 * h);
+      bp = b0;
+      bm = b0;
+      bp.acc[i] += h;
+      bm.acc[i] -= h;
+      const ImuPreintegration qp = Preintegrate(s, bp, mid), qm = Preintegrate(s, bm, mid);
+      Jpa.col(i) = (qp.delta_p() - qm.delta_p()) / (2 * h);
+      Jva.col(i) = (qp.delta_v() - qm.delta_v()) / (2 * h);
+    }
+    auto rel = [](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+      return (a - b).norm() / b.norm();
+    };
+    EXPECT_LT(rel(p0.d_R_d_bg(), JR), 1e-6);
+    EXPECT_LT(rel(p0.d_p_d_ba(), Jpa), 1e-6);
+    EXPECT_LT(rel(p0.d_p_d_bg(), Jpg), 1e-6);
+    EXPECT_LT(rel(p0.d_v_d_ba(), Jva), 1e-6);
+    EXPECT_LT(rel(p0.d_v_d_bg(), Jvg), 1e-6);
   }
-  auto rel = [](const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-    return (a - b).norm() / b.norm();
-  };
-  EXPECT_LT(rel(p0.d_R_d_bg(), JR), 1e-6);
-  EXPECT_LT(rel(p0.d_p_d_ba(), Jpa), 1e-6);
-  EXPECT_LT(rel(p0.d_p_d_bg(), Jpg), 1e-6);
-  EXPECT_LT(rel(p0.d_v_d_ba(), Jva), 1e-6);
-  EXPECT_LT(rel(p0.d_v_d_bg(), Jvg), 1e-6);
+  const ImuPreintegration p0 = Preintegrate(s, b0);
   // First-order correction is close to re-integration for a small bias change, and
   // Reintegrate() gives exactly what integrating with the new bias gives.
   ImuBias b1 = b0;
@@ -193,14 +244,28 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
     m.acc = Eigen::Vector3d(0, 0, 9.81 + k);  // distinguishable samples
     s.push_back(m);
   }
-  // From 2.5 ms after sample 0 to 2.5 ms after sample 4: sample 0 held 2.5 ms, samples 1-3
-  // held 5 ms each, sample 4 held 2.5 ms.
+  // From 2.5 ms after sample 0 to 2.5 ms after sample 4. Hold: sample 0 held 2.5 ms, samples
+  // 1-3 held 5 ms each, sample 4 held 2.5 ms.
+  ImuPreintegrationConfig hold_cfg;
+  hold_cfg.integration = "hold";
+  ImuPreintegration hold(Noise(), ImuBias{}, hold_cfg);
+  ASSERT_TRUE(hold.IntegrateInterval(s, 1'002'500'000LL, 1'022'500'000LL).ok());
+  EXPECT_NEAR(hold.dt(), 0.02, 1e-12);
+  EXPECT_NEAR(hold.delta_v().z(), 0.0025 * 9.81 + 0.005 * (10.81 + 11.81 + 12.81) + 0.0025 * 13.81,
+              1e-12);
+  EXPECT_EQ(hold.num_samples(), 5u);
+  // Midpoint (the default): the samples interpolated linearly, a z of 9.81 + 200 t over the
+  // 20 ms from t = 2.5 ms, mean 9.81 + 2.5 (5 pieces, the first and last clipped).
   ImuPreintegration pim(Noise(), ImuBias{});
   ASSERT_TRUE(pim.IntegrateInterval(s, 1'002'500'000LL, 1'022'500'000LL).ok());
   EXPECT_NEAR(pim.dt(), 0.02, 1e-12);
-  EXPECT_NEAR(pim.delta_v().z(), 0.0025 * 9.81 + 0.005 * (10.81 + 11.81 + 12.81) + 0.0025 * 13.81,
-              1e-12);
+  EXPECT_NEAR(pim.delta_v().z(), 0.02 * (9.81 + 2.5), 1e-12);
   EXPECT_EQ(pim.num_samples(), 5u);
+  ImuPreintegrationConfig bad_cfg;
+  bad_cfg.integration = "euler";
+  std::string why;
+  EXPECT_FALSE(bad_cfg.IsValid(&why));
+  EXPECT_NE(why.find("midpoint"), std::string::npos) << why;
   ImuPreintegration bad(Noise(), ImuBias{});
   EXPECT_FALSE(bad.IntegrateInterval(s, 1'010'000'000LL, 1'005'000'000LL).ok());  // reversed
   EXPECT_FALSE(bad.IntegrateInterval(s, 900'000'000LL, 1'010'000'000LL).ok());  // no sample before
