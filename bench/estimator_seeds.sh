@@ -10,7 +10,9 @@
 # from the first pose (`evaluate`'s axial_world), the quantity sigma_axial describes.
 # Usage: bash bench/estimator_seeds.sh [work dir] [number of seeds, default 3] [config.yaml]
 #        [odometry|batch, default odometry: `batch` scores the full batch after the window;
-#        outputs in odometry_N either way]
+#        outputs in odometry_N either way]. Environment: DURATION (flight length [s], default
+#        60; 20 is the odometry test's flight) and SIM_CONFIG (a config for `simulate`, e.g.
+#        sim.imu.noise_scale / sim.lidar.noise_scale 0 for exact sensors).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/estimator_seeds}
@@ -23,8 +25,8 @@ T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/t
 mkdir -p "$W"
 one() {  # seed
   local F="$W/flight_$1" O="$W/odometry_$1"
-  [ -d "$F" ] || "$T" simulate --preset center-hill --duration 60 --seed "$1" --cameras 0 \
-    --out "$F" > "$W/simulate_$1.log" 2>&1
+  [ -d "$F" ] || "$T" ${SIM_CONFIG:+--config "$SIM_CONFIG"} simulate --preset center-hill \
+    --duration "${DURATION:-60}" --seed "$1" --cameras 0 --out "$F" > "$W/simulate_$1.log" 2>&1
   rm -rf "$O"
   "$T" ${CFG:+--config "$CFG"} "$MODE" "$F" --out "$O" > "$W/odometry_$1.log" 2>&1 || true
   "$T" evaluate "$O" --gt "$F" > "$W/evaluate_$1.log" 2>&1 || true
@@ -34,7 +36,7 @@ for ((s = 1; s <= N; s += 2)); do
   if ((s + 1 <= N)); then one $((s + 1)) & fi
   wait
 done
-echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}; $MODE"
+echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}; $MODE; ${DURATION:-60} s flights${SIM_CONFIG:+ simulated with $SIM_CONFIG}"
 /usr/bin/python3 - "$W" "$N" <<'PY'
 import json, sys
 w, n = sys.argv[1], int(sys.argv[2])
