@@ -106,8 +106,8 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
     cov_i_.block<3, 3>(6, 3) = cov_i_.block<3, 3>(3, 6).transpose();
   }
 
-  // Bias Jacobians (GTSAM ManifoldPreintegration::update), with the old rotation and the old
-  // d_R_d_bg.
+  // Bias Jacobians (GTSAM ManifoldPreintegration::update), with the rotation the acceleration
+  // is taken in (Rm) and its d/d_bg; d_R_d_bg itself advances last.
   const Eigen::Matrix3d D_acc_bg = -so3::Hat(Ra) * Rm * Rm_dbg;
   dp_dba_ += dv_dba_ * dt - 0.5 * Rm * dt2;
   dp_dbg_ += dv_dbg_ * dt + 0.5 * D_acc_bg * dt2;
@@ -175,7 +175,9 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
     if (b <= a) continue;
     if (midpoint && !gap && k + 1 < s.size()) {
       // Linear between samples k and k+1: the mean over [a, b] is the value at its middle.
-      const double f = (0.5 * (a + b) - s[k].t_ns) / static_cast<double>(next - s[k].t_ns);
+      // (Offsets in integer ns first: epoch time stamps do not fit a double's 53 bits.)
+      const double f = 0.5 * static_cast<double>((a - s[k].t_ns) + (b - s[k].t_ns)) /
+                       static_cast<double>(next - s[k].t_ns);
       IntegrateMidpoint(s[k].acc + f * (s[k + 1].acc - s[k].acc),
                         s[k].gyro + f * (s[k + 1].gyro - s[k].gyro), (b - a) * 1e-9);
     } else {

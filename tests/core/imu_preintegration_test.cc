@@ -261,6 +261,14 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   EXPECT_NEAR(pim.dt(), 0.02, 1e-12);
   EXPECT_NEAR(pim.delta_v().z(), 0.02 * (9.81 + 2.5), 1e-12);
   EXPECT_EQ(pim.num_samples(), 5u);
+  // The same with epoch time stamps (2023, ~1.7e18 ns: beyond a double's exact integers).
+  const int64_t epoch = 1'703'412'345'678'901'237LL;
+  std::vector<ImuSample> late = s;
+  for (ImuSample& m : late) m.t_ns += epoch;
+  ImuPreintegration pim_late(Noise(), ImuBias{});
+  ASSERT_TRUE(
+      pim_late.IntegrateInterval(late, epoch + 1'002'500'000LL, epoch + 1'022'500'000LL).ok());
+  EXPECT_NEAR(pim_late.delta_v().z(), 0.02 * (9.81 + 2.5), 1e-12);
   ImuPreintegrationConfig bad_cfg;
   bad_cfg.integration = "euler";
   std::string why;
