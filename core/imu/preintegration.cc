@@ -5,6 +5,26 @@
 
 namespace tunnelsam {
 
+namespace {
+
+// Exp(phi) and Jr(phi). Below |phi| = 0.01 rad (every sample of a MAV at 200 Hz) they share W
+// and W^2, with series accurate to theta^6 (< 1e-12) instead of four trigonometric calls.
+void ExpAndRightJacobian(const Eigen::Vector3d& phi, Eigen::Matrix3d* E, Eigen::Matrix3d* Jr) {
+  const double t2 = phi.squaredNorm();
+  if (t2 < 1e-4) {
+    const Eigen::Matrix3d W = so3::Hat(phi), W2 = W * W;
+    const double a1 = 1 - t2 / 6 + t2 * t2 / 120, b1 = 0.5 - t2 / 24 + t2 * t2 / 720;
+    const double d1 = 1.0 / 6 - t2 / 120 + t2 * t2 / 5040;
+    *E = Eigen::Matrix3d::Identity() + a1 * W + b1 * W2;
+    *Jr = Eigen::Matrix3d::Identity() - b1 * W + d1 * W2;
+  } else {
+    *E = so3::Exp(phi);
+    *Jr = so3::RightJacobian(phi);
+  }
+}
+
+}  // namespace
+
 ImuPreintegration::ImuPreintegration(const ImuNoise& noise, const ImuBias& bias_lin,
                                      const ImuPreintegrationConfig& config)
     : noise_(noise), bias_lin_(bias_lin), config_(config) {
@@ -43,27 +63,15 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
   const Eigen::Vector3d w = gyro_meas - bias_lin_.gyro;
   const Eigen::Vector3d phi = w * dt;
   Eigen::Matrix3d dRk, Jr;
-  const double t2 = phi.squaredNorm();
-  if (t2 < 1e-4) {
-    // |w dt| < 0.01 rad (every sample of a MAV at 200 Hz): Exp and Jr share W and W^2, with
-    // series accurate to theta^6 (< 1e-12) instead of four trigonometric calls.
-    const Eigen::Matrix3d W = so3::Hat(phi), W2 = W * W;
-    const double a1 = 1 - t2 / 6 + t2 * t2 / 120, b1 = 0.5 - t2 / 24 + t2 * t2 / 720;
-    const double d1 = 1.0 / 6 - t2 / 120 + t2 * t2 / 5040;
-    dRk = Eigen::Matrix3d::Identity() + a1 * W + b1 * W2;
-    Jr = Eigen::Matrix3d::Identity() - b1 * W + d1 * W2;
-  } else {
-    dRk = so3::Exp(phi);
-    Jr = so3::RightJacobian(phi);
-  }
+  ExpAndRightJacobian(phi, &dRk, &Jr);
   // The rotation the acceleration is taken in: before the step (hold) or at its middle
   // (midpoint), with its bias Jacobian.
   Eigen::Matrix3d Rm = dR_, Rm_dbg = dR_dbg_;
   if (midpoint) {
-    const Eigen::Vector3d half = 0.5 * phi;
-    const Eigen::Matrix3d Eh = so3::Exp<double>(half);
+    Eigen::Matrix3d Eh, Jh;
+    ExpAndRightJacobian(0.5 * phi, &Eh, &Jh);
     Rm = dR_ * Eh;
-    Rm_dbg = Eh.transpose() * dR_dbg_ - so3::RightJacobian(half) * (0.5 * dt);
+    Rm_dbg = Eh.transpose() * dR_dbg_ - Jh * (0.5 * dt);
   }
   const Eigen::Vector3d Ra = Rm * a;  // acceleration in frame i
   const double dt2 = dt * dt;
