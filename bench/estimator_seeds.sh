@@ -12,7 +12,10 @@
 #        [odometry|batch, default odometry: `batch` scores the full batch after the window;
 #        outputs in odometry_N either way]. Environment: DURATION (flight length [s], default
 #        60; 20 is the odometry test's flight) and SIM_CONFIG (a config for `simulate`, e.g.
-#        sim.imu.noise_scale / sim.lidar.noise_scale 0 for exact sensors).
+#        sim.imu.noise_scale / sim.lidar.noise_scale 0 for exact sensors) and PRESET (the
+#        simulator's scene, default center-hill; `straight` is a featureless tube without a
+#        gate, where nothing but the IMU measures the axial motion and the reported axial
+#        sigma must grow with the dead reckoning: the last summary line compares the two).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-out/estimator_seeds}
@@ -25,7 +28,7 @@ T=${TUNNELSAM:-./build/apps/tunnelsam}  # another build: TUNNELSAM=build2/apps/t
 mkdir -p "$W"
 one() {  # seed
   local F="$W/flight_$1" O="$W/odometry_$1"
-  [ -d "$F" ] || "$T" ${SIM_CONFIG:+--config "$SIM_CONFIG"} simulate --preset center-hill \
+  [ -d "$F" ] || "$T" ${SIM_CONFIG:+--config "$SIM_CONFIG"} simulate --preset "${PRESET:-center-hill}" \
     --duration "${DURATION:-60}" --seed "$1" --cameras 0 --out "$F" > "$W/simulate_$1.log" 2>&1
   rm -rf "$O"
   "$T" ${CFG:+--config "$CFG"} "$MODE" "$F" --out "$O" > "$W/odometry_$1.log" 2>&1 || true
@@ -36,7 +39,7 @@ for ((s = 1; s <= N; s += 2)); do
   if ((s + 1 <= N)); then one $((s + 1)) & fi
   wait
 done
-echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}; $MODE; ${DURATION:-60} s flights${SIM_CONFIG:+ simulated with $SIM_CONFIG}"
+echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs); config: ${CFG:-default}; $MODE; ${DURATION:-60} s ${PRESET:-center-hill} flights${SIM_CONFIG:+ simulated with $SIM_CONFIG}"
 /usr/bin/python3 - "$W" "$N" <<'PY'
 import json, sys
 w, n = sys.argv[1], int(sys.argv[2])
@@ -86,6 +89,25 @@ if cols:
         for k, v in cols.items()))
     print(f"seeds with inclination > 0.5 deg: {sum(x > 0.5 for x in cols['inclination [deg]'])}, "
           f"roll > 0.3 deg: {sum(x > 0.3 for x in cols['roll [deg]'])}")
+
+# The world-frame axial error at the last 5 s of each flight against the sigma the estimator
+# reported there (axial_world.csv: t, error, sigma; sigma only every few scans).
+ends = []
+for s in range(1, n + 1):
+    try:
+        rows = [l.split(",") for l in open(f"{w}/odometry_{s}/evaluation/axial_world.csv")][1:]
+        rows = [(float(a), float(b), float(c)) for a, b, c in rows]
+    except (OSError, ValueError):
+        continue
+    t_end = rows[-1][0]
+    last = [(abs(e), sg) for t, e, sg in rows if t >= t_end - 5 and sg == sg and sg > 0]
+    if last:
+        ends.append((sum(e for e, _ in last) / len(last), sum(sg for _, sg in last) / len(last)))
+if ends:
+    med = lambda v: sorted(v)[len(v) // 2]
+    print(f"world axial over the last 5 s, median over {len(ends)} seeds: |error| "
+          f"{100 * med([e for e, _ in ends]):.1f} cm, reported sigma {100 * med([s for _, s in ends]):.1f} cm; "
+          f"seeds with |error| > 3 sigma there: {sum(e > 3 * sg for e, sg in ends)}")
 
 # Roll against what a static start cannot tell it from: the true accelerometer bias across
 # the tube (horizontal, normal to the direction flown in the first 15 s) at t = 2 s, as the

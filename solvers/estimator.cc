@@ -54,7 +54,7 @@ bool WindowConfig::IsValid(std::string* why) const {
       !(max_initial_trust_region > 0) || !(max_trust_region >= 0) || max_points_per_scan < 1 ||
       observability_every < 0 || !(reassociate_tolerance >= 0) || !(fit_chord >= 0) ||
       (trust_region_strategy != "levenberg_marquardt" && trust_region_strategy != "dogleg") ||
-      !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma > 0) ||
+      !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma >= 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
       !(zupt_max_rate >= 0) || !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
     if (why) {
@@ -564,11 +564,31 @@ Status Estimator::Initialise(int64_t t_ns) {
   ImuBias b;
   b.gyro = init.gyro_bias;
   NavState x{Pose(init.q_W_B, Eigen::Vector3d::Zero()), Eigen::Vector3d::Zero()};
+  rest_dR_.setIdentity();
   if (t_ns > init.t_end_ns) {  // the robot may have moved since: predict with the IMU
     ImuPreintegration pim(noise_, b, config_.imu);
     TS_RETURN_IF_ERROR(pim.IntegrateInterval(imu_, init.t_end_ns, t_ns));
     x = pim.Predict(x, b);
+    rest_dR_ = pim.delta_R();
   }
+  // The still interval's mean specific force as a measurement of the first keyframe's tilt
+  // and accelerometer bias together (RestGravityFactor): white noise averaged over the
+  // interval, the bias walk between the interval's mean and the keyframe (variance
+  // sigma_ba^2 (T / 3 + lag) for a random walk).
+  const double T = 1e-9 * static_cast<double>(init.t_end_ns - init.t_begin_ns);
+  const double lag = 1e-9 * static_cast<double>(std::max<int64_t>(0, t_ns - init.t_end_ns));
+  rest_f_ = init.mean_acc;
+  // The gyro bias prior: the interval's mean rate measured it (same two terms), unless the
+  // configuration fixes it.
+  rest_gyro_sigma_ = config_.window.init_gyro_bias_sigma;
+  if (!(rest_gyro_sigma_ > 0)) {
+    rest_gyro_sigma_ = T > 0 ? std::sqrt(noise_.gyro_noise * noise_.gyro_noise / T +
+                                         noise_.gyro_walk * noise_.gyro_walk * (T / 3 + lag))
+                             : 2e-3;
+  }
+  rest_sigma_ = T > 0 ? std::sqrt(noise_.acc_noise * noise_.acc_noise / T +
+                                  noise_.acc_walk * noise_.acc_walk * (T / 3 + lag))
+                      : 0.0;
   kf->state.t_ns = t_ns;
   kf->state.SetPose(x.T_W_B);
   kf->state.SetVelocity(x.v_W);
@@ -770,9 +790,9 @@ void Estimator::AssociateWindow(const KnotChain& chain, int id_offset,
 
 int Estimator::AddInitialPriors(FactorSink* sink, KeyframeState* first) const {
   return builder_->AddGaugePrior(sink, first, T0_) +
+         builder_->AddRestGravity(sink, first, rest_f_, rest_dR_, rest_sigma_) +
          builder_->AddStatePrior(sink, first, v0_, b0_, config_.window.init_velocity_sigma,
-                                 config_.window.init_acc_bias_sigma,
-                                 config_.window.init_gyro_bias_sigma);
+                                 config_.window.init_acc_bias_sigma, rest_gyro_sigma_);
 }
 
 std::set<int> Estimator::PriorKnotIds() const {

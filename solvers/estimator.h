@@ -90,9 +90,15 @@ struct WindowConfig {
   // 1.0 here and 0.5 m map knots, slab 0.5 keeps the fits' +-0.5 m point sets). 1.0: frontend
   // 7.7 -> 6.0 ms, same accuracy over 12 seeds, but the tags test fails (same document).
   double fit_chord = 0;
-  double init_velocity_sigma = 0.05;   // prior on the first keyframe [m/s]
-  double init_acc_bias_sigma = 0.05;   // [m/s^2]
-  double init_gyro_bias_sigma = 2e-3;  // [rad/s]
+  double init_velocity_sigma = 0.05;  // prior on the first keyframe [m/s]
+  double init_acc_bias_sigma = 0.05;  // [m/s^2]
+  // Gyro bias prior [rad/s]; 0: what the still interval of the static initialisation measured
+  // (its mean rate: white noise over its length T, sigma_g / sqrt(T), with the bias walk from
+  // the interval to the first keyframe; 0.17 mrad/s for the simulated rig's 1 s). The former
+  // fixed 2e-3 left the bias free to absorb the first map's rotation: an exact IMU's bias
+  // came out 1 mrad/s off at take-off (straight tube), and over 24 seeds of the 60 s flight
+  // world axial RMSE 35.1 -> 30.0 cm, NEES 20.8 -> 14.9 (docs/ESTIMATOR.md).
+  double init_gyro_bias_sigma = 0;
   // A new knot's prior on its slide along the spine (KnotSlidePrior, the gauge a straight
   // tube leaves free) [m].
   double knot_prior_sigma = 0.25;
@@ -139,7 +145,9 @@ struct WindowConfig {
     v("fit_chord", fit_chord, "knot spacing of the per-scan fits [m] (0: map.chord)");
     v("init_velocity_sigma", init_velocity_sigma, "first keyframe velocity prior [m/s]");
     v("init_acc_bias_sigma", init_acc_bias_sigma, "first keyframe accelerometer bias prior");
-    v("init_gyro_bias_sigma", init_gyro_bias_sigma, "first keyframe gyro bias prior [rad/s]");
+    v("init_gyro_bias_sigma", init_gyro_bias_sigma,
+      "first keyframe gyro bias prior [rad/s] (0: from the static initialisation's still "
+      "interval)");
     v("knot_prior_sigma", knot_prior_sigma, "new knot's prior along its tangent (slide) [m]");
     v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
     v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
@@ -468,6 +476,12 @@ class Estimator {
   Pose T0_;                                       // the first keyframe's priors: gauge mean,
   Eigen::Vector3d v0_ = Eigen::Vector3d::Zero();  // velocity and
   ImuBias b0_;                                    // bias means
+  // The still interval before the first keyframe (factors.rest_gravity): its mean specific
+  // force, the rotation from its end to the first keyframe and the sigma per axis (0: none).
+  Eigen::Vector3d rest_f_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d rest_dR_ = Eigen::Matrix3d::Identity();
+  double rest_sigma_ = 0;
+  double rest_gyro_sigma_ = 2e-3;     // the first keyframe's gyro bias prior [rad/s]
   std::map<int, Knot> knot_initial_;  // every knot's initial value (the batch's knot priors)
   std::map<int, Eigen::Matrix<double, 6, 6>> tag_covariance_;  // the last batch's
   std::unique_ptr<MarginalizationPriorFactor> prior_;

@@ -14,6 +14,7 @@
 #include "factors/keyframe_tag_factor.h"
 #include "factors/knot_bend_change_factor.h"
 #include "factors/knot_manifold.h"
+#include "factors/rest_gravity_factor.h"
 #include "factors/vector_prior_factor.h"
 #include "factors/wall_point_factor.h"
 
@@ -242,6 +243,15 @@ int FactorBuilder::AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eige
   sb << Eigen::Vector3d::Constant(sigma_acc_bias), Eigen::Vector3d::Constant(sigma_gyro_bias);
   sink->Add(new VectorPriorFactor<6>(b, sb), factors_.prior.MakeLoss(), {kf->bias});
   return 2;
+}
+
+int FactorBuilder::AddRestGravity(FactorSink* sink, KeyframeState* kf,
+                                  const Eigen::Vector3d& f_mean, const Eigen::Matrix3d& dR_rest_kf,
+                                  double sigma) const {
+  if (!factors_.rest_gravity.enabled || !(sigma > 0)) return 0;
+  sink->Add(RestGravityFactor::Create(f_mean, dR_rest_kf, sigma), factors_.rest_gravity.MakeLoss(),
+            {kf->pose, kf->bias});
+  return 1;
 }
 
 int FactorBuilder::AddZeroVelocity(FactorSink* sink, KeyframeState* kf, double sigma) const {

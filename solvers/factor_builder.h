@@ -129,6 +129,10 @@ class FactorBuilder {
   // factors.zero_velocity: v_W = 0 with this sigma per component (a keyframe inside an
   // interval where the IMU was still: ZUPT).
   int AddZeroVelocity(FactorSink* sink, KeyframeState* kf, double sigma) const;
+  // factors.rest_gravity: the mean specific force f_mean of a still interval ending dR before
+  // the keyframe (RestGravityFactor), sigma per axis.
+  int AddRestGravity(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& f_mean,
+                     const Eigen::Matrix3d& dR_rest_kf, double sigma) const;
   // factors.knot_chain: KnotChainFactor between knots a and a + 1.
   int AddKnotPair(FactorSink* sink, KnotState* a, KnotState* b,
                   const KnotChainSigmas& sigmas) const;

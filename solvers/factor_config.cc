@@ -53,7 +53,8 @@ bool FactorsConfig::IsValid(std::string* why) const {
          cylinder.IsValid("cylinder", why) && normal_tangent.IsValid("normal_tangent", why) &&
          knot_chain.IsValid("knot_chain", why) && watson.IsValid("watson", why) &&
          prior.IsValid("prior", why) && zero_velocity.IsValid("zero_velocity", why) &&
-         flow.IsValid("flow", why) && tags.IsValid("tags", why) && wall.IsValid("wall", why);
+         rest_gravity.IsValid("rest_gravity", why) && flow.IsValid("flow", why) &&
+         tags.IsValid("tags", why) && wall.IsValid("wall", why);
 }
 
 }  // namespace tunnelsam

@@ -47,9 +47,13 @@ struct FactorsConfig {
   FactorFamilyConfig watson{false, "none", 1.0};            // WatsonTangentPrior
   FactorFamilyConfig prior;                                 // marginalisation / initial priors
   FactorFamilyConfig zero_velocity{true, "huber", 3.0};     // v = 0 where the IMU is still
-  FactorFamilyConfig flow{false, "huber", 1.0};             // flow speed (issue 6+)
-  FactorFamilyConfig tags{true, "huber", 1.5};              // AprilTag corners (KeyframeTagFactor)
-  FactorFamilyConfig wall{true, "huber", 2.0};              // end-wall points (WallPointFactor)
+  // RestGravityFactor: the still start's mean specific force (tilt + accelerometer bias).
+  // Off: a correct measurement that made the window worse (24 seeds of the 60 s flight, world
+  // axial RMSE 30.0 -> 40.5 cm, NEES 14.9 -> 28.2; docs/ESTIMATOR.md, "Known weaknesses").
+  FactorFamilyConfig rest_gravity{false, "none", 1.0};
+  FactorFamilyConfig flow{false, "huber", 1.0};  // flow speed (issue 6+)
+  FactorFamilyConfig tags{true, "huber", 1.5};   // AprilTag corners (KeyframeTagFactor)
+  FactorFamilyConfig wall{true, "huber", 2.0};   // end-wall points (WallPointFactor)
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -62,6 +66,7 @@ struct FactorsConfig {
     v.Section("watson", watson);
     v.Section("prior", prior);
     v.Section("zero_velocity", zero_velocity);
+    v.Section("rest_gravity", rest_gravity);
     v.Section("flow", flow);
     v.Section("tags", tags);
     v.Section("wall", wall);
