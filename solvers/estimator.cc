@@ -8,6 +8,7 @@
 #include <cmath>
 #include <functional>
 
+#include "core/common/gravity.h"
 #include "core/geometry/so3.h"
 #include "factors/knot_slide_prior.h"
 #include "factors/vector_prior_factor.h"
@@ -56,12 +57,13 @@ bool WindowConfig::IsValid(std::string* why) const {
       (trust_region_strategy != "levenberg_marquardt" && trust_region_strategy != "dogleg") ||
       !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma >= 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
-      !(zupt_max_rate >= 0) || !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
+      !(zupt_max_rate >= 0) || !(zupt_max_accel >= 0) ||
+      !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
           "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
-          "reassociate_tolerance, fit_chord and zupt_max_rate >= 0, "
+          "reassociate_tolerance, fit_chord, zupt_max_rate and zupt_max_accel >= 0, "
           "trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
           "min_knot_inlier_fraction in [0, 1]";
     }
@@ -549,6 +551,23 @@ Status Estimator::Predict(const Keyframe& from, int64_t t_ns, NavState* out,
   return Status::Ok();
 }
 
+bool Estimator::SpecificForceIsGravity(int64_t t0_ns, int64_t t1_ns, const Pose& T_W_B,
+                                       const ImuBias& bias) const {
+  const double limit = config_.window.zupt_max_accel;
+  if (!(limit > 0)) return true;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  int n = 0;
+  auto it = std::lower_bound(imu_.begin(), imu_.end(), t0_ns,
+                             [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
+  for (; it != imu_.end() && it->t_ns <= t1_ns; ++it) {
+    sum += it->acc;
+    ++n;
+  }
+  if (n == 0) return false;
+  const Eigen::Vector3d expected = T_W_B.q.inverse() * Eigen::Vector3d(0, 0, kGravity) + bias.acc;
+  return (sum / n - expected).norm() <= limit;
+}
+
 Status Estimator::Initialise(int64_t t_ns) {
   std::vector<ImuSample> upto;
   for (const ImuSample& s : imu_) {
@@ -708,11 +727,13 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     kf = window_.back().get();
   }
   const Eigen::Vector3d gyro_bias = bias.gyro;
-  kf->still =
-      config_.factors.zero_velocity.enabled && pred.v_W.norm() <= config_.window.zupt_max_speed &&
-      ImuStillOver(imu_, t - static_cast<int64_t>(config_.window.zupt_window * 1e9), t_end,
-                   config_.static_init, config_.window.zupt_max_rate > 0 ? &gyro_bias : nullptr,
-                   config_.window.zupt_max_rate);
+  const int64_t still_from = t - static_cast<int64_t>(config_.window.zupt_window * 1e9);
+  kf->still = config_.factors.zero_velocity.enabled &&
+              pred.v_W.norm() <= config_.window.zupt_max_speed &&
+              ImuStillOver(imu_, still_from, t_end, config_.static_init,
+                           config_.window.zupt_max_rate > 0 ? &gyro_bias : nullptr,
+                           config_.window.zupt_max_rate) &&
+              SpecificForceIsGravity(still_from, t_end, pred.T_W_B, bias);
   rep->still = kf->still;
   kf->points = builder_->SelectScanPoints(processed, config_.window.max_points_per_scan,
                                           &fit.labels, &rep->association);

@@ -117,6 +117,20 @@ struct WindowConfig {
   // untested, every one of seeds 1-4 of the 60 s flight took false updates (true speed
   // 0.12-0.25 m/s, turning at ~7 deg/s) at the take-off or at the gate.
   double zupt_max_rate = 0.01;
+  // ... and whose mean specific force over that interval is gravity in the body frame (at
+  // the predicted attitude) plus the estimated accelerometer bias, within this [m/s^2] (0: not
+  // tested). A multirotor accelerating smoothly tilts into its thrust and its IMU stays as
+  // still as at rest; without a yaw wobble nothing else told the two apart: on a straight-tube
+  // flight without wobble (exact IMU) the first update came at 0.16 m/s and 0.16 m/s^2 of
+  // true speed and acceleration, every later keyframe took one (the estimate's speed, held
+  // at zero, stayed below zupt_max_speed) and the estimate stood still while the robot flew
+  // 24 m. The residual at rest is the tilt-bias pair's error plus the interval's noise. Off by
+  // default: it also refuses the updates in the first half second of the climb (0.1-0.7 m/s^2
+  // of true acceleration), which were all that held the start, and without
+  // factors.rest_gravity every 60 s flight then diverged; with both on, 0.05 ends the lock-in
+  // (that flight 24 m -> 0.98 m RMSE) at the cost above (docs/ESTIMATOR.md, "Measured
+  // 2026-12-24 (night)").
+  double zupt_max_accel = 0;
   int observability_every = 5;  // marginal information of the newest pose every n-th scan (0 off)
   // A scan whose fitted knots have a median radial inlier fraction below this does not show
   // a circular tube (the model every factor assumes): a logged skip, not a wrong estimate.
@@ -152,6 +166,8 @@ struct WindowConfig {
     v("zupt_window", zupt_window, "zero velocity: IMU still over this long before a keyframe [s]");
     v("zupt_sigma", zupt_sigma, "zero velocity: sigma per component [m/s]");
     v("zupt_max_speed", zupt_max_speed, "zero velocity: not above this predicted speed [m/s]");
+    v("zupt_max_accel", zupt_max_accel,
+      "zero velocity: mean specific force within this of gravity + bias [m/s^2] (0: untested)");
     v("zupt_max_rate", zupt_max_rate,
       "zero velocity: not above this mean rotation rate (gyro - bias) [rad/s] (0: untested)");
     v("min_knot_inlier_fraction", min_knot_inlier_fraction,
@@ -430,6 +446,10 @@ class Estimator {
   int SyncMapFromStore(std::string* why = nullptr);
   std::set<int> PriorKnotIds() const;
   // The first keyframe's gauge, velocity and bias priors (window, marginaliser, batch).
+  // Whether the mean specific force over [t0, t1] is gravity at T_W_B's attitude plus the
+  // accelerometer bias within window.zupt_max_accel (true when that is 0).
+  bool SpecificForceIsGravity(int64_t t0_ns, int64_t t1_ns, const Pose& T_W_B,
+                              const ImuBias& bias) const;
   int AddInitialPriors(FactorSink* sink,
                        KeyframeState* first) const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);

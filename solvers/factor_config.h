@@ -47,9 +47,11 @@ struct FactorsConfig {
   FactorFamilyConfig watson{false, "none", 1.0};            // WatsonTangentPrior
   FactorFamilyConfig prior;                                 // marginalisation / initial priors
   FactorFamilyConfig zero_velocity{true, "huber", 3.0};     // v = 0 where the IMU is still
-  // RestGravityFactor: the still start's mean specific force (tilt + accelerometer bias).
-  // Off: a correct measurement that made the window worse (24 seeds of the 60 s flight, world
-  // axial RMSE 30.0 -> 40.5 cm, NEES 14.9 -> 28.2; docs/ESTIMATOR.md, "Known weaknesses").
+  // RestGravityFactor: the still start's mean specific force (tilt + accelerometer bias). Off:
+  // a correct measurement that made the window worse wherever the IMU is noisy (24 seeds of the
+  // 60 s flight: world axial RMSE 32.0 -> 39.0 cm, NEES 16 -> 25), though it is what holds the
+  // start once window.zupt_max_accel refuses the updates during the climb's first half second
+  // (docs/ESTIMATOR.md, "Measured 2026-12-24 (night)").
   FactorFamilyConfig rest_gravity{false, "none", 1.0};
   FactorFamilyConfig flow{false, "huber", 1.0};  // flow speed (issue 6+)
   FactorFamilyConfig tags{true, "huber", 1.5};   // AprilTag corners (KeyframeTagFactor)
