@@ -8,8 +8,9 @@
 // nothing of it, and the combination g * tilt + bias along the tube axis — the axial
 // acceleration error of a straight featureless tube, where nothing but the IMU measures the
 // axial motion — was left to the priors (bias sigma 0.05 m/s^2) until the lidar saw a bend.
-// Sigma per axis: the white noise averaged over the interval, the bias random walk from the
-// interval's middle to the keyframe, in quadrature.
+// Sigma per axis (the caller's): the white noise averaged over the interval and the bias random
+// walk between the interval's mean and the keyframe, in quadrature. Off by default
+// (factors.rest_gravity; docs/ESTIMATOR.md, "Measured 2026-12-24 (night)").
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>

@@ -97,7 +97,7 @@ struct WindowConfig {
   // the interval to the first keyframe; 0.17 mrad/s for the simulated rig's 1 s). The former
   // fixed 2e-3 left the bias free to absorb the first map's rotation: an exact IMU's bias
   // came out 1 mrad/s off at take-off (straight tube), and over 24 seeds of the 60 s flight
-  // world axial RMSE 35.1 -> 30.0 cm, NEES 20.8 -> 14.9 (docs/ESTIMATOR.md).
+  // world axial RMSE 35.2 -> 32.0 cm, NEES 20.8 -> 16.2 (docs/ESTIMATOR.md).
   double init_gyro_bias_sigma = 0;
   // A new knot's prior on its slide along the spine (KnotSlidePrior, the gauge a straight
   // tube leaves free) [m].
@@ -445,11 +445,11 @@ class Estimator {
   // back because they do not make a consistent chain (`why`: the first such pair).
   int SyncMapFromStore(std::string* why = nullptr);
   std::set<int> PriorKnotIds() const;
-  // The first keyframe's gauge, velocity and bias priors (window, marginaliser, batch).
   // Whether the mean specific force over [t0, t1] is gravity at T_W_B's attitude plus the
   // accelerometer bias within window.zupt_max_accel (true when that is 0).
   bool SpecificForceIsGravity(int64_t t0_ns, int64_t t1_ns, const Pose& T_W_B,
                               const ImuBias& bias) const;
+  // The first keyframe's gauge, velocity and bias priors (window, marginaliser, batch).
   int AddInitialPriors(FactorSink* sink,
                        KeyframeState* first) const;  // store ids of the knots in the prior
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
