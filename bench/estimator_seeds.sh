@@ -99,6 +99,8 @@ for s in range(1, n + 1):
         rows = [(float(a), float(b), float(c)) for a, b, c in rows]
     except (OSError, ValueError):
         continue
+    if not rows:
+        continue
     t_end = rows[-1][0]
     last = [(abs(e), sg) for t, e, sg in rows if t >= t_end - 5 and sg == sg and sg > 0]
     if last:
