@@ -1,6 +1,7 @@
 // A lidar point against the tunnel surface between two knots (thesis C_r, DESIGN "cylinder
 // residual"): w = T_W_B T_B_L p_L, u* = argmin_u |B(u) - w| on the segment's cubic Bezier
-// (the construction of core/map/bezier_segment.h), r = (|w - B(u*)| - rho(u*)) / sigma.
+// (the construction of core/map/bezier_segment.h), r = (|w - B(u*)| - rho(u*)) / sigma;
+// where u* is clamped to an end, B(u*) is the foot on that end's tangent line instead.
 // Blocks: pose T_W_B [p, q] (PoseManifold), knot a, knot b [r, t, rho] (KnotManifold).
 // The residual is continuous across knots: at a segment end it equals the neighbouring
 // segment's.
@@ -78,7 +79,12 @@ class CylinderPointResidual {
       const double gp = ValueOf(d1.squaredNorm() + e.dot(BezierSecondDerivative(P, uT)));
       if (gp > 0) uT = uT - g / T(gp);
     }
-    const T dist = (w - BezierPoint(P, uT)).norm();
+    Vec3 foot = BezierPoint(P, uT);
+    if (u <= 0 || u >= 1) {  // beyond an end: the foot on the end's tangent line
+      const Vec3 d1 = BezierDerivative(P, uT);
+      foot += ((w - foot).dot(d1) / d1.squaredNorm()) * d1;
+    }
+    const T dist = (w - foot).norm();
     residual[0] = (dist - SegmentRadius(T(knot_a[6]), T(knot_b[6]), uT)) * T(inv_sigma_);
     return true;
   }
@@ -140,21 +146,31 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
     const Vec3 w = q * p_B + p;
     const bool need_knots = jacobians && (jacobians[1] || jacobians[2]);
     const double u = cylinder_detail::ClosestParameter(P, w);
-    const Vec3 B = BezierPoint(P, u);
+    const Vec3 d1 = BezierDerivative(P, u);
+    // Beyond an end (u* clamped) the segment goes on along the end's tangent line, foot
+    // B + lambda B': the residual stays the distance across the tube. The distance to the end
+    // point itself grows along the axis (by ~delta / r for a point delta beyond it): points
+    // that slid past a knot during a solve gave the lidar a false axial measurement of the
+    // pose against the knots, which made the straight tube's axial sigma centimetres while
+    // the error grew to metres (issue 6).
+    const double lambda = u > 0 && u < 1 ? 0.0 : (w - BezierPoint(P, u)).dot(d1) / d1.squaredNorm();
+    const Vec3 B = BezierPoint(P, u) + lambda * d1;
     const Vec3 e = w - B;
     const double dist = e.norm();
     const double rho_a = ka[6], rho_b = kb[6];
     residuals[0] = (dist - SegmentRadius(rho_a, rho_b, u)) * inv_sigma;
     if (!jacobians) return;
     const Vec3 n = dist > 1e-12 ? Vec3(e / dist) : Vec3::Zero();
-    // du*/dw and du*/dP_i (zero at a clamped end, as in the residual's definition).
-    const Vec3 d1 = BezierDerivative(P, u);
+    // du*/dw and du*/dP_i (zero at a clamped end, as in the residual's definition; the
+    // foot's lambda is stationary there, so it carries no derivative either).
     const double gp = d1.squaredNorm() - e.dot(BezierSecondDerivative(P, u));
     const bool interior = u > 0 && u < 1 && gp > 0;
     const double slope = rho_b - rho_a;  // d rho / du
     const double g = 1 - u;
-    const double b[4] = {g * g * g, 3 * g * g * u, 3 * g * u * u, u * u * u};
     const double db[4] = {-3 * g * g, 3 * g * g - 6 * g * u, 6 * g * u - 3 * u * u, 3 * u * u};
+    // dB/dP_i (B = sum (b_i + lambda db_i) P_i).
+    const double b[4] = {g * g * g + lambda * db[0], 3 * g * g * u + lambda * db[1],
+                         3 * g * u * u + lambda * db[2], u * u * u + lambda * db[3]};
     // dr/dw = (n - slope du/dw) / sigma, du/dw = B' / g'.
     const Vec3 dr_dw = (n - (interior ? slope / gp : 0.0) * d1) * inv_sigma;
     if (jacobians[0]) {

@@ -47,8 +47,34 @@ class CylinderSegmentFactor final : public ceres::CostFunction {
   }
   int num_points() const { return static_cast<int>(points_.size()); }
 
-  bool Evaluate(double const* const* x, double* residuals, double** jacobians) const override {
+  // Makes the block blind to moving the pose and both knots (their positions, world) along
+  // the directions the symmetric projector P removes, from their values x0 now: each
+  // position p is seen as p0 + P (p - p0), so residuals and Jacobians (J P) stay one
+  // consistent function and those directions carry no information from this block
+  // (FactorsConfig::cylinder_degenerate_sigma). The same directions for the knots keep it
+  // blind to moving the pose and its knots together, as the unprojected block is.
+  void SetPositionProjector(const Eigen::Matrix3d& P, const double* pose, const double* knot_a,
+                            const double* knot_b) {
+    projector_ = P;
+    anchor_[0] = Eigen::Vector3d(pose[0], pose[1], pose[2]);
+    anchor_[1] = Eigen::Vector3d(knot_a[0], knot_a[1], knot_a[2]);
+    anchor_[2] = Eigen::Vector3d(knot_b[0], knot_b[1], knot_b[2]);
+    project_ = true;
+  }
+
+  bool Evaluate(double const* const* x_in, double* residuals, double** jacobians) const override {
     const int n = num_points();
+    double projected[3][7];
+    const double* x[3] = {x_in[0], x_in[1], x_in[2]};
+    if (project_) {
+      for (int k = 0; k < 3; ++k) {
+        std::copy(x_in[k], x_in[k] + 7, projected[k]);
+        const Eigen::Map<const Eigen::Vector3d> p(x_in[k]);
+        Eigen::Map<Eigen::Vector3d> q(projected[k]);
+        q = anchor_[k] + projector_ * (p - anchor_[k]);
+        x[k] = projected[k];
+      }
+    }
     const bool need_knots = jacobians && (jacobians[1] || jacobians[2]);
     Eigen::Vector3d P[4];  // shared by every point of the block
     Eigen::Matrix<double, 3, 12> dP[4];
@@ -61,6 +87,13 @@ class CylinderSegmentFactor final : public ceres::CostFunction {
       }
       CylinderPointFactor::EvaluatePoint(points_[i].p_B, points_[i].inv_sigma, P, dP, x,
                                          residuals + i, jacobians ? row : nullptr);
+      if (project_ && jacobians) {
+        for (int k = 0; k < 3; ++k) {
+          if (!row[k]) continue;
+          Eigen::Map<Eigen::RowVector3d> jp(row[k]);
+          jp = jp * projector_;
+        }
+      }
       if (!loss_) continue;
       const double r = residuals[i];
       const RobustCorrection c = CorrectionFor(*loss_, r * r);
@@ -92,6 +125,9 @@ class CylinderSegmentFactor final : public ceres::CostFunction {
     double inv_sigma;
   };
   std::vector<Point> points_;
+  Eigen::Matrix3d projector_ = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d anchor_[3];  // pose, knot a, knot b positions when the projector was set
+  bool project_ = false;
 };
 
 }  // namespace tunnelsam

@@ -2,6 +2,7 @@
 
 #include <ceres/ceres.h>
 
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -197,6 +198,37 @@ int FactorBuilder::AddCylinder(FactorSink* sink, KeyframeState* kf,
     if (!f) f = std::make_unique<CylinderSegmentFactor>(T_B_L_, factors_.cylinder.MakeLoss());
     f->AddPoint(points[a.point].p_L, a.sigma);
     ++n;
+  }
+  if (factors_.cylinder_degenerate_sigma > 0 && !blocks.empty()) {
+    // The scan's information on the pose's position with the knots held, at the current
+    // estimate (the robust weights included); directions below 1 / sigma^2 are degenerate.
+    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+    std::vector<double> r, J;
+    for (auto& [segment, f] : blocks) {
+      const double* x[3] = {kf->pose, store->knot(segment)->block, store->knot(segment + 1)->block};
+      const int m = f->num_residuals();
+      r.resize(static_cast<size_t>(m));
+      J.resize(static_cast<size_t>(7 * m));
+      double* jac[3] = {J.data(), nullptr, nullptr};
+      if (!f->Evaluate(x, r.data(), jac)) continue;
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 7, Eigen::RowMajor>> M(J.data(),
+                                                                                          m, 7);
+      H.noalias() += M.leftCols<3>().transpose() * M.leftCols<3>();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(H);
+    const double floor =
+        1.0 / (factors_.cylinder_degenerate_sigma * factors_.cylinder_degenerate_sigma);
+    Eigen::Matrix3d P = Eigen::Matrix3d::Identity();
+    for (int i = 0; i < 3; ++i) {
+      if (es.eigenvalues()(i) < floor)
+        P -= es.eigenvectors().col(i) * es.eigenvectors().col(i).transpose();
+    }
+    if (es.eigenvalues()(0) < floor) {
+      for (auto& [segment, f] : blocks) {
+        f->SetPositionProjector(P, kf->pose, store->knot(segment)->block,
+                                store->knot(segment + 1)->block);
+      }
+    }
   }
   for (auto& [segment, f] : blocks) {
     sink->Add(f.release(), nullptr,

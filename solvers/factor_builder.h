@@ -109,7 +109,9 @@ class FactorBuilder {
                                           ScanAssociationStats* stats) const;
   // factors.cylinder: the associations' CylinderPointFactor residuals, one
   // CylinderSegmentFactor block (robust loss inside) per segment on (pose, knot a, knot b).
-  // Returns the number of points.
+  // Directions along which these blocks together locate the pose worse than
+  // factors.cylinder_degenerate_sigma (at the current values, knots held) are projected out
+  // of every block's position Jacobians. Returns the number of points.
   int AddCylinder(FactorSink* sink, KeyframeState* kf, const std::vector<ScanPoint>& points,
                   const std::vector<PointAssociation>& assoc, StateStore* store) const;
   // SelectScanPoints + Associate (against the store's chain) + AddCylinder.

@@ -49,6 +49,10 @@ bool FactorsConfig::IsValid(std::string* why) const {
       return false;
     }
   }
+  if (!(std::isfinite(cylinder_degenerate_sigma) && cylinder_degenerate_sigma >= 0)) {
+    if (why) *why = "factors.cylinder_degenerate_sigma: must be finite and >= 0";
+    return false;
+  }
   return imu.IsValid("imu", why) && bias.IsValid("bias", why) &&
          cylinder.IsValid("cylinder", why) && normal_tangent.IsValid("normal_tangent", why) &&
          knot_chain.IsValid("knot_chain", why) && watson.IsValid("watson", why) &&

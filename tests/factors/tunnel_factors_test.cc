@@ -90,6 +90,30 @@ TEST(CylinderPointFactor, ValuesOnAStraightTube) {
   EXPECT_NEAR(Eval(g.get(), {pose, ka, kb}), 0.5, 1e-12);
 }
 
+// A point that lies beyond its segment's end (it slid past the knot during a solve, its
+// association held) keeps its distance across the tube: the segment goes on along the end's
+// tangent at the end's radius. The distance to the end point itself, sqrt(0.05^2 + 0.1^2) =
+// 3.6 mm more here, grows along the axis and was a false axial measurement (issue 6).
+TEST(CylinderPointFactor, BeyondASegmentsEndTheResidualIsTheDistanceAcrossTheTube) {
+  const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
+  const Knot b{Eigen::Vector3d(0.5, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
+  double ka[7], kb[7], pose[7];
+  KnotArray(a, ka);
+  KnotArray(b, kb);
+  PoseArray(Pose(), pose);
+  for (const double x : {0.6, -0.1}) {  // 10 cm beyond b, 10 cm before a
+    const Eigen::Vector3d w(x, 0.3, std::sqrt(1.55 * 1.55 - 0.09));  // 5 cm outside the wall
+    std::unique_ptr<ceres::CostFunction> an(CylinderPointFactor::Create(w, Pose(), 0.01));
+    std::unique_ptr<ceres::CostFunction> ad(CylinderPointResidual::CreateAutoDiff(w, Pose(), 0.01));
+    const double* blocks[3] = {pose, ka, kb};
+    double J[3][7];
+    const double r = ExpectCylinderMatchesAutodiff(*an, *ad, blocks, J, "x " + std::to_string(x));
+    EXPECT_NEAR(r, 0.05 / 0.01, 1e-9) << x;
+    EXPECT_NEAR(J[0][0], 0, 1e-12) << x;  // no gradient along the axis (x)
+    EXPECT_NEAR(Eigen::Vector3d(J[0][0], J[0][1], J[0][2]).norm(), 1 / 0.01, 1e-9) << x;
+  }
+}
+
 TEST(CylinderPointFactor, MatchesTheMapAndIsContinuousAcrossKnots) {
   const KnotChain c = Bend(1.5, 1.8);
   std::mt19937_64 rng(3);

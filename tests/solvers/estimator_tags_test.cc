@@ -8,9 +8,11 @@
 // seeds of the flight (scene, trajectory and sensor noise; the window is chaotic, one seed
 // decides little):
 // - batch axial error <= 5 cm on every keyframe with tags in view; window (real-time and
-//   final) RMS <= 5 cm, final maximum <= 7 cm; the real-time maximum is the drift of the
-//   take-off before the first tag (unknown tags cannot remove it, up to 9.5 cm here): it
-//   must not grow by more than 2 cm once tags are in view, and stay <= 10 cm;
+//   final) RMS <= 5 cm; the window's maxima (real-time and final) are the drift of the
+//   take-off before the first tag (unknown tags cannot remove it): they must not grow by more
+//   than 2 cm once tags are in view, and that drift must stay <= 12 cm (10.9 cm on seed 3
+//   since the cylinder residuals lost their false axial information beyond a segment's end,
+//   issue 6; 9.5 cm before);
 // - the tag map (batch) against the true tags and its own covariances: every tag the batch
 //   determines to 2 cm within 5 cm, every tag within 5 sigma (Mahalanobis);
 // - without tags (factors.tags off), seed 1 drifts more axially (printed, asserted larger
@@ -236,9 +238,10 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
     EXPECT_GT(win.n, 120);
     EXPECT_LE(rt.rms, 0.05) << "seed " << seed;
     EXPECT_LE(win.rms, 0.05) << "seed " << seed;
-    EXPECT_LE(win.max, 0.07) << "seed " << seed;
+    EXPECT_LE(win.max, std::abs(win.first) + 0.02) << "seed " << seed;
     EXPECT_LE(rt.max, std::abs(rt.first) + 0.02) << "seed " << seed;
-    EXPECT_LE(rt.max, 0.10) << "seed " << seed;
+    EXPECT_LE(std::abs(rt.first), 0.12) << "seed " << seed;
+    EXPECT_LE(std::abs(win.first), 0.12) << "seed " << seed;
     EXPECT_LE(bat.max, 0.05) << "seed " << seed;
     // The tag map against the scene's tags (batch frame) and the batch's covariances: a tag
     // the batch determines (position sigma <= 2 cm along every axis) within 5 cm; every tag

@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 
 #include "core/geometry/so3.h"
+#include "datasets/analytic_spine.h"
 #include "datasets/imu_simulator.h"
 #include "datasets/lidar_simulator.h"
 #include "datasets/scene.h"
@@ -167,6 +168,115 @@ TEST(FactorBuilder, SwitchingTheCylinderFamilyOffRemovesItsInformation) {
   const Errors e = SolveBatch(fc, &blocks);
   EXPECT_EQ(blocks, 0);
   EXPECT_GT(e.lateral, 0.03);  // the perturbation stays: the IMU cannot see the wall
+}
+
+// Collects what a builder adds, to look at its information.
+class CollectSink final : public FactorSink {
+ public:
+  void Add(ceres::CostFunction* cost, ceres::LossFunction* loss,
+           const std::vector<double*>& blocks) override {
+    costs.emplace_back(cost);
+    delete loss;
+    this->blocks.push_back(blocks);
+  }
+  std::vector<std::unique_ptr<ceres::CostFunction>> costs;
+  std::vector<std::vector<double*>> blocks;
+};
+
+// A scan of exact points on the map's own surface (rings every 0.25 m over +-4 m around the
+// pose at arc length s0, every 15 deg; sigma 1 cm) with the pose on the spine looking along
+// it; the cylinder residuals' information on the pose's position (3 x 3, world, knots held).
+Eigen::Matrix3d ScanPositionInformation(const KnotChain& chain, double s0, const FactorsConfig& fc,
+                                        Eigen::Vector3d* axis) {
+  StateStore store;
+  for (int id = chain.front_id(); id <= chain.back_id(); ++id) {
+    EXPECT_TRUE(store.AddKnot(id, chain.knot(id), nullptr).ok());
+  }
+  KeyframeState* kf = nullptr;
+  EXPECT_TRUE(store.AddKeyframe(1, &kf).ok());
+  const double u0 = chain.ParameterAtArcLength(s0);
+  const Pose T_W_B(chain.FrameA(u0), chain.Position(u0));
+  kf->SetPose(T_W_B);
+  *axis = chain.Tangent(u0);
+  std::vector<ScanPoint> points;
+  for (double ds = -4; ds <= 4.001; ds += 0.25) {
+    const double u = chain.ParameterAtArcLength(s0 + ds);
+    const Eigen::Matrix3d A = chain.FrameA(u);
+    for (int k = 0; k < 24; ++k) {
+      const double phi = k * M_PI / 12;
+      ScanPoint p;
+      p.p_L = T_W_B.Inverse() * (chain.Position(u) + chain.Radius(u) * (std::cos(phi) * A.col(1) +
+                                                                        std::sin(phi) * A.col(2)));
+      p.cov = 1e-4 * Eigen::Matrix3d::Identity();
+      points.push_back(p);
+    }
+  }
+  FactorBuilder builder(fc, ImuNoise(), Pose(), chain.config());
+  KnotChain c(chain.config());
+  int offset = 0;
+  EXPECT_TRUE(ChainFromStore(store, chain.config(), &c, &offset).ok());
+  std::vector<PointAssociation> assoc = builder.Associate(*kf, points, c, nullptr);
+  for (PointAssociation& a : assoc) a.segment += offset;
+  CollectSink sink;
+  EXPECT_EQ(builder.AddCylinder(&sink, kf, points, assoc, &store), int(points.size()));
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < sink.costs.size(); ++i) {
+    const int m = sink.costs[i]->num_residuals();
+    std::vector<double> r(m), J(7 * m);
+    double* jac[3] = {J.data(), nullptr, nullptr};
+    EXPECT_TRUE(sink.costs[i]->Evaluate(sink.blocks[i].data(), r.data(), jac));
+    const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 7, Eigen::RowMajor>> M(J.data(), m,
+                                                                                        7);
+    H += M.leftCols<3>().transpose() * M.leftCols<3>();
+  }
+  return H;
+}
+
+// factors.cylinder_degenerate_sigma (Zhang et al.'s degeneracy): in a straight tube whose
+// estimated map has the kind of radius ripple the window's knots carry (+-0.3 mm between
+// knots), the scan's cylinder residuals claim an axial sigma of decimetres that no
+// straight tube can give; the builder removes that direction and keeps the cross-section's
+// information exactly. Across the transition from straight into a bend the axial
+// information is geometry, centimetres per scan, and stays.
+TEST(FactorBuilder, ADegenerateDirectionOfAScanCarriesNoCylinderInformation) {
+  MapConfig cfg;
+  cfg.chord = 0.5;
+  AnalyticSpine straight(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX());
+  straight.AddStraight(12);
+  KnotChain rippled(cfg);
+  ASSERT_TRUE(straight
+                  .ToKnotChain(
+                      cfg, [](double s) { return 1.5 + 3e-4 * std::cos(2 * M_PI * s); }, &rippled)
+                  .ok());
+  FactorsConfig off;
+  off.cylinder_degenerate_sigma = 0;
+  const FactorsConfig on;  // the default, 0.2 m
+  Eigen::Vector3d axis;
+  const Eigen::Matrix3d H_off = ScanPositionInformation(rippled, 6.1, off, &axis);
+  const Eigen::Matrix3d H_on = ScanPositionInformation(rippled, 6.1, on, &axis);
+  const double axial_off = axis.dot(H_off * axis), axial_on = axis.dot(H_on * axis);
+  std::printf("straight, rippled map: axial information %.3g m^-2 (sigma %.2f m), projected %.3g\n",
+              axial_off, 1 / std::sqrt(axial_off), axial_on);
+  EXPECT_GT(axial_off, 1.0);  // the ripple's false information ...
+  EXPECT_LT(axial_off, 1 / (on.cylinder_degenerate_sigma * on.cylinder_degenerate_sigma));
+  EXPECT_LT(axial_on, 1e-9 * H_off.trace());  // ... removed
+  const Eigen::Matrix3d across = Eigen::Matrix3d::Identity() - axis * axis.transpose();
+  EXPECT_LT((across * (H_on - H_off) * across).norm(), 1e-6 * H_off.norm());  // the rest kept
+
+  AnalyticSpine bend(Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitX());
+  bend.AddStraight(6);
+  bend.AddArc(M_PI / 4, 5, Eigen::Vector3d(0, -1, 0));
+  KnotChain bent(cfg);
+  ASSERT_TRUE(bend.ToKnotChain(
+                      cfg, [](double) { return 1.5; }, &bent)
+                  .ok());
+  const Eigen::Matrix3d B_off = ScanPositionInformation(bent, 6, off, &axis);
+  const Eigen::Matrix3d B_on = ScanPositionInformation(bent, 6, on, &axis);
+  const double bend_axial = axis.dot(B_on * axis);
+  std::printf("transition into a 5 m bend: axial information %.3g m^-2 (sigma %.3f m)\n",
+              bend_axial, 1 / std::sqrt(bend_axial));
+  EXPECT_GT(bend_axial, 1 / (on.cylinder_degenerate_sigma * on.cylinder_degenerate_sigma));
+  EXPECT_LT((B_on - B_off).norm(), 1e-12 * B_off.norm());
 }
 
 }  // namespace

@@ -75,15 +75,15 @@ struct WindowSetup {
   std::vector<ImuPreintegration> pims;
 };
 
-void Build(WindowSetup* s) {
+void Build(WindowSetup* s, const FactorsConfig& fc = FactorsConfig()) {
   const Window& w = TheWindow();
   const test::SimFlight& sf = *w.sim;
   const KnotChain& truth = sf.scene.spine();
   for (int id = w.knot_lo; id <= w.knot_hi; ++id) {
     ASSERT_TRUE(s->store.AddKnot(id, truth.knot(id), nullptr).ok());
   }
-  s->builder = std::make_unique<FactorBuilder>(FactorsConfig(), Noise(),
-                                               sf.rig.lidar.T_lidar_imu.Inverse(), truth.config());
+  s->builder = std::make_unique<FactorBuilder>(fc, Noise(), sf.rig.lidar.T_lidar_imu.Inverse(),
+                                               truth.config());
   KnotChain chain;
   int offset = 0;
   ASSERT_TRUE(ChainFromStore(s->store, truth.config(), &chain, &offset).ok());
@@ -173,7 +173,14 @@ Eigen::MatrixXd Information(ceres::Problem* p, const std::vector<double*>& block
 
 TEST(Marginalizer, PriorReproducesTheFullProblemsMarginalAndSolution) {
   WindowSetup s;
-  Build(&s);
+  // Without the cylinder residuals' degenerate-direction projection: it is anchored at the
+  // state a block is built at (FactorBuilder::AddCylinder), and the full problem's blocks are
+  // built before its solve, the marginaliser's after it, so the two would hold slightly
+  // different functions (1e-8 of the information) that are not the marginaliser's error. The
+  // gauge test below keeps the projection on.
+  FactorsConfig fc;
+  fc.cylinder_degenerate_sigma = 0;
+  Build(&s, fc);
   // Full problem, solved from a perturbed start.
   ceres::Problem full(ProblemOptions());
   AddAllBlocks(&s, &full, 0);
