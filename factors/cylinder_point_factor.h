@@ -82,7 +82,7 @@ class CylinderPointResidual {
     Vec3 foot = BezierPoint(P, uT);
     if (u <= 0 || u >= 1) {  // beyond an end: the foot on the end's tangent line
       const Vec3 d1 = BezierDerivative(P, uT);
-      foot += ((w - foot).dot(d1) / d1.squaredNorm()) * d1;
+      if (ValueOf(d1.squaredNorm()) > 0) foot += ((w - foot).dot(d1) / d1.squaredNorm()) * d1;
     }
     const T dist = (w - foot).norm();
     residual[0] = (dist - SegmentRadius(T(knot_a[6]), T(knot_b[6]), uT)) * T(inv_sigma_);
@@ -153,7 +153,9 @@ class CylinderPointFactor final : public ceres::SizedCostFunction<1, 7, 7, 7> {
     // that slid past a knot during a solve gave the lidar a false axial measurement of the
     // pose against the knots, which made the straight tube's axial sigma centimetres while
     // the error grew to metres (issue 6).
-    const double lambda = u > 0 && u < 1 ? 0.0 : (w - BezierPoint(P, u)).dot(d1) / d1.squaredNorm();
+    const double lambda = (u > 0 && u < 1) || !(d1.squaredNorm() > 0)
+                              ? 0.0
+                              : (w - BezierPoint(P, u)).dot(d1) / d1.squaredNorm();
     const Vec3 B = BezierPoint(P, u) + lambda * d1;
     const Vec3 e = w - B;
     const double dist = e.norm();

@@ -110,8 +110,9 @@ class FactorBuilder {
   // factors.cylinder: the associations' CylinderPointFactor residuals, one
   // CylinderSegmentFactor block (robust loss inside) per segment on (pose, knot a, knot b).
   // Directions along which these blocks together locate the pose worse than
-  // factors.cylinder_degenerate_sigma (at the current values, knots held) are projected out
-  // of every block's position Jacobians. Returns the number of points.
+  // factors.cylinder_degenerate_sigma (at the current values, knots held) are removed from
+  // every block's view of the pose's and the knots' positions (SetPositionProjector, anchored
+  // at the current values). Returns the number of points.
   int AddCylinder(FactorSink* sink, KeyframeState* kf, const std::vector<ScanPoint>& points,
                   const std::vector<PointAssociation>& assoc, StateStore* store) const;
   // SelectScanPoints + Associate (against the store's chain) + AddCylinder.

@@ -59,13 +59,14 @@ struct FactorsConfig {
   // Degenerate directions of a scan (Zhang, Kaess and Singh, "On degeneracy of
   // optimization-based state estimation problems", ICRA 2016, as LOAM / LIO-SAM use it): a
   // keyframe whose cylinder residuals alone (knots held) locate its position along some
-  // direction to worse than this sigma [m] give no information along it; that direction is
-  // projected out of the residuals' position Jacobians (pose and knots), so the IMU carries
-  // it. In a straight tube that is the axis: the estimated map's own noise (a millimetre of
-  // radius change between knots, a milliradian of tangent kink) gives every scan a false axial
-  // sigma of 0.3-0.8 m, and summed over hundreds of scans against the knot chain the window
-  // claimed 15 cm where it was metres off (issue 6). Bends and the incline transition give
-  // 0.01-0.12 m per scan and keep theirs. 0: off.
+  // direction to worse than this sigma [m] give no information along it: the blocks see the
+  // positions of the pose and the knots with their motion along it since the blocks were
+  // built removed (CylinderSegmentFactor::SetPositionProjector), so the IMU carries it. In a
+  // straight tube that is the axis: the estimated map's own noise (a millimetre of radius change
+  // between knots, a milliradian of tangent kink) gives every scan a false axial sigma of 0.3-0.8
+  // m, and summed over hundreds of scans against the knot chain the window claimed 15 cm where it
+  // was metres off (issue 6). Bends and the incline transition give 0.01-0.12 m per scan and keep
+  // theirs. 0: off.
   double cylinder_degenerate_sigma = 0.2;
 
   bool IsValid(std::string* why) const;
