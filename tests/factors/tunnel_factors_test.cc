@@ -69,13 +69,17 @@ KnotChain Bend(double rho0, double rho1) {
   return c;
 }
 
-TEST(CylinderPointFactor, ValuesOnAStraightTube) {
-  const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
-  const Knot b{Eigen::Vector3d(0.5, 0, 0), Eigen::Vector3d::UnitX(), 1.6};
-  double ka[7], kb[7], pose[7];
-  KnotArray(a, ka);
-  KnotArray(b, kb);
+// A 0.5 m straight segment along x from the origin, radius rho_a -> rho_b, and the identity
+// pose, as parameter blocks.
+void StraightSegment(double rho_a, double rho_b, double ka[7], double kb[7], double pose[7]) {
+  KnotArray(Knot{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), rho_a}, ka);
+  KnotArray(Knot{Eigen::Vector3d(0.5, 0, 0), Eigen::Vector3d::UnitX(), rho_b}, kb);
   PoseArray(Pose(), pose);
+}
+
+TEST(CylinderPointFactor, ValuesOnAStraightTube) {
+  double ka[7], kb[7], pose[7];
+  StraightSegment(1.5, 1.6, ka, kb, pose);
   // 1 cm outside the wall at x = 0.2 (u = 0.4, radius 1.54), sigma 2 cm.
   std::unique_ptr<ceres::CostFunction> f(
       CylinderPointFactor::Create(Eigen::Vector3d(0.2, 0, 1.55), Pose(), 0.02));
@@ -92,15 +96,12 @@ TEST(CylinderPointFactor, ValuesOnAStraightTube) {
 
 // A point that lies beyond its segment's end (it slid past the knot during a solve, its
 // association held) keeps its distance across the tube: the segment goes on along the end's
-// tangent at the end's radius. The distance to the end point itself, sqrt(0.05^2 + 0.1^2) =
-// 3.6 mm more here, grows along the axis and was a false axial measurement (issue 6).
+// tangent at the end's radius. The distance to the end point itself, sqrt(1.55^2 + 0.1^2) =
+// 3.2 mm more here (5.32 sigma instead of 5), grows along the axis and was a false axial
+// measurement (issue 6).
 TEST(CylinderPointFactor, BeyondASegmentsEndTheResidualIsTheDistanceAcrossTheTube) {
-  const Knot a{Eigen::Vector3d(0, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
-  const Knot b{Eigen::Vector3d(0.5, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
   double ka[7], kb[7], pose[7];
-  KnotArray(a, ka);
-  KnotArray(b, kb);
-  PoseArray(Pose(), pose);
+  StraightSegment(1.5, 1.5, ka, kb, pose);
   for (const double x : {0.6, -0.1}) {  // 10 cm beyond b, 10 cm before a
     const Eigen::Vector3d w(x, 0.3, std::sqrt(1.55 * 1.55 - 0.09));  // 5 cm outside the wall
     std::unique_ptr<ceres::CostFunction> an(CylinderPointFactor::Create(w, Pose(), 0.01));
