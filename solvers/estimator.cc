@@ -655,14 +655,29 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     }
   }
   const ImuBias bias = window_.back()->state.Bias();
-  // IMU de-skew: the predicted motion over the sweep as a constant twist in L.
-  ImuPreintegration sweep_pim(noise_, bias, config_.imu);
+  // IMU de-skew: the predicted motion of L over the sweep at config_.lidar.deskew_steps
+  // evenly spaced times (LIO-SAM and FAST-LIO de-skew each point with the IMU's motion at
+  // its own time too), or as one constant twist when 1.
   ScanMotion motion;
-  if (sweep_pim.IntegrateInterval(imu_, t, t_end).ok()) {
-    const NavState end = sweep_pim.Predict(pred, bias);
-    const Pose d = (pred.T_W_B * T_B_L_).Inverse() * (end.T_W_B * T_B_L_);
-    motion.v_L = d.p / sweep;
-    motion.omega_L = so3::LogQuat(d.q) / sweep;
+  {
+    const Pose T_L0_W = (pred.T_W_B * T_B_L_).Inverse();
+    const int n = config_.lidar.deskew_steps;
+    motion.steps.push_back({});
+    for (int k = 1; k <= n; ++k) {
+      const int64_t tk = t + (t_end - t) * k / n;
+      ImuPreintegration pim_k(noise_, bias, config_.imu);
+      if (!pim_k.IntegrateInterval(imu_, t, tk).ok()) {
+        motion.steps.clear();  // no IMU over the sweep: no de-skew
+        break;
+      }
+      const Pose d = T_L0_W * (pim_k.Predict(pred, bias).T_W_B * T_B_L_);
+      motion.steps.push_back({(tk - t) * 1e-9, d.q, d.p});
+    }
+    if (!motion.steps.empty()) {
+      motion.v_L = motion.steps.back().p / sweep;
+      motion.omega_L = so3::LogQuat(motion.steps.back().q) / sweep;
+      if (n == 1) motion.steps.clear();
+    }
   }
   ProcessedScan processed;
   KnotFitResult fit;

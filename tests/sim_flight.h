@@ -56,4 +56,18 @@ inline ScanMotion TrueScanMotion(const Trajectory& traj, const LidarCalibration&
   return m;
 }
 
+// The same twist plus the lidar's true poses at `steps` evenly spaced times over the sweep.
+inline ScanMotion TrueScanMotionSteps(const Trajectory& traj, const LidarCalibration& lidar,
+                                      double t, int steps) {
+  ScanMotion m = TrueScanMotion(traj, lidar, t);
+  const Pose T_B_L = lidar.T_lidar_imu.Inverse();
+  const Pose T_L0_W = (traj.At(t).T_W_B * T_B_L).Inverse();
+  for (int k = 0; k <= steps; ++k) {
+    const double tk = 0.1 * k / steps;
+    const Pose d = T_L0_W * (traj.At(t + tk).T_W_B * T_B_L);
+    m.steps.push_back({tk, d.q, d.p});
+  }
+  return m;
+}
+
 }  // namespace tunnelsam::test

@@ -6,6 +6,7 @@
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -65,6 +66,25 @@ double Ms(std::chrono::steady_clock::time_point a) {
 
 }  // namespace
 
+void ScanMotion::At(double t, Eigen::Matrix3d* R, Eigen::Vector3d* p) const {
+  if (steps.size() < 2) {
+    *R = so3::Exp<double>(omega_L * t);
+    *p = v_L * t;
+    return;
+  }
+  // The step pair around t (the first or last pair outside them: extrapolated).
+  size_t i = std::upper_bound(steps.begin(), steps.end(), t,
+                              [](double x, const ScanMotionStep& s) { return x < s.t; }) -
+             steps.begin();
+  i = std::clamp<size_t>(i, 1, steps.size() - 1);
+  const ScanMotionStep& a = steps[i - 1];
+  const ScanMotionStep& b = steps[i];
+  const double f = (t - a.t) / (b.t - a.t);
+  const Eigen::Vector3d w = so3::LogQuat(a.q.conjugate() * b.q);  // body-frame rotation a -> b
+  *R = a.q.toRotationMatrix() * so3::Exp<double>(w * f);
+  *p = a.p + f * (b.p - a.p);
+}
+
 Eigen::Matrix3d LidarPointCovariance(const Eigen::Vector3d& p, const LidarCalibration& c) {
   const double r = p.norm();
   if (!(r > 1e-9)) return Eigen::Matrix3d::Identity() * c.range_noise_sigma * c.range_noise_sigma;
@@ -103,6 +123,7 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
   // its rotation is computed once.
   double t_rot = std::numeric_limits<double>::quiet_NaN();
   Eigen::Matrix3d R_t = Eigen::Matrix3d::Identity();
+  Eigen::Vector3d p_t = Eigen::Vector3d::Zero();
   for (const LidarPoint& lp : scan.points) {
     if (!lp.p.allFinite() || !std::isfinite(lp.t)) {
       ++st.non_finite;
@@ -123,10 +144,10 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
     if (deskew) {
       const double t = lp.t;
       if (!(t == t_rot)) {
-        R_t = so3::Exp<double>(motion->omega_L * t);
+        motion->At(t, &R_t, &p_t);
         t_rot = t;
       }
-      p = R_t * p + motion->v_L * t;
+      p = R_t * p + p_t;
     }
     cloud->push_back(pcl::PointXYZ(static_cast<float>(p.x()), static_cast<float>(p.y()),
                                    static_cast<float>(p.z())));

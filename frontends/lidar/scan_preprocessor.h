@@ -7,6 +7,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -30,15 +31,20 @@ struct LidarPreprocessConfig {
   int normal_k = 40;         // knn: neighbours (spans >= 3 VLP-16 rings)
   int grid_min_points = 12;  // grid: fewer fine points in the 3x3x3 block: use 5x5x5
   bool deskew = true;        // move points to the scan start with the motion estimate
+  // De-skew motion (the estimator's): the IMU's prediction at this many evenly spaced times
+  // over the sweep (ScanMotion::steps, interpolated per firing); 1: one constant twist. 1 by
+  // default: on the simulated flights 10 steps change the estimate only within its spread
+  // over seeds (docs/LIDAR_FRONTEND.md); a robot that turns fast should use 10.
+  int deskew_steps = 1;
 
   bool IsValid(std::string* why) const {
     if (!(min_range >= 0 && max_range > min_range && voxel > 0 && feature_voxel >= 0 &&
-          normal_k >= 3 && grid_min_points >= 3 &&
+          normal_k >= 3 && grid_min_points >= 3 && deskew_steps >= 1 &&
           (normal_method == "grid" || normal_method == "knn"))) {
       if (why)
         *why =
             "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, normal_k >= 3, "
-            "normal_method grid or knn";
+            "deskew_steps >= 1, normal_method grid or knn";
       return false;
     }
     return true;
@@ -53,15 +59,30 @@ struct LidarPreprocessConfig {
     v("grid_min_points", grid_min_points, "grid: widen the 3x3x3 support below this count");
     v("normal_k", normal_k, "nearest neighbours for normals and curvature");
     v("deskew", deskew, "de-skew points to the scan start with the motion estimate");
+    v("deskew_steps", deskew_steps,
+      "de-skew with the IMU's motion at this many times over the sweep (1: constant twist)");
   }
 };
 
-// Constant twist of the lidar over one scan, in the lidar frame at the scan start: a point
-// measured at time t (since the start) in the then-current frame is at
-// Exp(omega t) p + v t in the start frame.
+// The lidar's motion over one scan, in its frame at the scan start. Without `steps`: a
+// constant twist, a point measured at time t (since the start) in the then-current frame is
+// at Exp(omega t) p + v t in the start frame. With `steps` (the lidar's pose in the start
+// frame at increasing times, the first at t = 0, as the IMU integrated them): the pose at t
+// interpolated between the two around it (slerp, linear), extrapolated with the nearest
+// step's twist outside them. A constant twist is wrong where the rate changes within a
+// sweep: in the straight tube's 180-degree turn (2.3 rad/s^2) it misplaces a point by
+// alpha T^2 / 8 = 2.9 mrad in yaw halfway through the sweep, 1.4 cm at 5 m.
+struct ScanMotionStep {
+  double t = 0;  // since the scan start [s]
+  Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+  Eigen::Vector3d p = Eigen::Vector3d::Zero();
+};
 struct ScanMotion {
   Eigen::Vector3d v_L = Eigen::Vector3d::Zero();      // [m/s]
   Eigen::Vector3d omega_L = Eigen::Vector3d::Zero();  // [rad/s]
+  std::vector<ScanMotionStep> steps;                  // empty or >= 2, t strictly increasing
+  // The start-frame pose of the lidar at time t.
+  void At(double t, Eigen::Matrix3d* R, Eigen::Vector3d* p) const;
 };
 
 struct ProcessedPoint {

@@ -85,6 +85,60 @@ TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
             7.0);  // measured 4.3°: one-sided neighbourhoods at the band edges
 }
 
+// Where the rate changes within a sweep (the flight's turn at the tube's end: up to ~2
+// rad/s^2 of yaw acceleration), a constant twist misplaces the returns; the IMU's poses at
+// ten times over the sweep (what the estimator passes) follow it. Exact returns, each
+// de-skewed and placed in W from the scan start against its true place from its own time.
+TEST(ScanPreprocessor, SteppedDeskewFollowsARateThatChangesWithinTheSweep) {
+  const SimSetup s = Make();
+  const Pose T_B_L = s.rig.lidar.T_lidar_imu.Inverse();
+  double t = 0, best = 0;
+  for (double u = 0; u + 0.1 < 20; u += 0.02) {
+    const double a = (s.traj->At(u + 0.1).omega_B - s.traj->At(u).omega_B).norm() / 0.1;
+    if (a > best) best = a, t = u;
+  }
+  ASSERT_GT(best, 1.0) << "the flight has no turn";
+  LidarSimConfig lc;
+  lc.noise_scale = 0;
+  const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, 1);
+  ASSERT_GT(scan.points.size(), 1000u);
+  const ScanMotion twist = test::TrueScanMotion(*s.traj, s.rig.lidar, t);
+  const ScanMotion stepped = test::TrueScanMotionSteps(*s.traj, s.rig.lidar, t, 10);
+  const Pose T_W_L0 = s.traj->At(t).T_W_B * T_B_L;
+  auto worst = [&](const ScanMotion& m) {
+    double w = 0;
+    for (const LidarPoint& lp : scan.points) {
+      if (lp.p.norm() > 8) continue;
+      Eigen::Matrix3d R;
+      Eigen::Vector3d p;
+      m.At(lp.t, &R, &p);
+      const Eigen::Vector3d est = T_W_L0 * (R * lp.p.cast<double>() + p);
+      const Eigen::Vector3d truth = (s.traj->At(t + lp.t).T_W_B * T_B_L) * lp.p.cast<double>();
+      w = std::max(w, (est - truth).norm());
+    }
+    return w;
+  };
+  const double w_twist = worst(twist), w_stepped = worst(stepped);
+  std::printf(
+      "turn at %.2f s (%.2f rad/s^2): worst misplacement, constant twist %.2f mm, "
+      "10 steps %.3f mm\n",
+      t, best, 1e3 * w_twist, 1e3 * w_stepped);
+  EXPECT_GT(w_twist, 4e-3);  // alpha T^2 / 8 at up to 8 m
+  EXPECT_LT(w_stepped, w_twist / 20);
+  // The preprocessor uses the steps: the de-skewed points lie on the wall.
+  LidarPreprocessConfig cfg;
+  ProcessedScan a, b;
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, &twist, &a).ok());
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, &stepped, &b).ok());
+  auto p95 = [&](const ProcessedScan& ps) {
+    std::vector<double> d;
+    for (const ProcessedPoint& p : ps.points) d.push_back(WallDistance(s, t, p.p));
+    std::sort(d.begin(), d.end());
+    return d[d.size() * 95 / 100];
+  };
+  EXPECT_LT(p95(b), p95(a));
+}
+
 TEST(ScanPreprocessor, NoisyNormalsAndCovariances) {
   const SimSetup s = Make();
   const double t = 6.4;
