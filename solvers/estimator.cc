@@ -73,10 +73,13 @@ bool WindowConfig::IsValid(std::string* why) const {
 }
 
 bool BatchConfig::IsValid(std::string* why) const {
-  if (rounds < 1 || max_iterations < 1 || max_points_per_scan < 1 || covariance_every < 0 ||
-      !(knot_prior_sigma > 0) || !(first_loss_scale > 0)) {
-    if (why)
-      *why = "batch: rounds, max_iterations, max_points_per_scan >= 1, covariance_every >= 0";
+  if (rounds < 1 || max_iterations < 1 || covariance_every < 0 || !(knot_prior_sigma > 0) ||
+      !(first_loss_scale > 0)) {
+    if (why) {
+      *why =
+          "batch: rounds, max_iterations >= 1, covariance_every >= 0, knot_prior_sigma and "
+          "first_loss_scale > 0";
+    }
     return false;
   }
   return true;

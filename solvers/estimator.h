@@ -180,7 +180,8 @@ struct WindowConfig {
 struct BatchConfig {
   int rounds = 3;           // solve + re-associate rounds
   int max_iterations = 30;  // per round
-  int max_points_per_scan = 120;
+  // (The batch solves with each keyframe's points as the window selected them:
+  // window.max_points_per_scan.)
   int covariance_every = 10;  // pose covariances of every n-th keyframe (0: none)
   // Knot slide prior of the batch (at each knot's first placement) [m]. The window's 0.25 m
   // only conditions its few-iteration solves; in the batch a tight one is an axial
@@ -195,7 +196,6 @@ struct BatchConfig {
   void Visit(V& v) {
     v("rounds", rounds, "solve + re-association rounds");
     v("max_iterations", max_iterations, "Ceres iterations per round");
-    v("max_points_per_scan", max_points_per_scan, "cylinder residuals per keyframe");
     v("covariance_every", covariance_every, "pose covariance of every n-th keyframe (0 none)");
     v("knot_prior_sigma", knot_prior_sigma, "knot slide prior at its first placement [m]");
     v("first_loss_scale", first_loss_scale, "cylinder loss scale of the first round [sigma]");
