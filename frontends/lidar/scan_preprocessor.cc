@@ -79,7 +79,7 @@ void ScanMotion::At(double t, Eigen::Matrix3d* R, Eigen::Vector3d* p) const {
   i = std::clamp<size_t>(i, 1, steps.size() - 1);
   const ScanMotionStep& a = steps[i - 1];
   const ScanMotionStep& b = steps[i];
-  const double f = (t - a.t) / (b.t - a.t);
+  const double f = b.t > a.t ? (t - a.t) / (b.t - a.t) : 0.0;     // (a caller's duplicate stamps)
   const Eigen::Vector3d w = so3::LogQuat(a.q.conjugate() * b.q);  // body-frame rotation a -> b
   *R = a.q.toRotationMatrix() * so3::Exp<double>(w * f);
   *p = a.p + f * (b.p - a.p);
