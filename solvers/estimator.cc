@@ -676,10 +676,10 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
       const Pose d = T_L0_W * (pim_k.Predict(pred, bias).T_W_B * T_B_L_);
       motion.steps.push_back({(tk - t) * 1e-9, d.q, d.p});
     }
-    if (!motion.steps.empty()) {
+    if (n == 1 && !motion.steps.empty()) {  // the constant twist
       motion.v_L = motion.steps.back().p / sweep;
       motion.omega_L = so3::LogQuat(motion.steps.back().q) / sweep;
-      if (n == 1) motion.steps.clear();
+      motion.steps.clear();
     }
   }
   ProcessedScan processed;

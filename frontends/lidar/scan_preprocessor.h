@@ -78,8 +78,8 @@ struct ScanMotionStep {
   Eigen::Vector3d p = Eigen::Vector3d::Zero();
 };
 struct ScanMotion {
-  Eigen::Vector3d v_L = Eigen::Vector3d::Zero();      // [m/s]
-  Eigen::Vector3d omega_L = Eigen::Vector3d::Zero();  // [rad/s]
+  Eigen::Vector3d v_L = Eigen::Vector3d::Zero();      // the constant twist [m/s] ...
+  Eigen::Vector3d omega_L = Eigen::Vector3d::Zero();  // ... [rad/s], used without steps
   std::vector<ScanMotionStep> steps;                  // empty or >= 2, t strictly increasing
   // The start-frame pose of the lidar at time t.
   void At(double t, Eigen::Matrix3d* R, Eigen::Vector3d* p) const;
