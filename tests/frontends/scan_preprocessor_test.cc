@@ -85,11 +85,11 @@ TEST(ScanPreprocessor, DeskewedExactPointsLieOnTheWallWithRadialNormals) {
             7.0);  // measured 4.3°: one-sided neighbourhoods at the band edges
 }
 
-// Where the rate changes within a sweep (the flight's turn at the tube's end: up to ~2
+// Where the rate changes within a sweep (the flight's turn at the tube's end: up to ~4
 // rad/s^2 of yaw acceleration), a constant twist misplaces the returns; the poses at ten
-// times over the sweep (what the estimator passes with lidar.deskew_steps: 10) follow it. Exact
-// returns, each de-skewed and placed in W from the scan start against its true place from its own
-// time.
+// times over the sweep (what the estimator passes with lidar.deskew_steps: 10) follow it.
+// Exact returns, each de-skewed and placed in W from the scan start, against its true place
+// from its own time.
 TEST(ScanPreprocessor, SteppedDeskewFollowsARateThatChangesWithinTheSweep) {
   const SimSetup s = Make();
   const Pose T_B_L = s.rig.lidar.T_lidar_imu.Inverse();
