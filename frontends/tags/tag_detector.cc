@@ -61,6 +61,9 @@ bool TagDetectorConfig::IsValid(std::string* why) const {
   };
   if (!FindFamily(family)) return fail("unknown family '" + family + "'");
   if (!(decimate >= 1)) return fail("decimate must be >= 1");
+  if (min_white_black_diff < 0 || min_white_black_diff > 255) {
+    return fail("min_white_black_diff must be 0..255");
+  }
   if (!std::isfinite(blur)) return fail("blur must be finite");
   if (!(decode_sharpening >= 0)) return fail("decode_sharpening must be >= 0");
   if (max_bit_errors < 0 || max_bit_errors > 3) return fail("max_bit_errors must be 0..3");
@@ -82,6 +85,7 @@ Status TagDetector::Create(const TagDetectorConfig& config, std::unique_ptr<TagD
   apriltag_detector_add_family_bits(d->detector_, d->family_, config.max_bit_errors);
   d->detector_->quad_decimate = static_cast<float>(config.decimate);
   d->detector_->quad_sigma = static_cast<float>(config.blur);
+  d->detector_->qtp.min_white_black_diff = config.min_white_black_diff;
   d->detector_->refine_edges = config.refine_edges;
   d->detector_->decode_sharpening = config.decode_sharpening;
   d->detector_->nthreads = config.threads;

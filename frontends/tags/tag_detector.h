@@ -24,6 +24,16 @@ struct TagDetectorConfig {
                                     // tagCircle49h12 tagCustom48h12 tagStandard41h12
                                     // tagStandard52h13
   double decimate = 1.0;            // quad_decimate (> 1: faster, loses small tags)
+  // qtp.min_white_black_diff: libapriltag thresholds each 4 x 4 tile at the middle of its
+  // neighbourhood's min and max only if they differ by this many grey levels; flatter tiles
+  // are skipped. libapriltag's default is 5, which on the simulator's noisy, dark tunnel
+  // walls turns pixel noise into thousands of candidate edges. 25 finds exactly the same
+  // detections with the same corners on every image of both rendered tag flights (3448
+  // images, 1152 detections; tags start to drop out at 50) and on libapriltag's regression
+  // photos, in a fifth of the time (bench/tunnel_tags_bench.sh: p50 26.5-27.4 -> 5.9 ms per
+  // 640 x 512 image; docs/TAGS.md). Lower it for images whose tags have less contrast than
+  // that (dim, misty, far).
+  int min_white_black_diff = 25;
   double blur = 0.0;                // quad_sigma: Gaussian blur sigma [px], < 0 sharpens
   bool refine_edges = true;         // snap quad edges to strong gradients
   double decode_sharpening = 0.25;  // sharpening of the decoded bits
@@ -37,6 +47,8 @@ struct TagDetectorConfig {
   void Visit(V& v) {
     v("family", family, "tag family (tag36h11, tag25h9, tag16h5, tagStandard41h12, ...)");
     v("decimate", decimate, "quad_decimate: detect on an image decimated by this factor");
+    v("min_white_black_diff", min_white_black_diff,
+      "threshold a tile only if its neighbourhood spans this many grey levels (libapriltag: 5)");
     v("blur", blur, "quad_sigma: Gaussian blur sigma before quad detection [px]");
     v("refine_edges", refine_edges, "refine quad edges on the full-resolution gradient");
     v("decode_sharpening", decode_sharpening, "sharpening of the decoded bit samples");

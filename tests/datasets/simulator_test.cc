@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <filesystem>
 #include <fstream>
 
@@ -401,6 +403,115 @@ TEST(CameraRenderer, InvalidAndMaskedPixelsStayBlack) {
   EXPECT_EQ(img.at(127, 101), 0);
   EXPECT_EQ(img.at(64, 51), 0);
   EXPECT_GT(img.at(64, 40), 0);
+}
+
+}  // namespace
+}  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+// The tag detector's contrast threshold (TagDetectorConfig::min_white_black_diff, 25 by
+// default; libapriltag's own default is 5) on rendered tunnel views: the rig's four cameras at
+// the benchmark's 640 x 512 (camera scale 0.5) along a 30 s flight under the ceiling tag line,
+// with the renderer's default noise and lighting. The views picked are the hardest: those
+// whose tags are the smallest whole ones in view (170-320 px^2: far, dim —
+// the ones a high threshold loses first), one of them in mist. The default must find every
+// detection the permissive threshold finds, with the same corners. (It can fail: with 60 this
+// test loses detections; on the long rendered flight 60 keeps 571 of 709.)
+TEST(CameraRenderer, DefaultTagContrastThresholdKeepsEveryRenderedTag) {
+  const Scene sc = BuildScene("center-hill");
+  const auto traj = Flight(sc, 30);
+  Rig rig;
+  ASSERT_TRUE(LoadRig(BuiltinRigDir("penstock-quad"), &rig).ok());
+  struct View {
+    double t;
+    int cam;
+    double area;  // of the largest whole tag in view [px^2]
+  };
+  std::vector<CameraModel> cams(rig.cameras.size());
+  std::vector<View> views;
+  for (size_t c = 0; c < rig.cameras.size(); ++c) {
+    ASSERT_TRUE(rig.cameras[c].model.Scaled(0.5, &cams[c]).ok());
+  }
+  for (double t = 2.0; t < 28.0; t += 0.25) {
+    for (size_t c = 0; c < cams.size(); ++c) {
+      const Pose T_C_W = (traj->At(t).T_W_B * rig.cameras[c].T_cam_imu->Inverse()).Inverse();
+      double largest = 0;
+      for (size_t i = 0; i < sc.tags().size(); ++i) {
+        std::array<Eigen::Vector2d, 4> uv;
+        bool whole = true;
+        int k = 0;
+        for (const Eigen::Vector3d& X : sc.TagCorners(i)) {
+          const Eigen::Vector3d p = T_C_W * X;
+          whole = whole && p.z() > 0 && cams[c].Project(p, &uv[k]) && uv[k].x() > 2 &&
+                  uv[k].y() > 2 && uv[k].x() < cams[c].width() - 3 &&
+                  uv[k].y() < cams[c].height() - 3;
+          ++k;
+        }
+        if (!whole) continue;
+        double a = 0;  // shoelace
+        for (int j = 0; j < 4; ++j) {
+          a += uv[j].x() * uv[(j + 1) % 4].y() - uv[(j + 1) % 4].x() * uv[j].y();
+        }
+        largest = std::max(largest, 0.5 * std::abs(a));
+      }
+      if (largest >= 170 && largest <= 320) views.push_back({t, static_cast<int>(c), largest});
+    }
+  }
+  ASSERT_GE(views.size(), 6u);
+  std::sort(views.begin(), views.end(),
+            [](const View& a, const View& b) { return a.area < b.area; });
+  // The eight with the smallest tags (rendering takes ~0.7 s per view).
+  auto detector = [](int threshold) {
+    TagDetectorConfig c;
+    c.min_white_black_diff = threshold;
+    std::unique_ptr<TagDetector> d;
+    EXPECT_TRUE(TagDetector::Create(c, &d).ok());
+    return d;
+  };
+  const int dflt = TagDetectorConfig().min_white_black_diff;
+  const auto loose = detector(5), ours = detector(dflt);
+  CameraRenderConfig rc;
+  // Smallest tags first; views where nothing is found (a tag behind the rig's mask, too
+  // oblique) are skipped; each view with detections again in mist. At most 12 renders
+  // (~0.7 s each).
+  int renders = 0, with_tags = 0, weakest = 1000;
+  for (size_t k = 0; k < views.size() && renders < 12 && with_tags < 4; ++k) {
+    const View& v = views[k];
+    const Pose T_W_C = traj->At(v.t).T_W_B * rig.cameras[v.cam].T_cam_imu->Inverse();
+    for (const double mist : {0.0, 0.3}) {
+      const GrayImage img = RenderCameraImage(sc, cams[v.cam], T_W_C, rc, k, mist);
+      ++renders;
+      const GreyImageView view{img.width, img.height, img.width, img.data.data()};
+      std::vector<TagDetection> a, b;
+      ASSERT_TRUE(loose->Detect(view, &a).ok());
+      if (a.empty()) break;
+      with_tags += mist == 0;
+      ASSERT_TRUE(ours->Detect(view, &b).ok());
+      ASSERT_EQ(b.size(), a.size()) << "t " << v.t << " camera " << v.cam << " mist " << mist;
+      for (size_t i = 0; i < a.size(); ++i) {
+        EXPECT_EQ(b[i].id, a[i].id);
+        for (int c = 0; c < 4; ++c) EXPECT_LE((b[i].corners[c] - a[i].corners[c]).norm(), 1e-9);
+      }
+      // Raise the threshold in steps of 10 until one of the view's detections is lost.
+      int lost = 0;
+      for (int th = 10; th <= 150 && !lost; th += 10) {
+        std::vector<TagDetection> c;
+        ASSERT_TRUE(detector(th)->Detect(view, &c).ok());
+        if (c.size() < a.size()) lost = th;
+      }
+      if (lost) weakest = std::min(weakest, lost);
+      std::printf(
+          "t %.2f s camera %d%s (largest tag %.0f px^2): %zu detections, the first lost "
+          "at threshold %d\n",
+          v.t, v.cam, mist > 0 ? " in mist" : "", v.area, a.size(), lost);
+    }
+  }
+  EXPECT_GE(with_tags, 3);  // the views do show tags
+  // A margin of 2 in contrast against the weakest rendered tag.
+  std::printf("default threshold %d; weakest detection lost at %d\n", dflt, weakest);
+  EXPECT_GE(weakest, 2 * dflt);
 }
 
 }  // namespace

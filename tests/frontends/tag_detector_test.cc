@@ -7,7 +7,9 @@
 // from a later upstream commit (they were re-generated twice as the quad fitting changed);
 // those two corners are 0.106 and 0.140 px off, identically with OpenCV's JPEG decoder,
 // so the decoder is not the cause. The test allows at most two corners beyond 0.1 px and
-// none beyond 0.15 px, and prints them. Also: config validation and bad images.
+// none beyond 0.15 px, and prints them. Our default contrast threshold
+// (min_white_black_diff 25 instead of upstream's 5) must find the same detections with the
+// same corners. Also: config validation and bad images.
 #include "frontends/tags/tag_detector.h"
 
 #include <apriltag/common/image_u8.h>
@@ -46,6 +48,7 @@ TagDetectorConfig Upstream() {
   TagDetectorConfig c;
   c.decimate = 1;
   c.refine_edges = false;
+  c.min_white_black_diff = 5;  // libapriltag's default (ours is 25)
   return c;
 }
 
@@ -54,8 +57,14 @@ TEST(TagDetector, GoldenDetectionsOfLibapriltagsRegressionImages) {
   if (test::SharedDataDir().empty() || !std::filesystem::exists(dir)) {
     GTEST_SKIP() << "../shared/data/apriltag_test_images not found";
   }
-  std::unique_ptr<TagDetector> det;
+  std::unique_ptr<TagDetector> det, det_contrast;
   ASSERT_TRUE(TagDetector::Create(Upstream(), &det).ok());
+  // Upstream's settings with our contrast threshold (tiles spanning fewer grey levels are
+  // skipped): it must find the same detections with the same corners.
+  TagDetectorConfig contrast = Upstream();
+  contrast.min_white_black_diff = TagDetectorConfig().min_white_black_diff;
+  ASSERT_GT(contrast.min_white_black_diff, 5);
+  ASSERT_TRUE(TagDetector::Create(contrast, &det_contrast).ok());
   int images = 0, expected_total = 0;
   double worst = 0, worst_norm = 0, worst_cv = 0;
   int beyond = 0;
@@ -69,9 +78,19 @@ TEST(TagDetector, GoldenDetectionsOfLibapriltagsRegressionImages) {
     pjpeg_t* pj = pjpeg_create_from_file(jpg.c_str(), 0, &err);
     ASSERT_TRUE(pj) << jpg << ": pjpeg error " << err;
     image_u8_t* im = pjpeg_to_u8_baseline(pj);
-    std::vector<TagDetection> got;
+    std::vector<TagDetection> got, got_contrast;
     ASSERT_TRUE(det->Detect({im->width, im->height, im->stride, im->buf}, &got).ok());
+    ASSERT_TRUE(
+        det_contrast->Detect({im->width, im->height, im->stride, im->buf}, &got_contrast).ok());
     image_u8_destroy(im);
+    ASSERT_EQ(got_contrast.size(), got.size()) << jpg;
+    for (size_t i = 0; i < got.size(); ++i) {
+      EXPECT_EQ(got_contrast[i].id, got[i].id) << jpg << " #" << i;
+      for (int k = 0; k < 4; ++k) {
+        EXPECT_LE((got_contrast[i].corners[k] - got[i].corners[k]).norm(), 1e-9)
+            << jpg << " #" << i << " corner " << k;
+      }
+    }
     pjpeg_destroy(pj);
     ASSERT_EQ(got.size(), expected.size()) << jpg;
     for (size_t i = 0; i < got.size(); ++i) {
@@ -130,6 +149,10 @@ TEST(TagDetector, ConfigAndBadImages) {
   c = TagDetectorConfig();
   c.decimate = 0.5;
   EXPECT_FALSE(c.IsValid(&why));
+  c = TagDetectorConfig();
+  c.min_white_black_diff = -1;
+  EXPECT_FALSE(c.IsValid(&why));
+  EXPECT_NE(why.find("min_white_black_diff"), std::string::npos);
   ASSERT_TRUE(TagDetector::Create(TagDetectorConfig(), &det).ok());
   std::vector<TagDetection> out;
   EXPECT_FALSE(det->Detect({}, &out).ok());
