@@ -414,11 +414,12 @@ namespace {
 // The tag detector's contrast threshold (TagDetectorConfig::min_white_black_diff, 25 by
 // default; libapriltag's own default is 5) on rendered tunnel views: the rig's four cameras at
 // the benchmark's 640 x 512 (camera scale 0.5) along a 30 s flight under the ceiling tag line,
-// with the renderer's default noise and lighting. The views picked are the hardest: those
-// whose tags are the smallest whole ones in view (170-320 px^2: far, dim —
-// the ones a high threshold loses first), one of them in mist. The default must find every
-// detection the permissive threshold finds, with the same corners. (It can fail: with 60 this
-// test loses detections; on the long rendered flight 60 keeps 571 of 709.)
+// with the renderer's default noise and lighting. The views are the hardest: those whose
+// largest whole tag is the smallest (170-320 px^2: far, dim; smaller ones are not detected at
+// all here), each clear and in light mist (0.3). The default must find every detection the
+// permissive threshold finds, with the same corners, and the weakest detection must survive
+// twice the default: measured, the first detection is lost at 70 here (at 50 on the long
+// rendered flight of bench/tunnel_tags_bench.sh), so a default of 40 fails this test.
 TEST(CameraRenderer, DefaultTagContrastThresholdKeepsEveryRenderedTag) {
   const Scene sc = BuildScene("center-hill");
   const auto traj = Flight(sc, 30);
@@ -462,7 +463,6 @@ TEST(CameraRenderer, DefaultTagContrastThresholdKeepsEveryRenderedTag) {
   ASSERT_GE(views.size(), 6u);
   std::sort(views.begin(), views.end(),
             [](const View& a, const View& b) { return a.area < b.area; });
-  // The eight with the smallest tags (rendering takes ~0.7 s per view).
   auto detector = [](int threshold) {
     TagDetectorConfig c;
     c.min_white_black_diff = threshold;
