@@ -129,8 +129,8 @@ struct Estimator::Keyframe {
   std::optional<Eigen::Matrix<double, 6, 1>> local;  // in the map when it left the window
   std::vector<TagObservation> tags;
   struct WallObservation {
-    int wall = 0;  // store id
-    std::vector<ScanPoint> points;
+    int wall = 0;            // store id
+    WallScanStatistic scan;  // all its inliers in this scan
   };
   std::vector<WallObservation> walls;
 };
@@ -461,13 +461,14 @@ int Estimator::AttachWalls(const ProcessedScan& scan, const KnotFitResult& fit, 
     }
     Keyframe::WallObservation o;
     o.wall = id;
-    const size_t n = w.inliers.size(), keep = std::min<size_t>(n, config_.walls.max_points);
-    for (size_t j = 0; j < keep; ++j) {
-      const ProcessedPoint& p = scan.points[w.inliers[j * n / keep]];
-      o.points.push_back({p.p.cast<double>(), p.cov.cast<double>()});
+    std::vector<ScanPoint> points;
+    for (int i : w.inliers) {
+      points.push_back({scan.points[i].p.cast<double>(), scan.points[i].cov.cast<double>()});
     }
-    residuals += static_cast<int>(o.points.size());
-    kf->walls.push_back(std::move(o));
+    o.scan = builder_->WallStatistic(points, w.n, config_.walls.flatness);
+    if (o.scan.points == 0) continue;
+    residuals += o.scan.points;
+    kf->walls.push_back(o);
   }
   return residuals;
 }
@@ -477,7 +478,7 @@ int Estimator::AddWallFactors(FactorSink* sink, Keyframe* kf) {
   int n = 0;
   for (const auto& o : kf->walls) {
     if (WallState* w = store_.wall(o.wall)) {
-      n += builder_->AddWallPoints(sink, &kf->state, w, o.points, config_.walls.flatness);
+      n += builder_->AddWallScan(sink, &kf->state, w, o.scan);
     }
   }
   return n;

@@ -52,9 +52,15 @@ class Problem;
 namespace tunnelsam {
 
 struct WindowConfig {
-  int keyframes = 8;       // window length [keyframes]
-  double max_span = 0;     // and at most this long [s] (0: no limit)
-  int max_iterations = 4;  // per solve round
+  int keyframes = 8;    // window length [keyframes]
+  double max_span = 0;  // and at most this long [s] (0: no limit)
+  // Per solve round. 7 since 2026-12-25 (4 before): 4 left the weakly determined directions
+  // (axial placement, the tilt-bias pair) short of convergence every update, and that damping
+  // was an unmodelled stiffness (24 seeds of the 60 s flight: world axial 36.4 -> 23.8 cm,
+  // NEES 12.5 -> 5.0). 8-10 converge the inclination tail further but let single updates
+  // move the window by ~5 cm at the gate and at the landing (docs/ESTIMATOR.md,
+  // "Measured 2026-12-25 (2)").
+  int max_iterations = 7;
   // Start each solve's Levenberg-Marquardt trust region where the previous solve's ended
   // (capped, never below Ceres' 1e4) instead of at Ceres' 1e4: the restarted radius damps the
   // weakly determined directions so that 4 iterations never converge them. On the 60 s
@@ -333,7 +339,7 @@ struct ScanReport {
   double associate_ms = 0, ceres_ms = 0, observability_ms = 0;  // parts of solve_ms
   int tag_observations = 0, tags_added = 0;  // detections attached to this keyframe, new tags
   int tags_gated = 0;   // window detections left out of the last solve (max_error_px)
-  int wall_points = 0;  // end-wall residuals of this keyframe (0: no wall seen)
+  int wall_points = 0;  // end-wall inliers of this keyframe, in its WallPlaneFactors (0: none)
   int wall_id = -1;     // the (first) wall it measured, -1 none
   // The body's distance to that wall (n . p - d) right after this scan's solve: what the robot
   // knew then (the final estimate moves the wall, not the marginalised poses) [m]; NaN none.

@@ -17,7 +17,7 @@
 #include "factors/knot_manifold.h"
 #include "factors/rest_gravity_factor.h"
 #include "factors/vector_prior_factor.h"
-#include "factors/wall_point_factor.h"
+#include "factors/wall_plane_factor.h"
 
 namespace tunnelsam {
 
@@ -83,20 +83,22 @@ void FactorBuilder::AddWallBlock(ceres::Problem* problem, WallState* wall) const
   problem->AddParameterBlock(wall->block, 4, wall_manifold_.get());
 }
 
-int FactorBuilder::AddWallPoints(FactorSink* sink, KeyframeState* kf, WallState* wall,
-                                 const std::vector<ScanPoint>& points, double flatness) const {
-  if (!factors_.wall.enabled) return 0;
-  // The normal in L at the current values, for each point's sigma along it.
-  const Eigen::Vector3d n_L = (kf->T_W_B() * T_B_L_).q.conjugate() * wall->n();
-  int n = 0;
+WallScanStatistic FactorBuilder::WallStatistic(const std::vector<ScanPoint>& points,
+                                               const Eigen::Vector3d& n_L, double flatness) const {
+  std::vector<Eigen::Vector3d> p_B;
+  std::vector<double> sigma;
   for (const ScanPoint& p : points) {
-    const double var = n_L.dot(p.cov * n_L) + flatness * flatness;
-    if (!(var > 0) || !p.p_L.allFinite()) continue;
-    sink->Add(WallPointFactor::Create(p.p_L, T_B_L_, std::sqrt(var)), factors_.wall.MakeLoss(),
-              {kf->pose, wall->block});
-    ++n;
+    p_B.push_back(T_B_L_ * p.p_L);
+    sigma.push_back(std::sqrt(n_L.dot(p.cov * n_L) + flatness * flatness));
   }
-  return n;
+  return WallScanStatistic::FromPoints(p_B, sigma);
+}
+
+int FactorBuilder::AddWallScan(FactorSink* sink, KeyframeState* kf, WallState* wall,
+                               const WallScanStatistic& scan) const {
+  if (!factors_.wall.enabled || scan.points == 0) return 0;
+  sink->Add(WallPlaneFactor::Create(scan), factors_.wall.MakeLoss(), {kf->pose, wall->block});
+  return 1;
 }
 
 int FactorBuilder::AddImu(FactorSink* sink, KeyframeState* a, KeyframeState* b,

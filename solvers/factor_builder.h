@@ -16,6 +16,7 @@
 #include "core/geometry/se3.h"
 #include "core/imu/preintegration.h"
 #include "factors/knot_chain_factor.h"
+#include "factors/wall_plane_factor.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
 #include "solvers/factor_config.h"
@@ -146,10 +147,14 @@ class FactorBuilder {
   int AddTagCorners(FactorSink* sink, KeyframeState* kf, TagState* tag, const CameraModel* camera,
                     const Pose& T_B_C, const std::array<Eigen::Vector2d, 4>& corners,
                     double pixel_noise, double max_error_px) const;
-  // factors.wall: a WallPointFactor on (keyframe pose, wall) per point; sigma along the
-  // wall's normal from the point's covariance and `flatness` in quadrature.
-  int AddWallPoints(FactorSink* sink, KeyframeState* kf, WallState* wall,
-                    const std::vector<ScanPoint>& points, double flatness) const;
+  // One end wall's points in one scan (lidar frame), compressed for WallPlaneFactor: each
+  // point's sigma along the measured normal n_L from its covariance and `flatness` in
+  // quadrature.
+  WallScanStatistic WallStatistic(const std::vector<ScanPoint>& points, const Eigen::Vector3d& n_L,
+                                  double flatness) const;
+  // factors.wall: a WallPlaneFactor on (keyframe pose, wall); 0 for an empty statistic.
+  int AddWallScan(FactorSink* sink, KeyframeState* kf, WallState* wall,
+                  const WallScanStatistic& scan) const;
   // factors.knot_chain: KnotBendChangeFactor on knots a, a + 1, a + 2 (if
   // sigmas.curvature_change > 0).
   int AddKnotTriple(FactorSink* sink, KnotState* a, KnotState* b, KnotState* c,

@@ -55,7 +55,10 @@ struct FactorsConfig {
   FactorFamilyConfig rest_gravity{false, "none", 1.0};
   FactorFamilyConfig flow{false, "huber", 1.0};  // flow speed (issue 6+)
   FactorFamilyConfig tags{true, "huber", 1.5};   // AprilTag corners (KeyframeTagFactor)
-  FactorFamilyConfig wall{true, "huber", 2.0};   // end-wall points (WallPointFactor)
+  // End walls: one WallPlaneFactor per scan and wall (3 residuals: its inliers' offset and two
+  // tilts), so the loss acts on a chi-square with 3 degrees of freedom (3: 3 % of good scans
+  // are down-weighted at all).
+  FactorFamilyConfig wall{true, "huber", 3.0};
   // Degenerate directions of a scan (Zhang, Kaess and Singh, "On degeneracy of
   // optimization-based state estimation problems", ICRA 2016, as LOAM / LIO-SAM use it): a
   // keyframe whose cylinder residuals alone (knots held) locate its position along some

@@ -16,13 +16,13 @@ bool EndWallConfig::IsValid(std::string* why) const {
   if (!(distance_threshold > 0 && max_angle_deg > 0 && max_angle_deg < 90 && inner_fraction > 0 &&
         inner_fraction <= 1 && min_inliers >= 3 && min_inlier_fraction >= 0 &&
         min_inlier_fraction <= 1 && ransac_iterations >= 1 && min_extent >= 0 && min_aligned >= 0 &&
-        min_aligned <= 1 && max_points >= 1 && flatness >= 0 && match_distance > 0 &&
-        match_angle_deg > 0 && see_through_margin >= 0 && max_see_through >= 0)) {
+        min_aligned <= 1 && flatness >= 0 && match_distance > 0 && match_angle_deg > 0 &&
+        see_through_margin >= 0 && max_see_through >= 0)) {
     if (why) {
       *why =
           "end walls: need distance_threshold > 0, 0 < max_angle_deg < 90, 0 < inner_fraction <= "
           "1, min_inliers >= 3, min_inlier_fraction in [0, 1], ransac_iterations >= 1, min_extent "
-          ">= 0, min_aligned in [0, 1], max_points >= 1, flatness >= 0, match_distance > 0, "
+          ">= 0, min_aligned in [0, 1], flatness >= 0, match_distance > 0, "
           "see_through_margin >= 0, max_see_through >= 0, "
           "match_angle_deg > 0";
     }

@@ -36,8 +36,7 @@ struct EndWallConfig {
   // clutter 22-275 points behind 34-90 inliers, the gate at most 7 behind 50-220).
   double see_through_margin = 0.3;  // [m]
   double max_see_through = 0.2;     // fraction of the inliers
-  // As measurements (solvers/estimator.h):
-  int max_points = 40;          // wall residuals per keyframe (evenly subsampled inliers)
+  // As measurements (solvers/estimator.h: every inlier, in one WallPlaneFactor per scan):
   double flatness = 0.01;       // wall roughness, in quadrature with each point's sigma [m]
   double match_distance = 1.0;  // a detection is a known wall within this offset [m] ...
   double match_angle_deg = 20;  // ... and normal angle [deg]; else a new wall
@@ -52,7 +51,6 @@ struct EndWallConfig {
     v("min_inlier_fraction", min_inlier_fraction, "minimum inlier share of the candidates");
     v("ransac_iterations", ransac_iterations, "RANSAC iterations");
     v("min_aligned", min_aligned, "share of inliers whose own normal agrees with the wall's");
-    v("max_points", max_points, "wall residuals per keyframe");
     v("flatness", flatness, "wall roughness in quadrature with the point sigma [m]");
     v("match_distance", match_distance, "a detection within this offset of a known wall is it [m]");
     v("match_angle_deg", match_angle_deg, "... and within this normal angle [deg]");

@@ -13,7 +13,7 @@
 #include "factors/knot_manifold.h"
 #include "factors/knot_slide_prior.h"
 #include "factors/normal_tangent_factor.h"
-#include "factors/wall_point_factor.h"
+#include "factors/wall_plane_factor.h"
 #include "tests/test_util.h"
 
 namespace tunnelsam {
@@ -492,26 +492,65 @@ TEST(KnotSlidePrior, OnlyTheSlideAlongTheFirstTangent) {
 namespace tunnelsam {
 namespace {
 
-TEST(WallPointFactor, SignedDistanceOverSigma) {
-  // The wall x = 10 with its normal into the tube (-x): n . w - d = 10 - w.x.
-  double wall[4] = {-1, 0, 0, -10}, pose[7];
-  const Pose T_B_L(so3::ExpQuat(Eigen::Vector3d(0.1, -0.2, 0.3)), Eigen::Vector3d(0.1, 0, 0.05));
-  const Pose T_W_B(so3::ExpQuat(Eigen::Vector3d(0, 0, 1.2)), Eigen::Vector3d(7, 0.3, -0.2));
-  PoseArray(T_W_B, pose);
-  const Eigen::Vector3d w(9.95, 0.4, 1.0);  // 5 cm in front of the wall
-  std::unique_ptr<ceres::CostFunction> f(
-      WallPointFactor::Create((T_W_B * T_B_L).Inverse() * w, T_B_L, 0.01));
-  EXPECT_NEAR(Eval(f.get(), {pose, wall}), 5.0, 1e-9);
-  // A normal that is not unit changes nothing (the manifold keeps it unit; the factor
-  // normalises anyway).
-  double scaled[4] = {-2, 0, 0, -10};
-  EXPECT_NEAR(Eval(f.get(), {pose, scaled}), 5.0, 1e-9);
+// The compressed scan is exact: at any pose and wall its squared residual differs from the sum
+// of the squared point residuals (n . (T_W_B p_B) - d) / sigma_i by one constant (the points'
+// scatter about their own plane), so both have the same minimum, gradient and curvature.
+// 60 points on a bumpy, tilted patch 3 m ahead, sigmas 1-4 cm; poses and walls up to
+// 0.2 rad and 0.3 m apart.
+TEST(WallPlaneFactor, EqualsTheSumOfItsPointResiduals) {
+  std::vector<Eigen::Vector3d> p_B;
+  std::vector<double> sigma;
+  for (int i = 0; i < 60; ++i) {
+    const double u = -1.2 + 2.4 * ((i * 37) % 60) / 59.0, v = -0.9 + 1.8 * ((i * 11) % 60) / 59.0;
+    p_B.push_back(Eigen::Vector3d(3 + 0.1 * u + 0.02 * std::sin(5 * i), u, v));
+    sigma.push_back(0.01 + 0.03 * ((i * 7) % 10) / 9.0);
+  }
+  const WallScanStatistic st = WallScanStatistic::FromPoints(p_B, sigma);
+  ASSERT_EQ(st.points, 60);
+  std::unique_ptr<ceres::CostFunction> f(WallPlaneFactor::Create(st));
+  ASSERT_EQ(f->num_residuals(), 3);
+  auto points_cost = [&](const double* pose, const double* wall) {
+    const Eigen::Vector3d p(pose[0], pose[1], pose[2]);
+    const Eigen::Quaterniond q(pose[6], pose[3], pose[4], pose[5]);
+    const Eigen::Vector3d n = Eigen::Vector3d(wall[0], wall[1], wall[2]).normalized();
+    double c = 0;
+    for (size_t i = 0; i < p_B.size(); ++i) {
+      const double r = (n.dot(q * p_B[i] + p) - wall[3]) / sigma[i];
+      c += r * r;
+    }
+    return c;
+  };
+  auto factor_cost = [&](double* pose, double* wall) {
+    double r[3];
+    Eval(f.get(), {pose, wall}, r);
+    return r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+  };
+  double offset = 0;
+  for (int k = 0; k < 6; ++k) {
+    double pose[7], wall[4];
+    PoseArray(Pose(so3::ExpQuat(Eigen::Vector3d(0.03 * k, -0.2 + 0.05 * k, 0.1)),
+                   Eigen::Vector3d(0.05 * k, 0.3 - 0.1 * k, 0.02)),
+              pose);
+    const Eigen::Vector3d n =
+        so3::ExpQuat(Eigen::Vector3d(0, 0.04 * k - 0.1, 0.02 * k)) * -Eigen::Vector3d::UnitX();
+    wall[0] = 2 * n.x(), wall[1] = 2 * n.y(), wall[2] = 2 * n.z();  // not unit: normalised
+    wall[3] = -3.2 + 0.05 * k;
+    const double d = points_cost(pose, wall) - factor_cost(pose, wall);
+    if (k == 0) offset = d;
+    EXPECT_GT(d, 0) << k;  // the scatter about the own plane
+    EXPECT_NEAR(d, offset, 1e-8 * points_cost(pose, wall)) << k;
+  }
+  // Too few usable points: no statistic.
+  EXPECT_EQ(WallScanStatistic::FromPoints({p_B[0], p_B[1], p_B[2]}, {0.01, 0, 0.01}).points, 0);
+  EXPECT_EQ(
+      WallScanStatistic::FromPoints({p_B[0], p_B[1], p_B[2]}, {0.01, std::nan(""), 0.01}).points,
+      0);
 }
 
 // In a straight tube the cylinder points leave the axial position free (their cost is the same
 // after an axial shift); the points of a known wall across it fix it; and from a fixed pose the
 // wall's plane is estimated on its manifold from a rough start (5 deg, 10 cm).
-TEST(WallPointFactor, FixesTheAxialPositionInAStraightTube) {
+TEST(WallPlaneFactor, FixesTheAxialPositionInAStraightTube) {
   const Knot a{Eigen::Vector3d(-2, 0, 0), Eigen::Vector3d::UnitX(), 1.5};  // long: no end
   const Knot b{Eigen::Vector3d(2, 0, 0), Eigen::Vector3d::UnitX(), 1.5};
   const Pose T_true(so3::ExpQuat(Eigen::Vector3d(0.02, -0.01, 0.1)), Eigen::Vector3d(0.25, 0, 0));
@@ -550,9 +589,9 @@ TEST(WallPointFactor, FixesTheAxialPositionInAStraightTube) {
     }
     if (c != kCylinderOnly) {
       problem.AddParameterBlock(wall, 4, new WallManifold);
-      for (const auto& p : flat) {
-        problem.AddResidualBlock(WallPointFactor::Create(p, Pose(), 0.01), nullptr, pose, wall);
-      }
+      problem.AddResidualBlock(WallPlaneFactor::Create(WallScanStatistic::FromPoints(
+                                   flat, std::vector<double>(flat.size(), 0.01))),
+                               nullptr, pose, wall);
       if (c == kKnownWall) problem.SetParameterBlockConstant(wall);
       if (c == kWallFromFixedPose) problem.SetParameterBlockConstant(pose);
     }
