@@ -8,8 +8,9 @@
 // - the axial error does not jump between consecutive keyframes (<= 3 cm);
 // - zero-velocity updates at the rest before take-off, and none while the robot moves.
 // - the axial position (world frame, from the first pose; evaluate's axial_world) within 3
-//   reported sigmas on >= 90 % of the poses and within 7 cm RMSE (window 5.9 / batch 4.3 cm,
-//   NEES 1.6 / 2.2 measured since the lidar gives no false axial information in straight
+//   reported sigmas on >= 90 % of the poses and within 7 cm RMSE (window 2.4 / batch 3.0 cm,
+//   NEES 0.6 / 1.5 with 7 iterations per update and compressed walls, 2026-12-25; window 5.9 /
+//   batch 4.3 cm, NEES 1.6 / 2.2 since the lidar gives no false axial information in straight
 //   stretches, FactorsConfig::cylinder_degenerate_sigma; the window 3.4 cm, NEES 0.7 before;
 //   over 6 seeds of this flight 5.0 -> 5.2 cm mean, own-map axial NEES 26.7 -> 2.4; 12 / 8 cm
 //   and NEES 7 / 8 before the midpoint integration).
