@@ -3,7 +3,8 @@
 # cameras at 640 x 512 (camera scale 0.5, 10 Hz; at the default 160 x 128 the tags are ~6 px
 # and libapriltag finds almost none), `tunnelsam batch` with tags (detection in the images,
 # tag landmarks in the window and the batch), the same with tag_detector.decimate 2 (about
-# 4x faster detection, fewer small tags), with tunnel_tags.revisit constant and, for
+# 4x faster detection, fewer small tags), with tunnel_tags.revisit fresh (the default is
+# constant) and, for
 # comparison, with factors.tags off;
 # `evaluate` on every output; mode tags_map localises against the simulator's true tag map
 # (`--tag-map groundtruth/tags.yaml`, a surveyed map). Flights (seed 1):
@@ -22,7 +23,7 @@ mkdir -p "$W"
 printf "sim:\n  flight:\n    reach_gate: false\n" > "$W/short.yaml"
 printf "factors:\n  tags:\n    enabled: false\n" > "$W/no_tags.yaml"
 printf "tag_detector:\n  decimate: 2\n" > "$W/decimate2.yaml"
-printf "tunnel_tags:\n  revisit: constant\n" > "$W/constant.yaml"
+printf "tunnel_tags:\n  revisit: fresh\n" > "$W/fresh.yaml"
 echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
 run() {  # name duration sim-config
   local name=$1 dur=$2 cfg=$3
@@ -32,7 +33,7 @@ run() {  # name duration sim-config
     "$T" ${cfg:+--config "$cfg"} simulate --preset center-hill --duration "$dur" --seed 1 \
       --camera-scale 0.5 --camera-rate 10 --out "$F" > "$W/$name/simulate.log" 2>&1
   fi
-  for mode in tags tags_map tags_decimate2 tags_constant no_tags; do
+  for mode in tags tags_map tags_decimate2 tags_fresh no_tags; do
     local O="$W/$name/$mode"
     rm -rf "$O"
     if [ "$mode" = tags ]; then
@@ -42,9 +43,9 @@ run() {  # name duration sim-config
       "$T" batch "$F" --out "$O" --tag-map "$F/groundtruth/tags.yaml" > "$O.log" 2>&1
     elif [ "$mode" = tags_decimate2 ]; then
       "$T" --config "$W/decimate2.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
-    elif [ "$mode" = tags_constant ]; then
-      # A frozen tag seen again as a fixed landmark (tunnel_tags.revisit: constant).
-      "$T" --config "$W/constant.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
+    elif [ "$mode" = tags_fresh ]; then
+      # A frozen tag seen again re-initialised from that view (tunnel_tags.revisit: fresh).
+      "$T" --config "$W/fresh.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
     else
       "$T" --config "$W/no_tags.yaml" batch "$F" --out "$O" > "$O.log" 2>&1
       # Score the same keyframes as the run with tags.
@@ -73,7 +74,7 @@ for mode in ("tags", "tags_decimate2"):
           f"({t['observations_used']} used), {t['tags_mapped']} tags mapped; detection per image "
           f"p50 {t['detect_ms']['p50_ms']:.1f} ms, p99 {t['detect_ms']['p99_ms']:.1f} ms; "
           f"scan latency p50 {s['latency']['p50_ms']:.1f} ms, p99 {s['latency']['p99_ms']:.1f} ms")
-for mode in ("tags", "tags_map", "tags_decimate2", "tags_constant", "no_tags"):
+for mode in ("tags", "tags_map", "tags_decimate2", "tags_fresh", "no_tags"):
     for sub, label in (("window", "window"), ("", "batch")):
         e = json.load(open(f"{root}/{mode}/{sub}/evaluation/summary.json".replace("//", "/")))
         g = e.get("tags", {})

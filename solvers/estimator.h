@@ -239,11 +239,14 @@ struct EstimatorTagsConfig {
   // pose poorly). Marginalising those >= 400 px^2 kept the 60 s flight from diverging (axial
   // RMS 38 cm) but was still worse there than not marginalising (23 cm).
   double marginalise_min_area_px = 400;
-  // A frozen (marginalised) tag seen again: "fresh" = re-initialised from that view (gates
-  // as for a first view) and a variable again, without its old information (like a revisited
-  // knot: the window is odometry, the batch closes the loop), or "constant" = a fixed
-  // landmark the window closes the loop on (its drift since must be within max_error_px).
-  std::string revisit = "fresh";
+  // A frozen (marginalised) tag seen again: "constant" = a fixed landmark the window closes
+  // the loop on (its drift since must be within max_error_px), or "fresh" = re-initialised
+  // from that view (gates as for a first view) and a variable again, without its old
+  // information (like a revisited knot: the window is odometry, the batch closes the loop).
+  // "constant" since 2026-12-25 (with window.max_iterations 7): the 60 s rendered flight's
+  // window 7.0 / 13.8 -> 3.6 / 7.3 cm RMS / max in view, batch 1.6 / 2.5 -> 0.6 / 0.8 cm;
+  // six seeds of the tags test's flight equal (window 1.7 cm mean RMS both; docs/TAGS.md).
+  std::string revisit = "constant";
   // With a surveyed tag map (Estimator::SetTagMap): register it once this many of its tags,
   // at least map_min_spread apart (the yaw of the fit), have been seen from this many
   // keyframe views in all.

@@ -322,7 +322,8 @@ TEST(EstimatorTags, AxialErrorWithTagsInViewOnASimulatedFlight) {
 // same kind of flight rather than on one. Prints the axial error in view per seed, with and
 // without tags, for the defaults (1 m knots, +-0.5 m slabs, the knot fits' prediction prior),
 // the defaults until 2026-12-24 (0.5 m knots, +-0.5 m slabs, no prior) and tunnel_tags.revisit
-// "constant" (a frozen tag seen again is a fixed landmark); docs/ESTIMATOR.md and
+// "fresh" (a frozen tag seen again is re-initialised; "constant", a fixed landmark, is the
+// default since 2026-12-25); docs/ESTIMATOR.md and
 // docs/TAGS.md have the tables.
 TEST(EstimatorTags, DISABLED_SeedSweep) {
   EstimatorConfig half;
@@ -331,9 +332,9 @@ TEST(EstimatorTags, DISABLED_SeedSweep) {
   half.knots.prediction_sigma_deg = 0;
   half.knots.prediction_sigma_radius = 0;
   EstimatorConfig revisit;
-  revisit.tags.revisit = "constant";
+  revisit.tags.revisit = "fresh";
   const std::pair<const char*, EstimatorConfig> configs[] = {
-      {"defaults", EstimatorConfig()}, {"0.5 m", half}, {"constant", revisit}};
+      {"defaults", EstimatorConfig()}, {"0.5 m", half}, {"fresh", revisit}};
   for (int seed = 1; seed <= 6; ++seed) {
     const auto f = MakeFlight(seed);
     const Streams streams = MakeStreams(*f, seed);
