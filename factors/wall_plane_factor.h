@@ -25,7 +25,9 @@
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "core/geometry/se3.h"
@@ -46,28 +48,23 @@ struct WallScanStatistic {
   // Fewer than 3 usable points: points = 0 (no statistic).
   static WallScanStatistic FromPoints(const std::vector<Eigen::Vector3d>& p_B,
                                       const std::vector<double>& sigma) {
+    std::vector<std::pair<Eigen::Vector3d, double>> pw;  // usable points and their weights
+    for (size_t i = 0; i < p_B.size() && i < sigma.size(); ++i) {
+      if (sigma[i] > 0 && std::isfinite(sigma[i]) && p_B[i].allFinite()) {
+        pw.emplace_back(p_B[i], 1 / (sigma[i] * sigma[i]));
+      }
+    }
     WallScanStatistic s;
+    if (pw.size() < 3) return s;
     double W = 0;
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    int n = 0;
-    for (size_t i = 0; i < p_B.size() && i < sigma.size(); ++i) {
-      if (!(sigma[i] > 0) || !std::isfinite(sigma[i]) || !p_B[i].allFinite()) continue;
-      const double w = 1 / (sigma[i] * sigma[i]);
-      W += w;
-      sum += w * p_B[i];
-      ++n;
-    }
-    if (n < 3) return s;
-    const Eigen::Vector3d m = sum / W;
+    Eigen::Vector3d m = Eigen::Vector3d::Zero();
+    for (const auto& [p, w] : pw) W += w, m += w * p;
+    m /= W;
     Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-    for (size_t i = 0; i < p_B.size() && i < sigma.size(); ++i) {
-      if (!(sigma[i] > 0) || !std::isfinite(sigma[i]) || !p_B[i].allFinite()) continue;
-      const Eigen::Vector3d e = p_B[i] - m;
-      C += e * e.transpose() / (sigma[i] * sigma[i]);
-    }
+    for (const auto& [p, w] : pw) C += w * (p - m) * (p - m).transpose();
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);  // ascending eigenvalues
     const Eigen::Vector3d l = es.eigenvalues();
-    s.points = n;
+    s.points = static_cast<int>(pw.size());
     s.sqrt_weight = std::sqrt(W);
     s.centroid = m;
     for (int k = 0; k < 2; ++k) {

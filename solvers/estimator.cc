@@ -12,6 +12,7 @@
 #include "core/geometry/so3.h"
 #include "factors/knot_slide_prior.h"
 #include "factors/vector_prior_factor.h"
+#include "factors/wall_plane_factor.h"
 #include "frontends/tags/tag_view_pose.h"
 #include "solvers/marginal_covariance.h"
 #include "solvers/marginalizer.h"

@@ -16,7 +16,6 @@
 #include "core/geometry/se3.h"
 #include "core/imu/preintegration.h"
 #include "factors/knot_chain_factor.h"
-#include "factors/wall_plane_factor.h"
 #include "frontends/lidar/knot_fitter.h"
 #include "frontends/lidar/scan_preprocessor.h"
 #include "solvers/factor_config.h"
@@ -30,6 +29,8 @@ class Problem;
 }  // namespace ceres
 
 namespace tunnelsam {
+
+struct WallScanStatistic;  // factors/wall_plane_factor.h
 
 // Receives residual blocks; takes ownership of cost and loss (loss may be null).
 class FactorSink {
