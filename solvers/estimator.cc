@@ -441,6 +441,13 @@ int Estimator::AttachWalls(const ProcessedScan& scan, const KnotFitResult& fit, 
   }
   int residuals = 0;
   for (const EndWall& w : found) {
+    Keyframe::WallObservation o;
+    std::vector<ScanPoint> points;
+    for (int i : w.inliers) {
+      points.push_back({scan.points[i].p.cast<double>(), scan.points[i].cov.cast<double>()});
+    }
+    o.scan = builder_->WallStatistic(points, w.n, config_.walls.flatness);
+    if (o.scan.points == 0) continue;  // no usable sigma: not a measurement
     const Eigen::Vector3d n_W = T_W_L.q * w.n;
     const double d_W = w.d + n_W.dot(T_W_L.p);
     // The known wall this is (the predicted pose's axial drift stays well inside
@@ -460,14 +467,7 @@ int Estimator::AttachWalls(const ProcessedScan& scan, const KnotFitResult& fit, 
       spdlog::info("end wall {} at {:.2f} s: {} points, {:.1f} m ahead of the sensor", id,
                    kf->state.t_ns * 1e-9, w.inliers.size(), -w.d);
     }
-    Keyframe::WallObservation o;
     o.wall = id;
-    std::vector<ScanPoint> points;
-    for (int i : w.inliers) {
-      points.push_back({scan.points[i].p.cast<double>(), scan.points[i].cov.cast<double>()});
-    }
-    o.scan = builder_->WallStatistic(points, w.n, config_.walls.flatness);
-    if (o.scan.points == 0) continue;
     residuals += o.scan.points;
     kf->walls.push_back(o);
   }
