@@ -60,6 +60,52 @@ class CellTable {
   int shift_ = 60;
 };
 
+// Voxel key of p at the leaf size (the voxels pcl::VoxelGrid forms: floor(p / leaf)).
+uint64_t VoxelKey(const pcl::PointXYZ& p, double leaf) {
+  const auto i = [&](float x) { return uint64_t(int64_t(std::floor(x / leaf)) + (1 << 20)); };
+  return (i(p.x) << 42) | (i(p.y) << 21) | i(p.z);
+}
+
+// LidarPreprocessConfig::near_min_points: the returns within near_range whose voxel holds
+// fewer than the limit are removed from cloud.
+// PCL's VoxelGrid has a minimum count per voxel, but one for the whole cloud.
+void DropSparseNearVoxels(const LidarPreprocessConfig& c, pcl::PointCloud<pcl::PointXYZ>* cloud,
+                          PreprocessStats* st) {
+  const double r2 = c.near_range * c.near_range;
+  std::vector<uint64_t> keys;
+  for (const pcl::PointXYZ& p : cloud->points) {
+    if (p.getVector3fMap().squaredNorm() < r2) keys.push_back(VoxelKey(p, c.voxel));
+  }
+  if (keys.empty()) return;
+  CellTable index(keys.size());
+  std::vector<int> counts;
+  for (uint64_t k : keys) {
+    int& slot = index.FindOrInsert(k);
+    if (slot < 0) {
+      slot = static_cast<int>(counts.size());
+      counts.push_back(0);
+    }
+    ++counts[slot];
+  }
+  // The count of a typical near return's voxel (7 / 4 for the simulated VLP-16 at rest on
+  // the floor / flying); the limit stays below it, so a sparser scanner (2 deg azimuth steps:
+  // 1-2) keeps every voxel.
+  std::vector<int> seen(keys.size());
+  for (size_t i = 0; i < keys.size(); ++i) seen[i] = counts[index.Find(keys[i])];
+  std::nth_element(seen.begin(), seen.begin() + seen.size() / 2, seen.end());
+  const int limit = std::min(c.near_min_points, seen[seen.size() / 2] - 1);
+  if (limit <= 1) return;
+  size_t kept = 0;
+  for (const pcl::PointXYZ& p : cloud->points) {
+    if (p.getVector3fMap().squaredNorm() < r2 && counts[index.Find(VoxelKey(p, c.voxel))] < limit) {
+      ++st->sparse_near;
+      continue;
+    }
+    cloud->points[kept++] = p;
+  }
+  cloud->resize(kept);
+}
+
 double Ms(std::chrono::steady_clock::time_point a) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
 }
@@ -158,6 +204,7 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
     return Status::Ok();
   }
   t0 = std::chrono::steady_clock::now();
+  if (c.near_range > 0 && c.near_min_points > 1) DropSparseNearVoxels(c, cloud.get(), &st);
   pcl::PointCloud<pcl::PointXYZ>::Ptr filtered(new pcl::PointCloud<pcl::PointXYZ>);
   pcl::VoxelGrid<pcl::PointXYZ> voxel;
   voxel.setInputCloud(cloud);

@@ -19,9 +19,24 @@
 namespace tunnelsam {
 
 struct LidarPreprocessConfig {
-  double min_range = 0.3;       // closer returns (the robot itself) are dropped [m]
-  double max_range = 8.0;       // range trim [m] (thesis: 5-12 m)
-  double voxel = 0.05;          // voxel filter leaf [m] (thesis: 3-5 cm)
+  double min_range = 0.3;  // closer returns (the robot itself) are dropped [m]
+  double max_range = 8.0;  // range trim [m] (thesis: 5-12 m)
+  double voxel = 0.05;     // voxel filter leaf [m] (thesis: 3-5 cm)
+  // Near the sensor (within near_range), the returns of voxels holding fewer than
+  // near_min_points are dropped (the limit stays below the count of a typical near return's
+  // voxel, so a sparser scanner keeps them all). There a surface is sampled densely, and a
+  // voxel with one or two returns holds the tail of the range noise (3 cm on a VLP-16), behind
+  // the wall more often than in front of it (the beams fan out); each voxel is one point, so
+  // those tails biased the near returns by millimetres. The simulated VLP-16 resting on a
+  // penstock's floor: the knot below it 7 mm too wide and 8 mm too high, the window's pose at
+  // take-off 1 cm low (10 sigma; 0.1 mm without range noise). A limit on every voxel lost the
+  // far walls and found false end walls on 8 of 24 flights; farther out every voxel is sparse.
+  // Off (1) by default: at 3, the 24 flights' own-map cross-section improved (y / z 0.23 / 0.37
+  // -> 0.19 / 0.26 cm, batch 0.14 / 0.18 -> 0.11 / 0.14) and no inclination exceeded 0.5 deg,
+  // but the tags test's window error grew 2.1 cm after the first tag (seed 4; limit 2 cm).
+  // docs/ESTIMATOR.md, "Measured 2026-12-25 (3)".
+  double near_range = 2.5;  // [m]
+  int near_min_points = 1;
   double feature_voxel = 0.10;  // output points: one per voxel of this size [m] (<= voxel: all)
   // "grid" (moment grid over the feature voxels; ~3x faster than kNN, same knot accuracy,
   // but normals rotate about the axis where a block holds two nearly parallel ring
@@ -39,12 +54,12 @@ struct LidarPreprocessConfig {
 
   bool IsValid(std::string* why) const {
     if (!(min_range >= 0 && max_range > min_range && voxel > 0 && feature_voxel >= 0 &&
-          normal_k >= 3 && grid_min_points >= 3 && deskew_steps >= 1 &&
-          (normal_method == "grid" || normal_method == "knn"))) {
+          near_range >= 0 && near_min_points >= 0 && normal_k >= 3 && grid_min_points >= 3 &&
+          deskew_steps >= 1 && (normal_method == "grid" || normal_method == "knn"))) {
       if (why)
         *why =
-            "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, normal_k >= 3, "
-            "deskew_steps >= 1, normal_method grid or knn";
+            "lidar preprocess: need 0 <= min_range < max_range, voxel > 0, near_range >= 0, "
+            "near_min_points >= 0, normal_k >= 3, deskew_steps >= 1, normal_method grid or knn";
       return false;
     }
     return true;
@@ -54,6 +69,9 @@ struct LidarPreprocessConfig {
     v("min_range", min_range, "drop closer returns [m]");
     v("max_range", max_range, "range trim [m]");
     v("voxel", voxel, "voxel filter leaf size [m]");
+    v("near_range", near_range, "voxels closer than this need near_min_points returns [m]");
+    v("near_min_points", near_min_points,
+      "fewest returns of a voxel within near_range (sparse ones there are range-noise tails)");
     v("feature_voxel", feature_voxel, "output (feature) points: one per voxel of this size [m]");
     v("normal_method", normal_method, "grid (3x3x3 feature voxels) or knn (PCL kd-tree)");
     v("grid_min_points", grid_min_points, "grid: widen the 3x3x3 support below this count");
@@ -96,6 +114,7 @@ struct ProcessedPoint {
 
 struct PreprocessStats {
   size_t input = 0, non_finite = 0, zero = 0, out_of_range = 0, after_voxel = 0, no_normal = 0;
+  size_t sparse_near = 0;  // returns dropped with their sparse near voxels (near_min_points)
   double ms_deskew = 0, ms_voxel = 0, ms_normals = 0;
 };
 

@@ -296,3 +296,75 @@ TEST(ScanPreprocessor, GridNormalsOnExactDataAndTheirSigmas) {
 
 }  // namespace
 }  // namespace tunnelsam
+
+namespace tunnelsam {
+namespace {
+
+// Range noise must not bias the returns near the sensor (LidarPreprocessConfig::near_range).
+// The VLP-16 resting on the straight tube's floor, 20 noisy scans: a circle fitted (centre
+// and radius free, as a knot's cross-section is) to the output points within 1 m along the
+// axis of the sensor, against the true cross-section. Those points cover only the floor and
+// the lower side walls, so a bias of the side walls outwards shows as a wider circle with its
+// centre higher. Without the near voxel limit one voxel of a noise tail counted as much as
+// one full of returns.
+TEST(ScanPreprocessor, RangeNoiseDoesNotBiasTheReturnsNearTheSensor) {
+  const SimSetup s = Make();
+  const double t = 1.0;  // still on the floor
+  ASSERT_LT(s.traj->At(t).v_W.norm(), 1e-6);
+  const Pose T_W_L = s.traj->At(t).T_W_B * s.rig.lidar.T_lidar_imu.Inverse();
+  const SpinePoint at = s.scene.spine().ClosestPoint(T_W_L.p);
+  const Eigen::Vector3d e_y = Eigen::Vector3d::UnitZ().cross(at.tangent).normalized();
+  const Eigen::Vector3d e_z = at.tangent.cross(e_y);
+  // Centre height above the true axis and radius error of the fitted circle [m].
+  auto fit = [&](const LidarPreprocessConfig& cfg, double noise_scale, double* dz, double* dr) {
+    LidarSimConfig lc;
+    lc.noise_scale = noise_scale;
+    std::vector<Eigen::Vector2d> yz;
+    for (uint64_t seed = 1; seed <= 20; ++seed) {
+      const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, seed);
+      ProcessedScan out;
+      EXPECT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, nullptr, &out).ok());
+      for (const ProcessedPoint& p : out.points) {
+        const Eigen::Vector3d d = T_W_L * p.p.cast<double>() - at.position;
+        if (std::abs(d.dot(at.tangent)) > 1.0) continue;
+        const Eigen::Vector2d q(d.dot(e_y), d.dot(e_z));
+        if (std::abs(q.norm() - at.radius) < 0.12) yz.push_back(q);  // no obstacles here
+      }
+    }
+    ASSERT_GT(yz.size(), 2000u);
+    Eigen::Vector3d x(0, 0, at.radius);  // centre y, z, radius
+    for (int it = 0; it < 20; ++it) {    // Gauss-Newton on the geometric distances
+      Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      for (const Eigen::Vector2d& q : yz) {
+        const Eigen::Vector2d v = q - x.head<2>();
+        const Eigen::Vector3d J(-v.x() / v.norm(), -v.y() / v.norm(), -1.0);
+        H += J * J.transpose();
+        g += J * (v.norm() - x.z());
+      }
+      x -= H.ldlt().solve(g);
+    }
+    *dz = x.y();
+    *dr = x.z() - at.radius;
+  };
+  LidarPreprocessConfig def, off;
+  def.near_min_points = 3;
+  off.near_min_points = 1;
+  double dz_exact, dr_exact, dz_def, dr_def, dz_off, dr_off;  // def: with the limit
+  fit(def, 0.0, &dz_exact, &dr_exact);
+  fit(def, 1.0, &dz_def, &dr_def);
+  fit(off, 1.0, &dz_off, &dr_off);
+  std::printf(
+      "circle through the returns within 1 m of the resting sensor: centre %.2f mm high, radius "
+      "%.2f mm wide (without the near voxel limit: %.2f / %.2f mm; exact returns: %.2f / %.2f "
+      "mm)\n",
+      dz_def * 1e3, dr_def * 1e3, dz_off * 1e3, dr_off * 1e3, dz_exact * 1e3, dr_exact * 1e3);
+  // Measured 10.9 / 8.4 mm against 26.0 / 21.8 mm without (exact: 0.3 / 0.1 mm). The local
+  // fit magnifies what the knot chain's neighbours damp in the estimator.
+  EXPECT_LT(std::abs(dz_exact), 1e-3);
+  EXPECT_LT(std::abs(dz_def), 0.5 * std::abs(dz_off));
+  EXPECT_LT(std::abs(dr_def), 0.5 * std::abs(dr_off));
+}
+
+}  // namespace
+}  // namespace tunnelsam
