@@ -29,8 +29,8 @@ struct LidarPreprocessConfig {
   // the wall more often than in front of it (the beams fan out); each voxel is one point, so
   // those tails biased the near returns by millimetres. The simulated VLP-16 resting on a
   // penstock's floor: the knot below it 7 mm too wide and 8 mm too high, the window's pose at
-  // take-off 1 cm low (10 sigma; 0.1 mm without range noise). A limit on every voxel lost the
-  // far walls and found false end walls on 8 of 24 flights; farther out every voxel is sparse.
+  // take-off 1 cm low (10 sigma; 0.1 mm without range noise). A limit on every voxel (PCL's)
+  // found false end walls on 8 of 24 flights; farther out every voxel is sparse.
   // Off (1) by default: at 3, the 24 flights' own-map cross-section improved (y / z 0.23 / 0.37
   // -> 0.19 / 0.26 cm, batch 0.14 / 0.18 -> 0.11 / 0.14) and no inclination exceeded 0.5 deg,
   // but the tags test's window error grew 2.1 cm after the first tag (seed 4; limit 2 cm).

@@ -364,6 +364,26 @@ TEST(ScanPreprocessor, RangeNoiseDoesNotBiasTheReturnsNearTheSensor) {
   EXPECT_LT(std::abs(dz_exact), 1e-3);
   EXPECT_LT(std::abs(dz_def), 0.5 * std::abs(dz_off));
   EXPECT_LT(std::abs(dr_def), 0.5 * std::abs(dr_off));
+  // What the limit drops, and that a sparser scanner (2 deg azimuth steps, one or two returns
+  // in a near voxel) keeps every return.
+  for (const double step : {0.2, 2.0}) {
+    LidarSimConfig lc;
+    lc.azimuth_step_deg = step;
+    const LidarScan scan = SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, lc, t, 0, 1);
+    ProcessedScan with, without;
+    ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, def, nullptr, &with).ok());
+    ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, off, nullptr, &without).ok());
+    std::printf("azimuth step %.1f deg: %zu returns, %zu dropped near the sensor\n", step,
+                with.stats.input, with.stats.sparse_near);
+    EXPECT_EQ(without.stats.sparse_near, 0u);
+    if (step < 1) {
+      EXPECT_GT(with.stats.sparse_near, with.stats.input / 100);
+      EXPECT_LT(with.stats.sparse_near, with.stats.input / 5);
+    } else {
+      EXPECT_EQ(with.stats.sparse_near, 0u);
+      EXPECT_EQ(with.points.size(), without.points.size());
+    }
+  }
 }
 
 }  // namespace
