@@ -60,48 +60,51 @@ class CellTable {
   int shift_ = 60;
 };
 
-// Voxel key of p at the leaf size (the voxels pcl::VoxelGrid forms: floor(p / leaf)).
-uint64_t VoxelKey(const pcl::PointXYZ& p, double leaf) {
-  const auto i = [&](float x) { return uint64_t(int64_t(std::floor(x / leaf)) + (1 << 20)); };
-  return (i(p.x) << 42) | (i(p.y) << 21) | i(p.z);
+// Hash key of an integer cell (21 bits per axis: +-2^20 cells).
+uint64_t CellKey(int64_t x, int64_t y, int64_t z) {
+  return (uint64_t(x + (1 << 20)) << 42) | (uint64_t(y + (1 << 20)) << 21) |
+         uint64_t(z + (1 << 20));
 }
 
-// LidarPreprocessConfig::near_min_points: the returns within near_range whose voxel holds
-// fewer than the limit are removed from cloud.
-// PCL's VoxelGrid has a minimum count per voxel, but one for the whole cloud.
+// LidarPreprocessConfig::near_min_points: the returns within near_range whose voxel (the
+// cells pcl::VoxelGrid forms, floor(p / leaf)) holds fewer than the limit are removed from
+// cloud. PCL's VoxelGrid has a minimum count per voxel, but one for the whole cloud.
 void DropSparseNearVoxels(const LidarPreprocessConfig& c, pcl::PointCloud<pcl::PointXYZ>* cloud,
                           PreprocessStats* st) {
-  const double r2 = c.near_range * c.near_range;
-  std::vector<uint64_t> keys;
-  for (const pcl::PointXYZ& p : cloud->points) {
-    if (p.getVector3fMap().squaredNorm() < r2) keys.push_back(VoxelKey(p, c.voxel));
-  }
-  if (keys.empty()) return;
-  CellTable index(keys.size());
+  const float r2 = static_cast<float>(c.near_range * c.near_range);
+  std::vector<int> voxel_of(cloud->size(), -1);  // -1: not near
   std::vector<int> counts;
-  for (uint64_t k : keys) {
-    int& slot = index.FindOrInsert(k);
+  CellTable index(cloud->size());
+  for (size_t i = 0; i < cloud->size(); ++i) {
+    const Eigen::Vector3f p = (*cloud)[i].getVector3fMap();
+    if (p.squaredNorm() >= r2) continue;
+    const Eigen::Vector3f v = (p / static_cast<float>(c.voxel)).array().floor();
+    int& slot = index.FindOrInsert(CellKey(int64_t(v.x()), int64_t(v.y()), int64_t(v.z())));
     if (slot < 0) {
       slot = static_cast<int>(counts.size());
       counts.push_back(0);
     }
     ++counts[slot];
+    voxel_of[i] = slot;
   }
   // The count of a typical near return's voxel (7 / 4 for the simulated VLP-16 at rest on
   // the floor / flying); the limit stays below it, so a sparser scanner (2 deg azimuth steps:
   // 1-2) keeps every voxel.
-  std::vector<int> seen(keys.size());
-  for (size_t i = 0; i < keys.size(); ++i) seen[i] = counts[index.Find(keys[i])];
+  std::vector<int> seen;
+  for (int v : voxel_of) {
+    if (v >= 0) seen.push_back(counts[v]);
+  }
+  if (seen.empty()) return;
   std::nth_element(seen.begin(), seen.begin() + seen.size() / 2, seen.end());
   const int limit = std::min(c.near_min_points, seen[seen.size() / 2] - 1);
   if (limit <= 1) return;
   size_t kept = 0;
-  for (const pcl::PointXYZ& p : cloud->points) {
-    if (p.getVector3fMap().squaredNorm() < r2 && counts[index.Find(VoxelKey(p, c.voxel))] < limit) {
+  for (size_t i = 0; i < cloud->size(); ++i) {
+    if (voxel_of[i] >= 0 && counts[voxel_of[i]] < limit) {
       ++st->sparse_near;
       continue;
     }
-    cloud->points[kept++] = p;
+    (*cloud)[kept++] = (*cloud)[i];
   }
   cloud->resize(kept);
 }
@@ -244,17 +247,13 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
       Eigen::Vector3d s = Eigen::Vector3d::Zero();
       Eigen::Matrix3d ss = Eigen::Matrix3d::Zero();
     };
-    auto key = [](int64_t x, int64_t y, int64_t z) {
-      return (uint64_t(x + (1 << 20)) << 42) | (uint64_t(y + (1 << 20)) << 21) |
-             uint64_t(z + (1 << 20));
-    };
     CellTable cell_of(n_fine);
     std::vector<Moments> cells;
     std::vector<Eigen::Vector3i> coords;
     for (const pcl::PointXYZ& fp : filtered->points) {
       const Eigen::Vector3d q(fp.x, fp.y, fp.z);
       const Eigen::Vector3i ci((q / fv).array().floor().cast<int>());
-      int& slot = cell_of.FindOrInsert(key(ci.x(), ci.y(), ci.z()));
+      int& slot = cell_of.FindOrInsert(CellKey(ci.x(), ci.y(), ci.z()));
       if (slot < 0) {
         slot = static_cast<int>(cells.size());
         cells.emplace_back();
@@ -294,7 +293,7 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
         for (int dx = -reach; dx <= reach; ++dx) {
           for (int dy = -reach; dy <= reach; ++dy) {
             for (int dz = -reach; dz <= reach; ++dz) {
-              const int cell = cell_of.Find(key(o.x() + dx, o.y() + dy, o.z() + dz));
+              const int cell = cell_of.Find(CellKey(o.x() + dx, o.y() + dy, o.z() + dz));
               if (cell < 0) continue;
               const Moments& m = cells[cell];
               sum.n += m.n;
