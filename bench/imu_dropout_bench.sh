@@ -2,8 +2,9 @@
 # IMU dropouts (issue 6, bad input): `tunnelsam odometry` on simulated center-hill flights
 # (17 s to 14 s, and the 60 s flight; seed 1, no cameras) with IMU samples removed from
 # mav0/imu0/data.csv over short intervals at different phases of the flight (climb, cruise,
-# braking, hover), with the defaults (dropouts up to imu.bridge_max_gap = 0.2 s bridged;
-# longer ones end the odometry) and, for the 0.3 s rows, imu.bridge_max_gap 0.35. `evaluate`
+# braking, hover, the turn at the gate), with the defaults (dropouts up to imu.bridge_max_gap
+# = 0.6 s bridged; longer ones end the odometry) and, for the last row, imu.bridge_max_gap 1.1
+# (a 1.0 s dropout bridged). `evaluate`
 # on each: world cross-section y / z RMSE, own-map y / z RMSE, axial RMSE, keyframes.
 # Usage: bash bench/imu_dropout_bench.sh [work dir]
 set -euo pipefail
@@ -16,7 +17,7 @@ for dur in 17 60; do
   [ -d "$W/flight_$dur" ] || "$T" simulate --preset center-hill --duration "$dur" --seed 1 \
     --cameras 0 --out "$W/flight_$dur" > "$W/simulate_$dur.log" 2>&1
 done
-printf "imu:\n  bridge_max_gap: 0.35\n" > "$W/bridge035.yaml"
+printf "imu:\n  bridge_max_gap: 1.1\n" > "$W/bridge11.yaml"
 one() {  # name flight t0 t1 max-duration [config]
   local name=$1 src=$W/flight_$2 t0=$3 t1=$4 maxd=$5 cfg=${6:-}
   local D="$W/$name" S
@@ -35,10 +36,13 @@ one() {  # name flight t0 t1 max-duration [config]
 RUNS=(
   "none_17 17 0 0 14 -" "climb_4.0 17 4.0 4.2 14 -" "cruise_6.0 17 6.0 6.2 14 -"
   "braking_7.3 17 7.3 7.5 14 -" "braking_8.0_0.1 17 8.0 8.1 14 -"
-  "braking_8.0_0.2 17 8.0 8.2 14 -" "climb_5.0_0.3 17 5.0 5.3 14 $W/bridge035.yaml"
-  "cruise_6.0_0.3 17 6.0 6.3 14 $W/bridge035.yaml" "none_60 60 0 0 100 -"
+  "braking_8.0_0.2 17 8.0 8.2 14 -" "climb_5.0_0.3 17 5.0 5.3 14 -"
+  "cruise_6.0_0.3 17 6.0 6.3 14 -" "braking_8.0_0.5 17 8.0 8.5 14 -" "none_60 60 0 0 100 -"
   "cruise_15.0 60 15.0 15.2 100 -" "braking_25.0 60 25.0 25.2 100 -"
-  "cruise_45.0 60 45.0 45.2 100 -"
+  "cruise_45.0 60 45.0 45.2 100 -" "climb_3.0_0.5 60 3.0 3.5 100 -"
+  "cruise_15.0_0.5 60 15.0 15.5 100 -" "braking_25.0_0.5 60 25.0 25.5 100 -"
+  "gate_turn_31.0_0.5 60 31.0 31.5 100 -" "cruise_45.0_0.5 60 45.0 45.5 100 -"
+  "cruise_15.0_1.0 60 15.0 16.0 100 -" "cruise_15.0_1.0_bridge_1.1 60 15.0 16.0 100 $W/bridge11.yaml"
 )
 NAMES=()
 for ((i = 0; i < ${#RUNS[@]}; i += 2)); do  # two at a time (two cores)

@@ -654,8 +654,8 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     TS_RETURN_IF_ERROR(Predict(*window_.back(), t, &pred, pim.get()));
     if (pim->bridged() > 0) {
       spdlog::warn(
-          "scan at {:.3f} s: the IMU prediction bridges {:.3f} s of an IMU dropout (held last "
-          "sample, imu.bridge_max_gap {} s)",
+          "scan at {:.3f} s: the IMU prediction bridges {:.3f} s of an IMU dropout (one step "
+          "with imu.bridge_accel_sigma / bridge_gyro_sigma; imu.bridge_max_gap {} s)",
           t * 1e-9, pim->bridged(), config_.imu.bridge_max_gap);
     }
   }

@@ -52,9 +52,10 @@ void ImuPreintegration::Integrate(const Eigen::Vector3d& acc, const Eigen::Vecto
 }
 
 void ImuPreintegration::IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
-                                          double dt) {
-  raw_.push_back({acc, gyro, dt, false, true});
-  Step(acc, gyro, dt, false, true);
+                                          double dt, bool bridge) {
+  raw_.push_back({acc, gyro, dt, bridge, true});
+  if (bridge) bridged_ += dt;
+  Step(acc, gyro, dt, bridge, true);
 }
 
 void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas,
@@ -181,13 +182,15 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
     }
     const int64_t b = std::min(next, t_to);
     if (b <= a) continue;
-    if (midpoint && !gap && k + 1 < s.size()) {
+    if (midpoint && k + 1 < s.size()) {
       // Linear between samples k and k+1: the mean over [a, b] is the value at its middle.
       // (Offsets in integer ns first: epoch time stamps do not fit a double's 53 bits.)
+      // Across a dropout too, as one step with the bridge's noise: the samples on both
+      // sides bound what the robot did in between better than the last one held.
       const double f = 0.5 * static_cast<double>((a - s[k].t_ns) + (b - s[k].t_ns)) /
                        static_cast<double>(next - s[k].t_ns);
       IntegrateMidpoint(s[k].acc + f * (s[k + 1].acc - s[k].acc),
-                        s[k].gyro + f * (s[k + 1].gyro - s[k].gyro), (b - a) * 1e-9);
+                        s[k].gyro + f * (s[k + 1].gyro - s[k].gyro), (b - a) * 1e-9, gap);
     } else {
       Integrate(s[k].acc, s[k].gyro, (b - a) * 1e-9, gap);
     }

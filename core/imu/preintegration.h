@@ -7,8 +7,9 @@
 //   order in dt. `integration: hold` is GTSAM's zero-order hold (each sample held over
 //   [t_k, t_k+1)), first order: it lags by dt/2, which on the simulator's point-sampled
 //   200 Hz IMU is ~8 cm of axial error in 20 s with exact sensors (1.0-1.5 cm at 1000 Hz;
-//   docs/ESTIMATOR.md). A sample held over a dropout (bridge) or past the last sample is
-//   always a hold. Integrate() is one held step; bias estimate subtracted first;
+//   docs/ESTIMATOR.md). Across a dropout (bridge) the midpoint rule takes the samples on
+//   both sides as one step; past the last sample, or with `hold`, the sample is held.
+//   Integrate() is one held step; bias estimate subtracted first;
 // * covariance of [dtheta, dp, dv] in NavState's retract chart
 //   (dR Exp(dtheta), dp + dR dp_err, dv + dR dv_err), Sigma <- A Sigma A^T + B Sa/dt B^T +
 //   C Sg/dt C^T;
@@ -53,13 +54,15 @@ struct ImuPreintegrationConfig {
   double max_accel = 2000;  // [m/s^2]
   // A dropout longer than max_gap but at most bridge_max_gap is bridged instead of being an
   // error (an error ends the odometry: every later interval from a keyframe before the gap
-  // crosses it): the last sample is held over it as one step whose noise stands for an
-  // unknown acceleration and angular rate of these standard deviations. Measured
-  // (docs/ESTIMATOR.md, Bad input): 0.1-0.2 s dropouts at eight points of the 17 s and 60 s
-  // flights (cruise at 3-5 m/s, braking, climb, hover) run through with the own-map
-  // cross-section within 2.8 cm RMSE; 0.3 s in fast flight made it 4.0 cm (9.5 cm in the
-  // world frame), 0.5 s at the end of hard braking 17 cm — hence 0.2 s.
-  double bridge_max_gap = 0.2;           // [s]; <= max_gap: never bridge
+  // crosses it): one step over the gap, the mean of the samples on both sides (midpoint
+  // integration; the last one held with `hold`), whose noise stands for an unknown
+  // acceleration and angular rate of these standard deviations. Measured (docs/ESTIMATOR.md,
+  // Bad input; bench/imu_dropout_bench.sh): 0.5 s dropouts at five points of the 60 s flight
+  // (climb, cruise, braking, the turn at the gate) keep the own-map cross-section within
+  // 0.5 cm RMSE; holding the last sample instead turned the body 50 deg where it turned 8
+  // (braking), and the window diverged at the gate's turn. 1.0 s at cruise diverged later in
+  // the flight either way, hence 0.6 s.
+  double bridge_max_gap = 0.6;           // [s]; <= max_gap: never bridge
   double bridge_accel_sigma = 5.0;       // [m/s^2]
   double bridge_gyro_sigma = 1.0;        // [rad/s]
   std::string integration = "midpoint";  // midpoint | hold (see the top of this file)
@@ -110,8 +113,10 @@ class ImuPreintegration {
   void Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
                  bool bridge = false);
   // One midpoint step: acc and gyro are the measurements' means over the step (bias not yet
-  // removed); the acceleration is rotated by the rotation at the step's middle.
-  void IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt);
+  // removed); the acceleration is rotated by the rotation at the step's middle. `bridge`: a
+  // step across a dropout, with the bridge sigmas.
+  void IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
+                         bool bridge = false);
   // Seconds of bridged dropouts in this interval.
   double bridged() const { return bridged_; }
 

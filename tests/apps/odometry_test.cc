@@ -269,17 +269,18 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
   EXPECT_GT(sum["not_circular_scans"].get<int>(), 10) << sum.dump();
 }
 
-// IMU dropouts in flight on the 17 s flight (samples removed from the CSV). One of 0.2 s in
-// fast flight (6.0-6.2 s, ~3 m/s) is bridged by default (imu.bridge_max_gap 0.2 s): the
-// odometry runs through it, logs the bridge, and its cross-section error stays within issue
-// 6's 3 cm (measured 0.98 / 1.67 cm RMSE; 1.97 / 1.26 with the hold integration). One of 0.5 s
-// (8.0-8.5 s, braking hard: 1.8 rad/s of pitch rate when it starts) is longer than the bridge: the
-// scans after it are logged skips naming the gap (the preintegration from the last keyframe before
-// it always crosses it), the run ends normally with what came before. Bridging that one too
-// (bridge_max_gap 1) runs on but is off by centimetres to decimetres (the held sample turns the
-// body 50 deg where the robot turned 8; measured 2.51 / 17.10 cm, 1.94 / 8.79 with the hold
-// integration) — printed, not asserted.
-TEST(Odometry, ImuDropoutsAreBridgedUpTo02SecondsThenEndTheOdometry) {
+// IMU dropouts in flight on the 17 s flight (samples removed from the CSV), bridged by default
+// up to imu.bridge_max_gap (0.6 s): the odometry runs through them and logs the bridge. One of
+// 0.2 s in fast flight (6.0-6.2 s, ~3 m/s): its cross-section error stays within issue 6's 3 cm
+// (measured 1.31 / 0.79 cm RMSE; 1.45 / 2.55 with the last sample held over the gap instead of
+// the mean of the samples on both sides). One of 0.5 s at the end of hard braking (8.0-8.5 s, 1.8
+// rad/s of pitch rate when it starts, 8 deg of turn over the gap): within 3 cm of the estimate's
+// own map (measured 0.91 / 2.22 cm; in the world frame 2.07 / 4.35, the axial error tilting it; the
+// last sample held over the gap instead turns the body 50 deg: own map 44.6 / 47.2 cm).
+// One of 1.0 s is longer than the bridge: the scans after it are logged skips naming the gap
+// (the preintegration from the last keyframe before it always crosses it), the run ends
+// normally with what came before.
+TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";
   RunResult r = Exec("simulate --preset center-hill --duration 17 --cameras 0 --out " + ds);
@@ -311,12 +312,16 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo02SecondsThenEndTheOdometry) {
     }
     return n;
   };
+  // World-frame and own-map cross-section RMSE (y, z).
   auto cross_section = [&](const std::string& out) {
     RunResult e = Exec("evaluate " + out + " --gt " + ds + " --no-plots");
     EXPECT_EQ(e.code, 0) << e.out;
     const auto ev = ReadJson(out + "/evaluation/summary.json");
-    return std::array<double, 2>{ev["cross_section_y_m"]["rmse"].get<double>(),
-                                 ev["cross_section_z_m"]["rmse"].get<double>()};
+    const auto& own = ev["own_map"];
+    return std::array<double, 4>{ev["cross_section_y_m"]["rmse"].get<double>(),
+                                 ev["cross_section_z_m"]["rmse"].get<double>(),
+                                 own["cross_section_y_m"]["rmse"].get<double>(),
+                                 own["cross_section_z_m"]["rmse"].get<double>()};
   };
 
   ASSERT_GT(drop(6'000'000'000LL, 6'200'000'000LL), 35u);  // 200 Hz
@@ -331,20 +336,25 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo02SecondsThenEndTheOdometry) {
   EXPECT_LE(cs[1], 0.03);
 
   ASSERT_GT(drop(8'000'000'000LL, 8'500'000'000LL), 90u);
+  r = Exec("odometry " + ds + " --out " + top + "/bridged --max-duration 12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("bridges"), std::string::npos) << r.out;
+  const int after = poses_after(top + "/bridged/trajectory.tum", 8.5);
+  EXPECT_GE(after, 30) << r.out;  // 35 scans from 8.5 to 12 s
+  const auto cb = cross_section(top + "/bridged");
+  std::printf(
+      "0.5 s dropout bridged: %d poses after it; cross-section y / z %.2f / %.2f cm RMSE, "
+      "own map %.2f / %.2f\n",
+      after, 100 * cb[0], 100 * cb[1], 100 * cb[2], 100 * cb[3]);
+  EXPECT_LE(cb[2], 0.03);
+  EXPECT_LE(cb[3], 0.03);
+
+  ASSERT_GT(drop(8'000'000'000LL, 9'000'000'000LL), 190u);
   r = Exec("-v odometry " + ds + " --out " + top + "/est --max-duration 12");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("exceeds max_gap"), std::string::npos) << r.out;
   EXPECT_GT(poses_after(top + "/est/trajectory.tum", 6.0), 5);  // until the dropout
-  EXPECT_EQ(poses_after(top + "/est/trajectory.tum", 8.5), 0);
-  std::ofstream(top + "/bridge.yaml") << "imu:\n  bridge_max_gap: 1\n";
-  r = Exec("--config " + top + "/bridge.yaml odometry " + ds + " --out " + top +
-           "/bridged --max-duration 12");
-  ASSERT_EQ(r.code, 0) << r.out;
-  const int after = poses_after(top + "/bridged/trajectory.tum", 8.5);
-  EXPECT_GE(after, 25) << r.out;  // 35 scans from 8.5 to 12 s
-  const auto cb = cross_section(top + "/bridged");
-  std::printf("0.5 s dropout bridged: %d poses after it; cross-section y / z %.2f / %.2f cm RMSE\n",
-              after, 100 * cb[0], 100 * cb[1]);
+  EXPECT_EQ(poses_after(top + "/est/trajectory.tum", 9.0), 0);
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off

@@ -280,14 +280,25 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   EXPECT_FALSE(bad.IntegrateInterval(s, 1'040'000'000LL, 1'200'000'000LL).ok());  // data ends
   std::vector<ImuSample> gap = s;
   for (size_t k = 6; k < gap.size(); ++k) gap[k].t_ns += 100'000'000LL;  // 0.1 s dropout
-  // Bridged with bridge_max_gap 2 s: sample 5 held over the 0.105 s to sample 6 as one step
-  // whose noise is the unknown acceleration / rate (bridge sigmas 5 m/s^2, 1 rad/s).
+  // Bridged with bridge_max_gap 2 s: the 0.105 s from sample 5 to sample 6 as one step, the
+  // mean of the two (midpoint) or sample 5 held (hold), whose noise is the unknown
+  // acceleration / rate (bridge sigmas 5 m/s^2, 1 rad/s).
   ImuPreintegrationConfig bridge;
   bridge.bridge_max_gap = 2;
   ImuPreintegration bridged(Noise(), ImuBias{}, bridge);
   ASSERT_TRUE(bridged.IntegrateInterval(gap, 1'000'000'000LL, 1'140'000'000LL).ok());
   EXPECT_NEAR(bridged.bridged(), 0.105, 1e-12);
   EXPECT_NEAR(bridged.dt(), 0.14, 1e-12);
+  // 5 ms pieces 0-1 ... 4-5 and 6-7, 7-8 at their means 10.31 ... 14.31 and 16.31, 17.31.
+  const double pieces = 0.005 * (10.31 + 11.31 + 12.31 + 13.31 + 14.31 + 16.31 + 17.31);
+  EXPECT_NEAR(bridged.delta_v().z(), pieces + 0.105 * (14.81 + 15.81) / 2, 1e-9);
+  ImuPreintegrationConfig bridge_hold = bridge;
+  bridge_hold.integration = "hold";
+  ImuPreintegration held(Noise(), ImuBias{}, bridge_hold);
+  ASSERT_TRUE(held.IntegrateInterval(gap, 1'000'000'000LL, 1'140'000'000LL).ok());
+  EXPECT_NEAR(held.bridged(), 0.105, 1e-12);
+  EXPECT_NEAR(held.delta_v().z(),
+              0.005 * (9.81 + 10.81 + 11.81 + 12.81 + 13.81 + 15.81 + 16.81) + 0.105 * 14.81, 1e-9);
   const Matrix9d C = bridged.covariance();                              // [rot, pos, vel]
   EXPECT_NEAR(C(6, 6), 25 * 0.105 * 0.105, 0.01 * 25 * 0.105 * 0.105);  // (a T)^2
   EXPECT_NEAR(C(0, 0), 1 * 0.105 * 0.105, 0.01 * 0.105 * 0.105);        // (w T)^2
@@ -296,7 +307,7 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   EXPECT_LT(plain.covariance()(6, 6), 1e-3 * C(6, 6));
   bridged.Reintegrate(ImuBias{});  // keeps the bridged step as a bridge
   EXPECT_NEAR(bridged.covariance()(6, 6), C(6, 6), 1e-12);
-  // Bridged by default (bridge_max_gap 0.2 s) too; not beyond bridge_max_gap, nor with it at
+  // Bridged by default (bridge_max_gap 0.6 s) too; not beyond bridge_max_gap, nor with it at
   // or below max_gap: an error naming the gap.
   ImuPreintegration by_default(Noise(), ImuBias{});
   ASSERT_TRUE(by_default.IntegrateInterval(gap, 1'000'000'000LL, 1'140'000'000LL).ok());
@@ -306,10 +317,10 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   ImuPreintegration unbridged(Noise(), ImuBias{}, off);
   const Status g = unbridged.IntegrateInterval(gap, 1'000'000'000LL, 1'100'000'000LL);
   EXPECT_NE(g.message().find("gap"), std::string::npos) << g.message();
-  std::vector<ImuSample> gap3 = s;
-  for (size_t k = 6; k < gap3.size(); ++k) gap3[k].t_ns += 300'000'000LL;  // 0.3 s
-  const Status g3 = bad.IntegrateInterval(gap3, 1'000'000'000LL, 1'400'000'000LL);
-  EXPECT_NE(g3.message().find("exceeds max_gap"), std::string::npos) << g3.message();
+  std::vector<ImuSample> gap7 = s;
+  for (size_t k = 6; k < gap7.size(); ++k) gap7[k].t_ns += 700'000'000LL;  // 0.7 s
+  const Status g7 = bad.IntegrateInterval(gap7, 1'000'000'000LL, 1'800'000'000LL);
+  EXPECT_NE(g7.message().find("exceeds max_gap"), std::string::npos) << g7.message();
   std::vector<ImuSample> long_gap = s;
   for (size_t k = 6; k < long_gap.size(); ++k) long_gap[k].t_ns += 3'000'000'000LL;
   ImuPreintegration strict(Noise(), ImuBias{}, bridge);
