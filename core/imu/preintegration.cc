@@ -46,20 +46,23 @@ void ImuPreintegration::Reset() {
 
 void ImuPreintegration::Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
                                   double dt, bool bridge) {
-  raw_.push_back({acc, gyro, dt, bridge, false});
-  if (bridge) bridged_ += dt;
-  Step(acc, gyro, dt, bridge, false);
+  Add(acc, gyro, dt, bridge ? dt : 0, false);
 }
 
 void ImuPreintegration::IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
                                           double dt, bool bridge) {
-  raw_.push_back({acc, gyro, dt, bridge, true});
-  if (bridge) bridged_ += dt;
-  Step(acc, gyro, dt, bridge, true);
+  Add(acc, gyro, dt, bridge ? dt : 0, true);
+}
+
+void ImuPreintegration::Add(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
+                            double gap, bool midpoint) {
+  raw_.push_back({acc, gyro, dt, gap, midpoint});
+  if (gap > 0) bridged_ += dt;
+  Step(acc, gyro, dt, gap, midpoint);
 }
 
 void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas,
-                             double dt, bool bridge, bool midpoint) {
+                             double dt, double gap, bool midpoint) {
   const Eigen::Vector3d a = acc_meas - bias_lin_.acc;
   const Eigen::Vector3d w = gyro_meas - bias_lin_.gyro;
   const Eigen::Vector3d phi = w * dt;
@@ -96,12 +99,15 @@ void ImuPreintegration::Step(const Eigen::Vector3d& acc_meas, const Eigen::Vecto
     const M3 Yt = K * Stt + Stv.transpose();
     const M3 Yv = K * Stv + Svv;
     const M3 G = dR_ * dRk * Jr;  // gyro noise into frame i
-    // A bridged dropout of length dt (one step): an unknown acceleration a (gyro rate w) of
-    // sigma s held over it adds s^2 dt^2 to the velocity (rotation) variance, as white noise
-    // of density s^2 dt does.
-    const double qa = bridge ? config_.bridge_accel_sigma * config_.bridge_accel_sigma
+    // A bridged dropout of length T = gap: an unknown acceleration a (gyro rate w) of sigma s
+    // held over it adds s^2 T^2 to the velocity (rotation) variance. A piece of it (dt < T:
+    // the gap spans keyframes, each interval integrates its share) adds s^2 T dt, as white
+    // noise of density s^2 T does, so that the pieces add up to the whole gap's s^2 T^2 (one
+    // step: s^2 dt^2); their correlation is not represented.
+    const bool bridge = gap > 0;
+    const double qa = bridge ? config_.bridge_accel_sigma * config_.bridge_accel_sigma * gap / dt
                              : noise_.acc_noise * noise_.acc_noise / dt;
-    const double qg = bridge ? config_.bridge_gyro_sigma * config_.bridge_gyro_sigma
+    const double qg = bridge ? config_.bridge_gyro_sigma * config_.bridge_gyro_sigma * gap / dt
                              : noise_.gyro_noise * noise_.gyro_noise / dt;
     const M3 I = M3::Identity();
     cov_i_.block<3, 3>(0, 0) = Stt + (qg * dt2) * G * G.transpose();
@@ -173,6 +179,7 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
                            " ns, before the interval end " + std::to_string(t_to) + " ns");
     }
     const bool gap = next - s[k].t_ns > max_gap_ns;
+    const double gap_s = gap ? (next - s[k].t_ns) * 1e-9 : 0.0;  // the whole dropout
     if (gap && (next - s[k].t_ns) * 1e-9 > config_.bridge_max_gap) {
       return Status::Error("IMU sample " + std::to_string(k) + ": gap of " +
                            std::to_string((next - s[k].t_ns) * 1e-9) +
@@ -189,10 +196,10 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
       // sides bound what the robot did in between better than the last one held.
       const double f = 0.5 * static_cast<double>((a - s[k].t_ns) + (b - s[k].t_ns)) /
                        static_cast<double>(next - s[k].t_ns);
-      IntegrateMidpoint(s[k].acc + f * (s[k + 1].acc - s[k].acc),
-                        s[k].gyro + f * (s[k + 1].gyro - s[k].gyro), (b - a) * 1e-9, gap);
+      Add(s[k].acc + f * (s[k + 1].acc - s[k].acc), s[k].gyro + f * (s[k + 1].gyro - s[k].gyro),
+          (b - a) * 1e-9, gap_s, true);
     } else {
-      Integrate(s[k].acc, s[k].gyro, (b - a) * 1e-9, gap);
+      Add(s[k].acc, s[k].gyro, (b - a) * 1e-9, gap_s, false);
     }
   }
   return Status::Ok();
@@ -201,7 +208,7 @@ Status ImuPreintegration::IntegrateInterval(const std::vector<ImuSample>& s, int
 void ImuPreintegration::Reintegrate(const ImuBias& bias_lin) {
   bias_lin_ = bias_lin;
   Reset();
-  for (const Raw& r : raw_) Step(r.acc, r.gyro, r.dt, r.bridge, r.midpoint);
+  for (const Raw& r : raw_) Step(r.acc, r.gyro, r.dt, r.gap, r.midpoint);
 }
 
 void ImuPreintegration::CorrectedDeltas(const ImuBias& bias, Eigen::Matrix3d* dR,

@@ -54,16 +54,19 @@ struct ImuPreintegrationConfig {
   double max_accel = 2000;  // [m/s^2]
   // A dropout longer than max_gap but at most bridge_max_gap is bridged instead of being an
   // error (an error ends the odometry: every later interval from a keyframe before the gap
-  // crosses it): one step over the gap, the mean of the samples on both sides (midpoint
-  // integration; the last one held with `hold`), whose noise stands for an unknown
-  // acceleration and angular rate of these standard deviations. Measured (docs/ESTIMATOR.md,
-  // Bad input; bench/imu_dropout_bench.sh): 0.5 s dropouts at five points of the 60 s flight
-  // (climb, cruise, braking, the turn at the gate) keep the own-map cross-section within
-  // 0.5 cm RMSE; holding the last sample instead turned the body 50 deg where it turned 8
-  // (braking), and the window diverged at the gate's turn. 1.0 s at cruise diverged later in
-  // the flight either way, hence 0.6 s.
+  // crosses it): one step over the gap (or over its share of an interval), the mean of the
+  // samples on both sides (midpoint integration; the last one held with `hold`), whose noise
+  // stands for an unknown deviation of the mean acceleration and angular rate over the gap
+  // from that, of these standard deviations. On the simulated flights the largest such
+  // deviation over 0.5 s is 0.87 m/s^2 and 1.05 rad/s (hard braking, 17 s flight; 0.49 and
+  // 0.28 on the 60 s flight). Measured (docs/ESTIMATOR.md, Bad input;
+  // bench/imu_dropout_bench.sh): 0.5 s dropouts at five points of the 60 s flight (climb,
+  // cruise, braking, the turn at the gate) keep the own-map cross-section within 0.5 cm RMSE,
+  // 2.3 cm at the end of hard braking on the 17 s flight; holding the last sample instead
+  // turned the body 50 deg where it turned 8 (braking), and the window diverged at the gate's
+  // turn. 1.0 s at cruise diverged later in the flight either way, hence 0.6 s.
   double bridge_max_gap = 0.6;           // [s]; <= max_gap: never bridge
-  double bridge_accel_sigma = 5.0;       // [m/s^2]
+  double bridge_accel_sigma = 1.0;       // [m/s^2]
   double bridge_gyro_sigma = 1.0;        // [rad/s]
   std::string integration = "midpoint";  // midpoint | hold (see the top of this file)
   bool IsValid(std::string* why) const {
@@ -160,12 +163,14 @@ class ImuPreintegration {
   struct Raw {
     Eigen::Vector3d acc, gyro;
     double dt;
-    bool bridge;
+    double gap;  // > 0: a piece of a bridged dropout this long [s]
     bool midpoint;
   };
   void Reset();
+  void Add(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt, double gap,
+           bool midpoint);
   void Step(const Eigen::Vector3d& acc_meas, const Eigen::Vector3d& gyro_meas, double dt,
-            bool bridge, bool midpoint);
+            double gap, bool midpoint);
 
   ImuNoise noise_;
   ImuBias bias_lin_;

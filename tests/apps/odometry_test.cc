@@ -272,14 +272,13 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
 // IMU dropouts in flight on the 17 s flight (samples removed from the CSV), bridged by default
 // up to imu.bridge_max_gap (0.6 s): the odometry runs through them and logs the bridge. One of
 // 0.2 s in fast flight (6.0-6.2 s, ~3 m/s): its cross-section error stays within issue 6's 3 cm
-// (measured 1.31 / 0.79 cm RMSE; 1.45 / 2.55 with the last sample held over the gap instead of
-// the mean of the samples on both sides). One of 0.5 s at the end of hard braking (8.0-8.5 s, 1.8
-// rad/s of pitch rate when it starts, 8 deg of turn over the gap): within 3 cm of the estimate's
-// own map (measured 0.91 / 2.22 cm; in the world frame 2.07 / 4.35, the axial error tilting it; the
-// last sample held over the gap instead turns the body 50 deg: own map 44.6 / 47.2 cm).
-// One of 1.0 s is longer than the bridge: the scans after it are logged skips naming the gap
-// (the preintegration from the last keyframe before it always crosses it), the run ends
-// normally with what came before.
+// (measured 1.75 / 0.61 cm RMSE). One of 0.5 s at the end of hard braking (8.0-8.5 s, 1.8 rad/s
+// of pitch rate when it starts, 8 deg of turn over the gap): within 3 cm of the estimate's own
+// map (measured 0.71 / 2.52 cm; in the world frame 2.15 / 3.62, the axial error tilting it).
+// Until 2026-12-25 the last sample was held over the gap: 1.45 / 2.55 cm for the first, and the
+// second turned the body 50 deg and diverged (own map 44.6 / 47.2 cm). One of 1.0 s is longer
+// than the bridge: the scans after it are logged skips naming the gap (the preintegration from
+// the last keyframe before it always crosses it), the run ends normally with what came before.
 TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";

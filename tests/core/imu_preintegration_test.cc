@@ -285,6 +285,8 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   // acceleration / rate (bridge sigmas 5 m/s^2, 1 rad/s).
   ImuPreintegrationConfig bridge;
   bridge.bridge_max_gap = 2;
+  bridge.bridge_accel_sigma = 5;
+  bridge.bridge_gyro_sigma = 1;
   ImuPreintegration bridged(Noise(), ImuBias{}, bridge);
   ASSERT_TRUE(bridged.IntegrateInterval(gap, 1'000'000'000LL, 1'140'000'000LL).ok());
   EXPECT_NEAR(bridged.bridged(), 0.105, 1e-12);
@@ -305,6 +307,13 @@ TEST(ImuPreintegration, IntervalClippingAndBadInput) {
   ImuPreintegration plain(Noise(), ImuBias{});
   ASSERT_TRUE(plain.IntegrateInterval(s, 1'000'000'000LL, 1'040'000'000LL).ok());
   EXPECT_LT(plain.covariance()(6, 6), 1e-3 * C(6, 6));
+  // A piece of the dropout (the 0.055 s from 1.075 s to sample 6: the gap spans keyframes)
+  // adds its share, sigma^2 T dt, so that the pieces add up to the whole gap's (sigma T)^2.
+  ImuPreintegration piece(Noise(), ImuBias{}, bridge);
+  ASSERT_TRUE(piece.IntegrateInterval(gap, 1'075'000'000LL, 1'130'000'000LL).ok());
+  EXPECT_NEAR(piece.bridged(), 0.055, 1e-12);
+  EXPECT_NEAR(piece.covariance()(6, 6), 25 * 0.105 * 0.055, 0.01 * 25 * 0.105 * 0.055);
+  EXPECT_NEAR(piece.covariance()(0, 0), 1 * 0.105 * 0.055, 0.01 * 0.105 * 0.055);
   bridged.Reintegrate(ImuBias{});  // keeps the bridged step as a bridge
   EXPECT_NEAR(bridged.covariance()(6, 6), C(6, 6), 1e-12);
   // Bridged by default (bridge_max_gap 0.6 s) too; not beyond bridge_max_gap, nor with it at
