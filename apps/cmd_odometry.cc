@@ -395,6 +395,7 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
                             {"imu_errors", stats.imu_errors},
                             {"map_knots", est.map().size()},
                             {"interrupted", stats.interrupted},
+                            {"lost", est.lost()},  // why the estimate was given up, if so
                             {"window_wall_s", stats.wall_s},
                             {"latency", Latency(reports)}};
   if (images) {

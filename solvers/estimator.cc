@@ -639,6 +639,7 @@ void Estimator::AddKnotsFromMap() {
 
 Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   const auto t_start = Clock::now();
+  if (!lost_.empty()) return Status::Error(lost_);
   if (scan.points.empty()) return Status::Error("empty scan");
   const double sweep = 1.0 / std::max(1.0, lidar_calib_.rate);
   const int64_t t = scan.t_ns, t_end = t + static_cast<int64_t>(sweep * 1e9);
@@ -768,6 +769,27 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->keyframe = true;
   const auto t_solve = Clock::now();
   SolveWindow(rep);
+  // Failure detection (VINS-Fusion and LIO-SAM have theirs): a body outside the tube its own
+  // map describes is no state a robot can be in. It follows an IMU the lidar cannot
+  // contradict any more (a 0.5 s spike of 20 m/s^2 threw the prediction 2.5 m sideways, out
+  // of the 1.5 m tube, and the window then wrote poses 80 m off) or a window that diverged
+  // (a 1.0 s dropout bridged: 3 m off 35 s later, every scan's points unassociated). Rather
+  // than write such poses on, the odometry ends here with a clear error, as after an IMU
+  // dropout longer than the bridge; this keyframe is dropped, the ones before it are kept.
+  if (!starting) {
+    const Eigen::Vector3d p = kf->state.T_W_B().p;
+    const SpinePoint sp = map_.ClosestPoint(p);
+    if (!sp.beyond_end && sp.radius > 0 && sp.distance > sp.radius) {
+      lost_ = fmt::format(
+          "the estimate left the tunnel at {:.3f} s (the body {:.2f} m from its map's spine at "
+          "s = {:.1f} m, radius {:.2f} m): the odometry ends there, later scans are not used",
+          t * 1e-9, sp.distance, sp.s, sp.radius);
+      spdlog::error("{}", lost_);
+      store_.RemoveKeyframe(kf->state.t_ns);
+      window_.pop_back();
+      return Status::Error(lost_);
+    }
+  }
   kf->T_realtime = kf->state.T_W_B();
   if (const WallState* w = rep->wall_id >= 0 ? store_.wall(rep->wall_id) : nullptr) {
     rep->wall_distance = w->n().dot(kf->T_realtime.p) - w->d();

@@ -398,6 +398,9 @@ class Estimator {
   std::vector<ScanReport> TakeReports();
 
   bool initialised() const { return initialised_; }
+  // Why the estimate was given up (the newest pose left the tunnel), empty while it holds.
+  // Every later scan is then a logged skip with this reason; what came before is kept.
+  const std::string& lost() const { return lost_; }
   // The newest keyframe's state (nullopt before initialisation).
   std::optional<KeyframeEstimate> LatestState() const;
   // The world map: frozen knots and the window's current ones.
@@ -493,6 +496,7 @@ class Estimator {
   std::vector<ScanReport> reports_;
 
   bool initialised_ = false;
+  std::string lost_;  // see lost()
   StateStore store_;
   std::deque<std::unique_ptr<Keyframe>> window_;
   std::vector<std::unique_ptr<Keyframe>> history_;  // marginalised keyframes

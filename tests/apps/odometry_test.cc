@@ -279,6 +279,7 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
 // second turned the body 50 deg and diverged (own map 44.6 / 47.2 cm). One of 1.0 s is longer
 // than the bridge: the scans after it are logged skips naming the gap (the preintegration from
 // the last keyframe before it always crosses it), the run ends normally with what came before.
+// So does a spike that throws the estimate out of the tunnel (below).
 TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";
@@ -354,6 +355,64 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
   EXPECT_NE(r.out.find("exceeds max_gap"), std::string::npos) << r.out;
   EXPECT_GT(poses_after(top + "/est/trajectory.tum", 6.0), 5);  // until the dropout
   EXPECT_EQ(poses_after(top + "/est/trajectory.tum", 9.0), 0);
+  EXPECT_EQ(ReadJson(top + "/est/summary.json")["lost"], "");
+
+  // An IMU spike the lidar cannot contradict: +20 m/s^2 along y over 6.0-6.5 s (within
+  // imu.max_accel, so no sample is refused) throws the estimate sideways, out of the 1.5 m
+  // tube by 6.4 s. The odometry ends where the body leaves the tube, with a clear error, instead
+  // of writing poses outside the tunnel (80 m off before). No pose written is off by more than
+  // the tube's radius; before the spike they are within the 3 cm RMSE of the own map (the
+  // window's last ones are pulled along: measured 1.5 cm at 6.0 s); the two written within the
+  // spike are 35 and 84 cm off (weak: a fit-consistency test would end it sooner).
+  {
+    std::ofstream out(csv);
+    for (const std::string& l : lines) {
+      const long long t = l.empty() || l[0] == '#' ? -1 : std::atoll(l.c_str());
+      if (t > 6'000'000'000LL && t < 6'500'000'000LL) {
+        std::vector<std::string> f;
+        std::stringstream in(l);
+        for (std::string x; std::getline(in, x, ',');) f.push_back(x);
+        ASSERT_EQ(f.size(), 7u) << l;  // t, gyro xyz, acc xyz
+        f[5] = std::to_string(std::stod(f[5]) + 20);
+        out << f[0];
+        for (size_t i = 1; i < f.size(); ++i) out << "," << f[i];
+        out << "\n";
+      } else {
+        out << l << "\n";
+      }
+    }
+  }
+  r = Exec("odometry " + ds + " --out " + top + "/spike --max-duration 12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("left the tunnel"), std::string::npos) << r.out;
+  EXPECT_NE(ReadJson(top + "/spike/summary.json")["lost"].get<std::string>().find("6.400 s"),
+            std::string::npos);
+  EXPECT_GT(poses_after(top + "/spike/trajectory.tum", 5.0), 5);
+  EXPECT_EQ(poses_after(top + "/spike/trajectory.tum", 7.0), 0);
+  cross_section(top + "/spike");  // writes own_map_errors.csv
+  double before = 0, farthest = 0;
+  int n_before = 0, n = 0;
+  {
+    std::ifstream in(top + "/spike/evaluation/own_map_errors.csv");
+    std::string l;
+    std::getline(in, l);  // t,axial_travelled,y,z,...
+    for (; std::getline(in, l); ++n) {
+      double t, s, y, z;
+      ASSERT_EQ(std::sscanf(l.c_str(), "%lf,%lf,%lf,%lf", &t, &s, &y, &z), 4) << l;
+      farthest = std::max(farthest, std::hypot(y, z));
+      if (t <= 6.0) {
+        before += y * y + z * z;
+        ++n_before;
+      }
+    }
+  }
+  ASSERT_GT(n_before, 20);
+  std::printf(
+      "IMU spike: %d poses, %d after 6.0 s; own-map cross-section before it %.2f cm RMSE, "
+      "farthest pose %.2f m off in the cross-section\n",
+      n, n - n_before, 100 * std::sqrt(before / n_before), farthest);
+  EXPECT_LE(std::sqrt(before / n_before), 0.03);
+  EXPECT_LT(farthest, 1.5);  // the tube's radius
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off
