@@ -251,7 +251,7 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
     std::ofstream f(out + "/timing.csv");
     f << "t_ns,keyframe,frontend_ms,solve_ms,marginalize_ms,total_ms,iterations,residuals,"
          "knots_fitted,map_knots,associate_ms,ceres_ms,observability_ms,still,tag_observations,"
-         "tags_gated,wall_points,wall_id,wall_distance,skipped\n";
+         "tags_gated,wall_points,wall_id,wall_distance,fit_offset,skipped\n";
     for (const ScanReport& r : reports) {
       std::string why = r.skipped;
       std::replace(why.begin(), why.end(), ',', ';');
@@ -260,7 +260,7 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
         << r.association.added << ',' << r.knots_fitted << ',' << r.map_knots << ','
         << r.associate_ms << ',' << r.ceres_ms << ',' << r.observability_ms << ',' << int(r.still)
         << ',' << r.tag_observations << ',' << r.tags_gated << ',' << r.wall_points << ','
-        << r.wall_id << ',' << r.wall_distance << ",\"" << why << "\"\n";
+        << r.wall_id << ',' << r.wall_distance << ',' << r.fit_offset << ",\"" << why << "\"\n";
     }
   }
   {

@@ -776,6 +776,11 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   // (a 1.0 s dropout bridged: 3 m off 35 s later, every scan's points unassociated). Rather
   // than write such poses on, the odometry ends here with a clear error, as after an IMU
   // dropout longer than the bridge; this keyframe is dropped, the ones before it are kept.
+  for (const FittedKnot& k : fit.knots) {
+    if (k.index != 0 || starting) continue;
+    const SpinePoint sc = map_.ClosestPoint(kf->state.T_W_B() * (T_B_L_ * k.knot.r));
+    if (!sc.beyond_end) rep->fit_offset = sc.distance;
+  }
   if (!starting) {
     const Eigen::Vector3d p = kf->state.T_W_B().p;
     const SpinePoint sp = map_.ClosestPoint(p);

@@ -347,6 +347,10 @@ struct ScanReport {
   // The body's distance to that wall (n . p - d) right after this scan's solve: what the robot
   // knew then (the final estimate moves the wall, not the marginalised poses) [m]; NaN none.
   double wall_distance = std::numeric_limits<double>::quiet_NaN();
+  // The tube this scan sees (its fitted root knot's centre, a measurement of the scan alone)
+  // from the map's spine, with the pose as solved [m]; NaN none. Centimetres while lidar and
+  // estimate agree.
+  double fit_offset = std::numeric_limits<double>::quiet_NaN();
   std::optional<Observability> observability;
 };
 

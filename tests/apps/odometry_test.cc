@@ -413,6 +413,31 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
       n, n - n_before, 100 * std::sqrt(before / n_before), farthest);
   EXPECT_LE(std::sqrt(before / n_before), 0.03);
   EXPECT_LT(farthest, 1.5);  // the tube's radius
+  // timing.csv's fit_offset (the tube the scan sees, from the map at the solved pose) shows
+  // the disagreement: centimetres before the spike (24 seeds of the 60 s flight: p99 6 cm, max
+  // 20 cm), 22 / 61 / 119 / 197 cm at 6.1-6.4 s.
+  {
+    std::ifstream in(top + "/spike/timing.csv");
+    std::string l;
+    std::getline(in, l);
+    int k = 0;  // the fit_offset column
+    for (std::stringstream hs(l); std::getline(hs, l, ',') && l != "fit_offset";) ++k;
+    double quiet = 0, last = 0;
+    for (std::string row; std::getline(in, row);) {
+      std::stringstream rs(row);
+      std::vector<std::string> c;
+      for (std::string x; std::getline(rs, x, ',');) c.push_back(x);
+      ASSERT_GT(c.size(), static_cast<size_t>(k)) << row;
+      const double t = std::atof(c[0].c_str()) * 1e-9, d = std::atof(c[k].c_str());
+      if (c[k] == "nan") continue;
+      if (t < 6.0) quiet = std::max(quiet, d);
+      last = d;
+    }
+    std::printf("fit_offset: max %.3f m before the spike, %.3f m at the last keyframe\n", quiet,
+                last);
+    EXPECT_LT(quiet, 0.1);
+    EXPECT_GT(last, 0.3);
+  }
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off
