@@ -44,6 +44,22 @@ RunResult Exec(const std::string& args, const std::string& prefix = "") {
   return tunnelsam::test::RunCli(args, prefix);
 }
 
+// The fields of one line of our CSV outputs (no quoting needed: their writers replace commas in
+// text fields).
+std::vector<std::string> Fields(const std::string& line) {
+  std::vector<std::string> f;
+  std::stringstream in(line);
+  for (std::string x; std::getline(in, x, ',');) f.push_back(x);
+  return f;
+}
+
+// The index of `name` among a CSV header line's fields (-1: none).
+int Column(const std::string& header, const std::string& name) {
+  const std::vector<std::string> f = Fields(header);
+  const auto it = std::find(f.begin(), f.end(), name);
+  return it == f.end() ? -1 : static_cast<int>(it - f.begin());
+}
+
 nlohmann::json ReadJson(const std::string& path) {
   std::ifstream f(path);
   return nlohmann::json::parse(f);
@@ -147,15 +163,8 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     std::ifstream t(top + "/batch/window/timing.csv");
     std::string line;
     std::getline(t, line);
-    auto column = [](const std::string& row, int k) {
-      std::stringstream ss(row);
-      std::string c;
-      for (int i = 0; i <= k && std::getline(ss, c, ','); ++i) {
-      }
-      return c;
-    };
-    int k = 0;  // the `still` column
-    for (std::stringstream hs(line); std::getline(hs, line, ',') && line != "still";) ++k;
+    const int k = Column(line, "still");
+    ASSERT_GE(k, 0) << line;
     // The true speed at each keyframe time (nearest ground-truth sample, 200 Hz).
     std::vector<std::pair<int64_t, double>> speed;
     {
@@ -175,9 +184,10 @@ TEST(Odometry, WindowBatchAndEvaluateOnASimulatedFlight) {
     int still = 0;
     double fastest_still = 0;
     while (std::getline(t, line)) {
-      if (column(line, k) != "1") continue;
+      const std::vector<std::string> c = Fields(line);
+      if (static_cast<int>(c.size()) <= k || c[k] != "1") continue;
       ++still;
-      const int64_t t_ns = std::stoll(column(line, 0));
+      const int64_t t_ns = std::stoll(c[0]);
       auto it = std::lower_bound(speed.begin(), speed.end(), std::make_pair(t_ns, -1.0));
       ASSERT_NE(it, speed.end());
       fastest_still = std::max(fastest_still, it->second);
@@ -369,9 +379,7 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
     for (const std::string& l : lines) {
       const long long t = l.empty() || l[0] == '#' ? -1 : std::atoll(l.c_str());
       if (t > 6'000'000'000LL && t < 6'500'000'000LL) {
-        std::vector<std::string> f;
-        std::stringstream in(l);
-        for (std::string x; std::getline(in, x, ',');) f.push_back(x);
+        std::vector<std::string> f = Fields(l);
         ASSERT_EQ(f.size(), 7u) << l;  // t, gyro xyz, acc xyz
         f[5] = std::to_string(std::stod(f[5]) + 20);
         out << f[0];
@@ -420,13 +428,11 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
     std::ifstream in(top + "/spike/timing.csv");
     std::string l;
     std::getline(in, l);
-    int k = 0;  // the fit_offset column
-    for (std::stringstream hs(l); std::getline(hs, l, ',') && l != "fit_offset";) ++k;
+    const int k = Column(l, "fit_offset");
+    ASSERT_GE(k, 0) << l;
     double quiet = 0, last = 0;
     for (std::string row; std::getline(in, row);) {
-      std::stringstream rs(row);
-      std::vector<std::string> c;
-      for (std::string x; std::getline(rs, x, ',');) c.push_back(x);
+      const std::vector<std::string> c = Fields(row);
       ASSERT_GT(c.size(), static_cast<size_t>(k)) << row;
       const double t = std::atof(c[0].c_str()) * 1e-9, d = std::atof(c[k].c_str());
       if (c[k] == "nan") continue;
