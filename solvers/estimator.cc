@@ -769,18 +769,19 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->keyframe = true;
   const auto t_solve = Clock::now();
   SolveWindow(rep);
-  // Failure detection (VINS-Fusion and LIO-SAM have theirs): a body outside the tube its own
-  // map describes is no state a robot can be in. It follows an IMU the lidar cannot
-  // contradict any more (a 0.5 s spike of 20 m/s^2 threw the prediction 2.5 m sideways, out
-  // of the 1.5 m tube, and the window then wrote poses 80 m off) or a window that diverged
-  // (a 1.0 s dropout bridged: 3 m off 35 s later, every scan's points unassociated). Rather
-  // than write such poses on, the odometry ends here with a clear error, as after an IMU
-  // dropout longer than the bridge; this keyframe is dropped, the ones before it are kept.
+  // ScanReport::fit_offset: the scan's own root knot against the map at the solved pose.
   for (const FittedKnot& k : fit.knots) {
     if (k.index != 0 || starting) continue;
     const SpinePoint sc = map_.ClosestPoint(kf->state.T_W_B() * (T_B_L_ * k.knot.r));
     if (!sc.beyond_end) rep->fit_offset = sc.distance;
   }
+  // Failure detection (VINS-Fusion and LIO-SAM have theirs): a body outside the tube its own
+  // map describes is no state a robot can be in. It follows an IMU the lidar cannot
+  // contradict any more (a 0.5 s spike of 20 m/s^2 threw the prediction 2.5 m sideways, out
+  // of the 1.5 m tube, and the window then wrote poses 80 m off) or a window that diverged
+  // (a 1.0 s dropout bridged: 1.6 m from the spine 33 s later). Rather
+  // than write such poses on, the odometry ends here with a clear error, as after an IMU
+  // dropout longer than the bridge; this keyframe is dropped, the ones before it are kept.
   if (!starting) {
     const Eigen::Vector3d p = kf->state.T_W_B().p;
     const SpinePoint sp = map_.ClosestPoint(p);
