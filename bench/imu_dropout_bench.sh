@@ -4,7 +4,8 @@
 # mav0/imu0/data.csv over short intervals at different phases of the flight (climb, cruise,
 # braking, hover, the turn at the gate), with the defaults (dropouts up to imu.bridge_max_gap
 # = 0.6 s bridged; longer ones end the odometry) and, for the last row, imu.bridge_max_gap 1.1
-# (a 1.0 s dropout bridged). `evaluate`
+# (a 1.0 s dropout bridged); the spike row adds 20 m/s^2 to the y acceleration over its interval
+# instead of removing samples (the estimate leaves the tube and the odometry ends). `evaluate`
 # on each: world cross-section y / z RMSE, own-map y / z RMSE, axial RMSE, keyframes.
 # Usage: bash bench/imu_dropout_bench.sh [work dir]
 set -euo pipefail
@@ -26,8 +27,13 @@ one() {  # name flight t0 t1 max-duration [config]
   mkdir -p "$D/flight/mav0/imu0"
   for x in calib dataset.yaml simulation.yaml groundtruth; do ln -s "$S/$x" "$D/flight/$x"; done
   for x in lidar0 state_groundtruth_estimate0; do ln -s "$S/mav0/$x" "$D/flight/mav0/$x"; done
-  awk -F, -v a="$t0" -v b="$t1" '/^#/ || !($1 > a * 1e9 && $1 < b * 1e9)' \
-    "$S/mav0/imu0/data.csv" > "$D/flight/mav0/imu0/data.csv"
+  if [[ $name == spike* ]]; then  # +20 m/s^2 along y instead of a dropout
+    awk -F, -v a="$t0" -v b="$t1" 'BEGIN { OFS = "," } !/^#/ && $1 > a * 1e9 && $1 < b * 1e9 \
+      { $6 += 20 } { print }' "$S/mav0/imu0/data.csv" > "$D/flight/mav0/imu0/data.csv"
+  else
+    awk -F, -v a="$t0" -v b="$t1" '/^#/ || !($1 > a * 1e9 && $1 < b * 1e9)' \
+      "$S/mav0/imu0/data.csv" > "$D/flight/mav0/imu0/data.csv"
+  fi
   "$T" ${cfg:+--config "$cfg"} odometry "$D/flight" --out "$D/est" --max-duration "$maxd" \
     > "$D/odometry.log" 2>&1 || true
   "$T" evaluate "$D/est" --gt "$D/flight" --no-plots > "$D/evaluate.log" 2>&1 || true
@@ -43,6 +49,7 @@ RUNS=(
   "cruise_15.0_0.5 60 15.0 15.5 100 -" "braking_25.0_0.5 60 25.0 25.5 100 -"
   "gate_turn_31.0_0.5 60 31.0 31.5 100 -" "cruise_45.0_0.5 60 45.0 45.5 100 -"
   "cruise_15.0_1.0 60 15.0 16.0 100 -" "cruise_15.0_1.0_bridge_1.1 60 15.0 16.0 100 $W/bridge11.yaml"
+  "spike_6.0_0.5 17 6.0 6.5 14 -"
 )
 NAMES=()
 for ((i = 0; i < ${#RUNS[@]}; i += 2)); do  # two at a time (two cores)
