@@ -50,8 +50,8 @@ void ImuPreintegration::Integrate(const Eigen::Vector3d& acc, const Eigen::Vecto
 }
 
 void ImuPreintegration::IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro,
-                                          double dt, bool bridge) {
-  Add(acc, gyro, dt, bridge ? dt : 0, true);
+                                          double dt) {
+  Add(acc, gyro, dt, 0, true);
 }
 
 void ImuPreintegration::Add(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,

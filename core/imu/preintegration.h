@@ -116,10 +116,8 @@ class ImuPreintegration {
   void Integrate(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
                  bool bridge = false);
   // One midpoint step: acc and gyro are the measurements' means over the step (bias not yet
-  // removed); the acceleration is rotated by the rotation at the step's middle. `bridge`: a
-  // step across a dropout, with the bridge sigmas.
-  void IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt,
-                         bool bridge = false);
+  // removed); the acceleration is rotated by the rotation at the step's middle.
+  void IntegrateMidpoint(const Eigen::Vector3d& acc, const Eigen::Vector3d& gyro, double dt);
   // Seconds of bridged dropouts in this interval.
   double bridged() const { return bridged_; }
 
