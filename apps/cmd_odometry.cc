@@ -323,6 +323,19 @@ nlohmann::json Latency(const std::vector<ScanReport>& reports) {
   return Percentiles(ms);
 }
 
+// window.restart: when each estimate was given up, why, and when it was re-localised.
+nlohmann::json Restarts(const Estimator& est) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const Estimator::Restart& r : est.restarts()) {
+    out.push_back(
+        {{"lost_at_s", r.lost_t_ns * 1e-9},
+         {"relocalised_at_s", r.relocalised_t_ns > 0 ? nlohmann::json(r.relocalised_t_ns * 1e-9)
+                                                     : nlohmann::json(nullptr)},
+         {"reason", r.reason}});
+  }
+  return out;
+}
+
 }  // namespace
 
 int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
@@ -396,6 +409,7 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
                             {"map_knots", est.map().size()},
                             {"interrupted", stats.interrupted},
                             {"lost", est.lost()},  // why the estimate was given up, if so
+                            {"restarts", Restarts(est)},
                             {"window_wall_s", stats.wall_s},
                             {"latency", Latency(reports)}};
   if (images) {

@@ -3,10 +3,12 @@
 # (17 s to 14 s, and the 60 s flight; seed 1, no cameras) with IMU samples removed from
 # mav0/imu0/data.csv over short intervals at different phases of the flight (climb, cruise,
 # braking, hover, the turn at the gate), with the defaults (dropouts up to imu.bridge_max_gap
-# = 0.6 s bridged; longer ones end the odometry) and, for the last row, imu.bridge_max_gap 1.1
-# (a 1.0 s dropout bridged); the spike row adds 20 m/s^2 to the y acceleration over its interval
-# instead of removing samples (the estimate leaves the tube and the odometry ends). `evaluate`
-# on each: world cross-section y / z RMSE, own-map y / z RMSE, axial RMSE, keyframes.
+# = 0.6 s bridged; longer ones restart: re-localised on the map, window.restart), without the
+# restart (the odometry ends), and with imu.bridge_max_gap 1.1 (a 1.0 s dropout bridged); the
+# spike rows add 20 m/s^2 to the y acceleration over their interval instead of removing
+# samples (the estimate leaves the tube: the odometry ends, or with
+# window.restart_after_loss restarts). `evaluate` on each: world cross-section y / z RMSE,
+# own-map y / z RMSE, axial RMSE, keyframes, restarts.
 # Usage: bash bench/imu_dropout_bench.sh [work dir]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,6 +21,8 @@ for dur in 17 60; do
     --cameras 0 --out "$W/flight_$dur" > "$W/simulate_$dur.log" 2>&1
 done
 printf "imu:\n  bridge_max_gap: 1.1\n" > "$W/bridge11.yaml"
+printf "window:\n  restart: false\n" > "$W/no_restart.yaml"
+printf "window:\n  restart_after_loss: true\n" > "$W/restart_after_loss.yaml"
 one() {  # name flight t0 t1 max-duration [config]
   local name=$1 src=$W/flight_$2 t0=$3 t1=$4 maxd=$5 cfg=${6:-}
   local D="$W/$name" S
@@ -48,8 +52,11 @@ RUNS=(
   "cruise_45.0 60 45.0 45.2 100 -" "climb_3.0_0.5 60 3.0 3.5 100 -"
   "cruise_15.0_0.5 60 15.0 15.5 100 -" "braking_25.0_0.5 60 25.0 25.5 100 -"
   "gate_turn_31.0_0.5 60 31.0 31.5 100 -" "cruise_45.0_0.5 60 45.0 45.5 100 -"
-  "cruise_15.0_1.0 60 15.0 16.0 100 -" "cruise_15.0_1.0_bridge_1.1 60 15.0 16.0 100 $W/bridge11.yaml"
-  "spike_6.0_0.5 17 6.0 6.5 14 -"
+  "cruise_15.0_1.0 60 15.0 16.0 100 -" "cruise_15.0_1.0_no_restart 60 15.0 16.0 100 $W/no_restart.yaml"
+  "cruise_15.0_1.0_bridge_1.1 60 15.0 16.0 100 $W/bridge11.yaml" "cruise_15.0_2.0 60 15.0 17.0 100 -"
+  "braking_25.0_1.0 60 25.0 26.0 100 -" "gate_turn_31.0_1.0 60 31.0 32.0 100 -"
+  "cruise_45.0_1.0 60 45.0 46.0 100 -" "braking_8.0_1.0 17 8.0 9.0 14 -"
+  "spike_6.0_0.5 17 6.0 6.5 14 -" "spike_6.0_0.5_restart_after_loss 17 6.0 6.5 14 $W/restart_after_loss.yaml"
 )
 NAMES=()
 for ((i = 0; i < ${#RUNS[@]}; i += 2)); do  # two at a time (two cores)
@@ -66,18 +73,21 @@ echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs)"
 import json, sys
 w, rows = sys.argv[1], sys.argv[2:]
 print("| run (flight phase, dropout start [s], length if not 0.2 s) | world y / z [cm] | "
-      "own map y / z [cm] | axial [cm] | keyframes |")
-print("|---|---|---|---|---|")
+      "own map y / z [cm] | axial [cm] | keyframes | restarts (re-localised at [s]) |")
+print("|---|---|---|---|---|---|")
 for r in rows:
     try:
         e = json.load(open(f"{w}/{r}/est/evaluation/summary.json"))
         s = json.load(open(f"{w}/{r}/est/summary.json"))
     except (OSError, ValueError) as ex:
-        print(f"| {r} | failed: {ex} | | | |")
+        print(f"| {r} | failed: {ex} | | | | |")
         continue
     o = e["own_map"]
     print(f"| {r} | {100 * e['cross_section_y_m']['rmse']:.2f} / "
           f"{100 * e['cross_section_z_m']['rmse']:.2f} | {100 * o['cross_section_y_m']['rmse']:.2f}"
           f" / {100 * o['cross_section_z_m']['rmse']:.2f} | {100 * e['axial_m']['rmse']:.1f} | "
-          f"{s.get('keyframes', '?')} |")
+          f"{s.get('keyframes', '?')} | "
+          + (", ".join(f"{r['relocalised_at_s']:.1f}" if r['relocalised_at_s'] is not None
+                       else "never" for r in s.get('restarts', [])) or "-")
+          + (f" (ended: {s['lost'][:40]})" if s.get('lost') else "") + " |")
 PY

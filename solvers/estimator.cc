@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 #include <spdlog/spdlog.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -59,14 +60,16 @@ bool WindowConfig::IsValid(std::string* why) const {
       !(init_velocity_sigma > 0) || !(init_acc_bias_sigma > 0) || !(init_gyro_bias_sigma >= 0) ||
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
       !(zupt_max_rate >= 0) || !(zupt_max_accel >= 0) ||
-      !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1)) {
+      !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1) || max_restarts < 0 ||
+      !(restart_axial_sigma > 0) || !(restart_cross_sigma > 0) || !(restart_roll_sigma > 0) ||
+      !(restart_axis_sigma > 0) || !(restart_velocity_sigma > 0) || !(restart_max_accel > 0)) {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
-          "max_solve_time, max_initial_trust_region and sigmas > 0, max_span >= 0, "
-          "reassociate_tolerance, fit_chord, zupt_max_rate and zupt_max_accel >= 0, "
-          "trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
-          "min_knot_inlier_fraction in [0, 1]";
+          "max_solve_time, max_initial_trust_region, sigmas and restart_max_accel > 0, "
+          "max_span >= 0, reassociate_tolerance, fit_chord, zupt_max_rate and zupt_max_accel "
+          ">= 0, trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
+          "min_knot_inlier_fraction in [0, 1], max_restarts >= 0";
     }
     return false;
   }
@@ -125,6 +128,18 @@ struct Estimator::Keyframe {
   std::unique_ptr<ImuPreintegration> pim;  // from the previous keyframe (null for the first)
   Pose T_realtime;
   bool first = false;  // carries the initial priors
+  // A restart's re-localised keyframe (no IMU factor from the one before): its priors.
+  struct RestartPrior {
+    Pose T;
+    Matrix6d S;  // PosePriorFactor's sqrt information
+    Eigen::Vector3d v = Eigen::Vector3d::Zero();
+    double sigma_v = 1;
+    ImuBias bias;
+  };
+  std::optional<RestartPrior> restart;
+  // > 0: restarted after an IMU dropout of this long since the previous keyframe, to which
+  // only the bias random walk links it (its bias then has no prior of its own).
+  double gap_dt = 0;
   bool still = false;  // the IMU was still around it: zero velocity
   std::optional<Eigen::Matrix<double, 6, 6>> covariance;
   std::optional<Eigen::Matrix<double, 6, 1>> local;  // in the map when it left the window
@@ -650,22 +665,40 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   if (starting) {
     TS_RETURN_IF_ERROR(Initialise(t));
     pred = {window_.back()->state.T_W_B(), window_.back()->state.v_W()};
-  } else {
+  } else if (!restarting_) {
     pim = std::make_unique<ImuPreintegration>(noise_, ImuBias(), config_.imu);
-    TS_RETURN_IF_ERROR(Predict(*window_.back(), t, &pred, pim.get()));
-    if (pim->bridged() > 0) {
+    if (Status st = Predict(*window_.back(), t, &pred, pim.get()); !st.ok()) {
+      // An IMU dropout longer than the bridge (or no IMU from the last keyframe on): nothing
+      // predicts this scan. Restart from it, or end here.
+      const std::string why = "no IMU prediction (" + st.message() + ")";
+      if (!config_.window.restart || !BeginRestart(t, why, false)) {
+        return Status::Error(lost_.empty() ? why : lost_);
+      }
+    } else if (pim->bridged() > 0) {
       spdlog::warn(
           "scan at {:.3f} s: the IMU prediction bridges {:.3f} s of an IMU dropout (one step "
           "with imu.bridge_accel_sigma / bridge_gyro_sigma; imu.bridge_max_gap {} s)",
           t * 1e-9, pim->bridged(), config_.imu.bridge_max_gap);
     }
   }
-  const ImuBias bias = window_.back()->state.Bias();
+  const bool restart = restarting_;
+  if (restart) pim.reset();
+  const ImuBias bias = restart ? restart_from_->bias : window_.back()->state.Bias();
   // IMU de-skew: the predicted motion of L over the sweep at config_.lidar.deskew_steps
   // evenly spaced times (LIO-SAM and FAST-LIO de-skew each point with the IMU's motion at
-  // its own time too), or as one constant twist when 1.
+  // its own time too), or as one constant twist when 1. A restart has no prediction: the
+  // gyro's mean rotation over the sweep only.
   ScanMotion motion;
-  {
+  if (restart) {
+    Eigen::Vector3d w = Eigen::Vector3d::Zero();
+    int n = 0;
+    for (auto it = std::lower_bound(imu_.begin(), imu_.end(), t,
+                                    [](const ImuSample&smp, int64_t x) { return smp.t_ns < x; });
+         it != imu_.end() && it->t_ns <= t_end; ++it, ++n) {
+      w += it->gyro - bias.gyro;
+    }
+    if (n > 0) motion.omega_L = T_B_L_.q.conjugate() * (w / n);
+  } else {
     const Pose T_L0_W = (pred.T_W_B * T_B_L_).Inverse();
     const int n = config_.lidar.deskew_steps;
     motion.steps.push_back({});
@@ -698,9 +731,9 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
       !st.ok()) {
     return reject("preprocessing: " + st.message());
   }
-  const Pose T_W_L = pred.T_W_B * T_B_L_;
   std::optional<Eigen::Vector3d> hint;
-  if (map_.size() >= 2) {
+  if (map_.size() >= 2 && !restart) {
+    const Pose T_W_L = pred.T_W_B * T_B_L_;
     const SpinePoint sp = map_.ClosestPoint(T_W_L.p);
     hint = T_W_L.q.inverse() * sp.tangent;
   }
@@ -722,6 +755,15 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
           f[f.size() / 2], config_.window.min_knot_inlier_fraction));
     }
   }
+  Matrix6d restart_S = Matrix6d::Identity();
+  double restart_sigma_v = 1;
+  if (restart) {
+    if (Status st = Relocalise(fit, t, t_end, &pred, &restart_S, &restart_sigma_v); !st.ok()) {
+      return Status::Error("restarting after " + restarts_.back().reason +
+                           "; not re-localised on this scan: " + st.message());
+    }
+  }
+  const Pose T_W_L = pred.T_W_B * T_B_L_;
   const int before = static_cast<int>(map_.size());
   MapUpdate upd;
   if (Status st = ExtendMap(fit, T_W_L, config_.map_builder, &map_, &upd); !st.ok()) {
@@ -736,7 +778,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   rep->knots_added = static_cast<int>(map_.size()) - before;
   AddKnotsFromMap();
   if (map_.size() < 2) return reject("no map yet");
-  Keyframe* kf = window_.back().get();
+  Keyframe* kf = window_.empty() ? nullptr : window_.back().get();
   if (!starting) {
     auto nk = std::make_unique<Keyframe>();
     nk->state.t_ns = t;
@@ -744,6 +786,10 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     nk->state.SetVelocity(pred.v_W);
     nk->state.SetBias(bias);
     nk->pim = std::move(pim);
+    if (restart) {
+      nk->restart = Keyframe::RestartPrior{pred.T_W_B, restart_S, pred.v_W, restart_sigma_v, bias};
+      if (restart_link_) nk->gap_dt = (t - window_.back()->state.t_ns) * 1e-9;
+    }
     window_.push_back(std::move(nk));
     kf = window_.back().get();
   }
@@ -786,15 +832,28 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     const Eigen::Vector3d p = kf->state.T_W_B().p;
     const SpinePoint sp = map_.ClosestPoint(p);
     if (!sp.beyond_end && sp.radius > 0 && sp.distance > sp.radius) {
-      lost_ = fmt::format(
+      const std::string why = fmt::format(
           "the estimate left the tunnel at {:.3f} s (the body {:.2f} m from its map's spine at "
-          "s = {:.1f} m, radius {:.2f} m): the odometry ends there, later scans are not used",
+          "s = {:.1f} m, radius {:.2f} m)",
           t * 1e-9, sp.distance, sp.s, sp.radius);
-      spdlog::error("{}", lost_);
       store_.RemoveKeyframe(kf->state.t_ns);
       window_.pop_back();
+      if (config_.window.restart_after_loss && BeginRestart(t, why, true)) {
+        return Status::Error(why + "; restarting");
+      }
+      if (!config_.window.restart_after_loss) {
+        lost_ = why + ": the odometry ends there, later scans are not used";
+        spdlog::error("{}", lost_);
+      }
       return Status::Error(lost_);
     }
+  }
+  if (restart) {
+    restarting_ = false;
+    restarts_.back().relocalised_t_ns = t;
+    spdlog::warn(
+        "scan at {:.3f} s: re-localised on the map ({:.2f} s after {}); the window starts again",
+        t * 1e-9, (t - restarts_.back().lost_t_ns) * 1e-9, restarts_.back().reason);
   }
   kf->T_realtime = kf->state.T_W_B();
   if (const WallState* w = rep->wall_id >= 0 ? store_.wall(rep->wall_id) : nullptr) {
@@ -862,6 +921,216 @@ int Estimator::AddInitialPriors(FactorSink* sink, KeyframeState* first) const {
          builder_->AddRestGravity(sink, first, rest_f_, rest_dR_, rest_sigma_) +
          builder_->AddStatePrior(sink, first, v0_, b0_, config_.window.init_velocity_sigma,
                                  config_.window.init_acc_bias_sigma, rest_gyro_sigma_);
+}
+
+int Estimator::AddRestartPriors(FactorSink* sink, Keyframe* kf) const {
+  if (!kf->restart) return 0;
+  const Keyframe::RestartPrior& r = *kf->restart;
+  int n = builder_->AddPosePrior(sink, &kf->state, r.T, r.S);
+  if (kf->gap_dt > 0) {  // the bias walks on from the keyframe before the dropout
+    return n + builder_->AddVelocityPrior(sink, &kf->state, r.v, r.sigma_v);
+  }
+  return n + builder_->AddStatePrior(sink, &kf->state, r.v, r.bias, r.sigma_v,
+                                     config_.window.init_acc_bias_sigma, rest_gyro_sigma_);
+}
+
+bool Estimator::BeginRestart(int64_t t_ns, const std::string& reason, bool window_suspect) {
+  if (static_cast<int>(restarts_.size()) >= config_.window.max_restarts) {
+    lost_ = fmt::format(
+        "{}: the odometry ends there, later scans are not used ({} restarts already, "
+        "window.max_restarts)",
+        reason, restarts_.size());
+    spdlog::error("{}", lost_);
+    return false;
+  }
+  // The state to dead-reckon from: the newest keyframe after a dropout. After a loss the
+  // window's states followed the fault for as long as the detector took, and so did the
+  // keyframes that left the window meanwhile; the newest one at least kSuspectLookback older
+  // than the loss is taken (its final solve ended before the fault, unless the detector took
+  // longer than that).
+  constexpr double kSuspectLookback = 2.0;  // [s]
+  const Keyframe* last = nullptr;
+  if (window_suspect) {
+    const int64_t before = t_ns - static_cast<int64_t>(kSuspectLookback * 1e9);
+    for (auto it = history_.rbegin(); it != history_.rend() && !last; ++it) {
+      if ((*it)->state.t_ns <= before) last = it->get();
+    }
+  } else if (!window_.empty()) {
+    last = window_.back().get();
+  }
+  if (restart_from_ && last && last->state.t_ns <= restart_from_->t_ns) last = nullptr;
+  if (last) {
+    const KeyframeState& st = last->state;
+    restart_from_ = LastGood{st.t_ns, {st.T_W_B(), st.v_W()}, st.Bias()};
+  }
+  if (!restart_from_) {
+    lost_ = reason + ": nothing to restart from; the odometry ends there";
+    spdlog::error("{}", lost_);
+    return false;
+  }
+  restarting_ = true;
+  restarts_.push_back({t_ns, 0, reason});
+  // After a dropout the window stays: its states are sound, the re-localised keyframe joins
+  // it with the bias random walk from the last one (a dropout stops the IMU, not the bias),
+  // and the map's knots and their information stay. After a loss its keyframes go to the
+  // history as they are (the batch re-solves them), each in the map as it is now, and
+  // nothing of the window survives into the new one: its prior holds the faulty states, and
+  // every knot and tag is frozen (seen again, each is a fresh variable, as after a revisit).
+  restart_link_ = !window_suspect && !window_.empty();
+  spdlog::warn("{}: restarting (re-localising the next scans on the map; restart {} of {})", reason,
+               restarts_.size(), config_.window.max_restarts);
+  if (restart_link_) return true;
+  for (auto& kf : window_) {
+    if (map_.size() >= 2) {
+      const Pose T = kf->state.T_W_B();
+      const LocalPosition lp = map_.ToLocal(T.p);
+      Eigen::Matrix<double, 6, 1> l;
+      l << lp.s, lp.y, lp.z, map_.LocalAttitude(lp.s, T.q.toRotationMatrix());
+      kf->local = l;
+    }
+    history_.push_back(std::move(kf));
+  }
+  window_.clear();
+  prior_.reset();
+  prior_blocks_.clear();
+  absorbed_pairs_.clear();
+  absorbed_triples_.clear();
+  for (const auto& [id, k] : store_.knots()) {
+    if (frozen_.insert(id).second) knot_priors_.erase(id);
+  }
+  for (const auto& [id, tg] : store_.tags()) frozen_tags_.insert(id);
+  trust_region_ = 0;
+  return true;
+}
+
+Status Estimator::Relocalise(const KnotFitResult& fit, int64_t t_ns, int64_t t_end_ns, NavState* x,
+                             Matrix6d* S_pose, double* sigma_v) const {
+  const LastGood& from = *restart_from_;
+  // Tilt: the mean specific force over the sweep is gravity when the robot does not
+  // accelerate (a multirotor's acceleration tilts it by atan(a / g) against this).
+  Eigen::Vector3d f = Eigen::Vector3d::Zero();
+  int n = 0;
+  for (auto it = std::lower_bound(imu_.begin(), imu_.end(), t_ns,
+                                  [](const ImuSample&smp, int64_t v) { return smp.t_ns < v; });
+       it != imu_.end() && it->t_ns <= t_end_ns; ++it, ++n) {
+    f += it->acc - from.bias.acc;
+  }
+  if (n < 3) return Status::Error(fmt::format("{} IMU samples over the sweep", n));
+  f /= n;
+  if (!(std::abs(f.norm() - kGravity) <= config_.window.restart_max_accel)) {
+    return Status::Error(
+        fmt::format("the mean specific force over the sweep is {:.2f} m/s^2, not gravity within "
+                    "window.restart_max_accel {} m/s^2",
+                    f.norm(), config_.window.restart_max_accel));
+  }
+  const FittedKnot* root = nullptr;
+  for (const FittedKnot& k : fit.knots) {
+    if (k.index == 0) root = &k;
+  }
+  if (!root) return Status::Error("the scan's fit has no root knot");
+  const WindowConfig& w = config_.window;
+  // Dead reckoning along the map: the last keyframe's arc length and axial speed.
+  const LocalPosition lp = map_.ToLocal(from.x.T_W_B.p);
+  const double dt = std::max(0.0, (t_ns - from.t_ns) * 1e-9);
+  const double speed = from.x.v_W.dot(map_.Tangent(map_.ParameterAtArcLength(lp.s)));
+  const double s_dr = lp.s + speed * dt;
+  const double sigma_dr = w.restart_axial_sigma + w.restart_velocity_sigma * dt;
+  const Eigen::Vector3d t_B0 = (T_B_L_.q * root->knot.t).normalized();
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ(), b1 = f.normalized();
+  // The body at arc length s by TRIAD, the tube axis first: the scan's root knot's axis on
+  // the map's tangent at s, the plane of the axis and the specific force on that of the
+  // tangent and up (the roll about the axis; the specific force's own pitch is an
+  // accelerating robot's tilt). In a vertical shaft gravity says nothing about that roll: the
+  // last heading's body x axis instead. Across the tube the body's offset from the root knot's
+  // axis point. (The axis from the scan's whole chain aligned with the map's spine by
+  // Eigen::umeyama instead was no better: on the 1.0 s cruise dropout yaw / pitch 1.0 / 1.0
+  // deg off against 1.0 / 0.8 deg.)
+  auto spine = [&](double s) {  // beyond the map's ends along its end tangents
+    const double u = map_.ParameterAtArcLength(s);
+    return Eigen::Vector3d(map_.Position(u) + (s - map_.ArcLength(u)) * map_.Tangent(u));
+  };
+  // sign: +-1, which way along the map the scan's axis points (0: the way the last heading
+  // saw the map's tangent).
+  auto place = [&](double s, double sign, Pose* T) {
+    const Eigen::Vector3d t_W = map_.Tangent(map_.ParameterAtArcLength(s));
+    if (sign == 0) sign = (from.x.T_W_B.q * t_B0).dot(t_W) < 0 ? -1.0 : 1.0;
+    const Eigen::Vector3d t_B = sign * t_B0;
+    Eigen::Vector3d a2 = t_W.cross(up), b2 = t_B.cross(b1);
+    if (a2.norm() < 0.1 || b2.norm() < 0.1) {
+      const Eigen::Vector3d x_last = from.x.T_W_B.q * Eigen::Vector3d::UnitX();
+      a2 = t_W.cross(x_last);
+      b2 = t_B.cross(Eigen::Vector3d::UnitX());
+      if (a2.norm() < 0.1 || b2.norm() < 0.1) return false;
+    }
+    a2.normalize();
+    b2.normalize();
+    Eigen::Matrix3d A, B;
+    A << t_W, a2, t_W.cross(a2);
+    B << t_B, b2, t_B.cross(b2);
+    const Eigen::Matrix3d R = A * B.transpose();
+    Eigen::Vector3d d_W = R * -(T_B_L_ * root->knot.r);
+    d_W -= d_W.dot(t_W) * t_W;
+    *T = Pose(Eigen::Quaterniond(R).normalized(), spine(s) + d_W);
+    return true;
+  };
+  // Along the map the dead reckoning alone. (A grid posterior over s, the dead reckoning
+  // times how well the scan's other knots lie on the map's spine with the body at s, was
+  // tried with a gravity-first TRIAD and is not used: the tilt of an accelerating robot's
+  // specific force read as inclination and moved a restart at cruise 0.6 m from a dead
+  // reckoning that was right to 1 cm; docs/ESTIMATOR.md, "Restarts".)
+  const double s = s_dr, sigma_s = sigma_dr;
+  if (!place(s, 0, &x->T_W_B)) return Status::Error("no heading to restart from");
+  // A robot that turned around during the dropout (at a gate, where a multirotor turns)
+  // points the other way than its last heading: then the scan's knots that way lie beyond an
+  // end wall the map knows. The heading the other way is taken if it puts two knots fewer
+  // there.
+  auto beyond_walls = [&](const Pose& T) {
+    int n = 0;
+    const Eigen::Vector3d inside = map_.Position(0.5 * (map_.front_id() + map_.back_id()));
+    for (const auto& [id, wall] : store_.walls()) {
+      const double side = wall->n().dot(inside) - wall->d();
+      for (const FittedKnot& k : fit.knots) {
+        const double d = wall->n().dot(T * (T_B_L_ * k.knot.r)) - wall->d();
+        n += d * side < 0 && std::abs(d) > 0.5;
+      }
+    }
+    return n;
+  };
+  {
+    const double heading =
+        (from.x.T_W_B.q * t_B0).dot(map_.Tangent(map_.ParameterAtArcLength(s))) < 0 ? -1.0 : 1.0;
+    Pose other;
+    if (place(s, -heading, &other) && beyond_walls(other) + 2 <= beyond_walls(x->T_W_B)) {
+      spdlog::info(
+          "re-localisation at {:.3f} s: turned around during the dropout (the last heading "
+          "put {} of the scan's knots beyond an end wall)",
+          t_ns * 1e-9, beyond_walls(x->T_W_B));
+      x->T_W_B = other;
+    }
+  }
+  const double u = map_.ParameterAtArcLength(s);
+  const Eigen::Vector3d t_W = map_.Tangent(u);
+  x->v_W = speed * t_W;
+  const Eigen::Matrix3d F = map_.FrameA(u);  // columns: along, across, up the cross-section
+  const Eigen::Vector3d pos_sigma(sigma_s, w.restart_cross_sigma, w.restart_cross_sigma);
+  *S_pose = Matrix6d::Zero();
+  // PosePriorFactor's rotation error phi is in the body frame, R0 phi in the world's; its
+  // sigmas along F's axes: about the tube axis, and of the axis' direction.
+  S_pose->topLeftCorner<3, 3>() =
+      Eigen::Vector3d(1 / w.restart_roll_sigma, 1 / w.restart_axis_sigma, 1 / w.restart_axis_sigma)
+          .asDiagonal() *
+      F.transpose() * x->T_W_B.q.toRotationMatrix();
+  // PosePriorFactor's translation error is R0^T (p - p0): along F's axes, diag(1/sigma) F^T R0.
+  S_pose->bottomRightCorner<3, 3>() =
+      pos_sigma.cwiseInverse().asDiagonal() * F.transpose() * x->T_W_B.q.toRotationMatrix();
+  // The speed is dead-reckoned too: its error grows with the time lost.
+  *sigma_v = w.restart_velocity_sigma * std::max(1.0, dt);
+  const Eigen::Vector3d rpy = map_.LocalAttitude(s, x->T_W_B.q.toRotationMatrix()) * 180 / M_PI;
+  spdlog::info(
+      "re-localised at {:.3f} s: s = {:.2f} m, sigma {:.2f} m (dead-reckoned over {:.2f} s at "
+      "{:.2f} m/s), roll / pitch / yaw in G(s) {:.2f} / {:.2f} / {:.2f} deg",
+      t_ns * 1e-9, s, sigma_s, dt, speed, rpy.x(), rpy.y(), rpy.z());
+  return Status::Ok();
 }
 
 std::set<int> Estimator::PriorKnotIds() const {
@@ -964,10 +1233,13 @@ void Estimator::SolveWindow(ScanReport* rep) {
           kf.pim->Reintegrate(window_[i - 1]->state.Bias());
         }
         builder_->AddImu(&sink, &window_[i - 1]->state, &kf.state, *kf.pim);
+      } else if (i > 0) {
+        builder_->AddBiasWalk(&sink, &window_[i - 1]->state, &kf.state, kf.gap_dt);
       }
       if (kf.first) {
         AddInitialPriors(&sink, &kf.state);
       }
+      AddRestartPriors(&sink, &kf);
       if (kf.still) builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       builder_->AddCylinder(&sink, &kf.state, kf.points, kf.assoc, &store_);
       AddWallFactors(&sink, &kf);
@@ -1178,10 +1450,13 @@ void Estimator::Marginalise() {
     }
     if (window_.size() > 1 && window_[1]->pim) {
       builder_->AddImu(&m, &old.state, &window_[1]->state, *window_[1]->pim);
+    } else if (window_.size() > 1) {
+      builder_->AddBiasWalk(&m, &old.state, &window_[1]->state, window_[1]->gap_dt);
     }
     if (old.first) {
       AddInitialPriors(&m, &old.state);
     }
+    AddRestartPriors(&m, &old);
     if (old.still) builder_->AddZeroVelocity(&m, &old.state, config_.window.zupt_sigma);
     builder_->AddCylinder(&m, &old.state, old.points, old.assoc, &store_);
     if (prior_) m.Add(prior_->Clone(), nullptr, prior_blocks_);
@@ -1331,10 +1606,13 @@ Status Estimator::SolveBatch(BatchReport* report) {
           kf.pim->Reintegrate(kfs[i - 1]->state.Bias());
         }
         rep.residuals += builder_->AddImu(&sink, &kfs[i - 1]->state, &kf.state, *kf.pim);
+      } else if (i > 0) {
+        rep.residuals += builder_->AddBiasWalk(&sink, &kfs[i - 1]->state, &kf.state, kf.gap_dt);
       }
       if (i == 0) {
         rep.residuals += AddInitialPriors(&sink, &kf.state);
       }
+      rep.residuals += AddRestartPriors(&sink, &kf);
       if (kf.still) {
         rep.residuals += builder_->AddZeroVelocity(&sink, &kf.state, config_.window.zupt_sigma);
       }

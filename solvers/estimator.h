@@ -143,6 +143,29 @@ struct WindowConfig {
   // Measured medians: 1.0 on center-hill, glen-canyon and straight (10th percentile 1.0), 0.51
   // in the rectangular corridor.
   double min_knot_inlier_fraction = 0.7;
+  // Restart (VINS-Fusion and LIO-SAM restart too): after an IMU dropout longer than
+  // imu.bridge_max_gap the window's keyframes are kept as they are, its prior is dropped, and
+  // the next scan with IMU over its sweep is re-localised on the map: tilt from the IMU's mean
+  // specific force over the sweep (within restart_max_accel of g) for the roll about the tube
+  // axis, the scan's root knot aligned with the map's spine for the rest (its axis on the
+  // map's tangent, the body's offset across the tube), the arc length and speed dead-reckoned
+  // from the last keyframe. That keyframe joins the window under a pose and velocity prior
+  // with these sigmas, linked to the keyframe before the dropout by the bias random walk
+  // alone. false: the odometry ends at the dropout (an error).
+  bool restart = true;
+  // The same when the estimate left the tunnel, from the newest keyframe 2 s before the loss.
+  // Off: that keyframe's speed is 2 s old, and on the 17 s flight (a 0.5 s spike of 20 m/s^2
+  // while the robot accelerated from 0 to 3.4 m/s) the restart took 0 m/s, fell 1.4 m behind
+  // at once and 10 m by the end, and its scans bent the map: an estimate that is wrong
+  // without saying so, where ending says it (docs/ESTIMATOR.md, "Restarts").
+  bool restart_after_loss = false;
+  int max_restarts = 5;                 // per run; the next one ends the odometry
+  double restart_axial_sigma = 0.5;     // [m], plus restart_velocity_sigma x the time lost
+  double restart_cross_sigma = 0.02;    // across the tube [m]
+  double restart_roll_sigma = 0.05;     // about the tube axis [rad] (gravity: lateral acceleration)
+  double restart_axis_sigma = 0.005;    // of the tube axis' direction [rad] (the scan's axis fit)
+  double restart_velocity_sigma = 0.5;  // [m/s] per second lost (at least one)
+  double restart_max_accel = 1.5;       // | |mean specific force| - g | at most [m/s^2]
 
   bool IsValid(std::string* why) const;
   template <class V>
@@ -180,6 +203,22 @@ struct WindowConfig {
       "skip scans whose knots' median radial inlier fraction is below this (not circular)");
     v("observability_every", observability_every,
       "newest pose's marginal information every n-th keyframe (0: off; costs a Jacobian)");
+    v("restart", restart,
+      "re-localise on the map after an IMU dropout longer than imu.bridge_max_gap (false: end)");
+    v("restart_after_loss", restart_after_loss,
+      "also when the estimate left the tunnel (from the keyframe 2 s before)");
+    v("max_restarts", max_restarts, "restarts per run; the next one ends the odometry");
+    v("restart_axial_sigma", restart_axial_sigma,
+      "restart: arc-length prior [m] (+ restart_velocity_sigma x the time lost)");
+    v("restart_cross_sigma", restart_cross_sigma, "restart: cross-section position prior [m]");
+    v("restart_roll_sigma", restart_roll_sigma,
+      "restart: attitude prior about the tube axis [rad]");
+    v("restart_axis_sigma", restart_axis_sigma,
+      "restart: attitude prior across the tube axis (its direction) [rad]");
+    v("restart_velocity_sigma", restart_velocity_sigma,
+      "restart: velocity prior [m/s] per second lost (at least one)");
+    v("restart_max_accel", restart_max_accel,
+      "restart: the sweep's mean specific force within this of g [m/s^2]");
   }
 };
 
@@ -405,6 +444,13 @@ class Estimator {
   // Why the estimate was given up (the newest pose left the tunnel), empty while it holds.
   // Every later scan is then a logged skip with this reason; what came before is kept.
   const std::string& lost() const { return lost_; }
+  // The restarts so far (window.restart): when the estimate was given up and why, and the
+  // re-localised keyframe's time (0 while still waiting for a scan to re-localise on).
+  struct Restart {
+    int64_t lost_t_ns = 0, relocalised_t_ns = 0;
+    std::string reason;
+  };
+  const std::vector<Restart>& restarts() const { return restarts_; }
   // The newest keyframe's state (nullopt before initialisation).
   std::optional<KeyframeEstimate> LatestState() const;
   // The world map: frozen knots and the window's current ones.
@@ -468,6 +514,17 @@ class Estimator {
   // The first keyframe's gauge, velocity and bias priors (window, marginaliser, batch).
   int AddInitialPriors(FactorSink* sink,
                        KeyframeState* first) const;  // store ids of the knots in the prior
+  // A restarted keyframe's pose, velocity and bias priors (window, marginaliser, batch).
+  int AddRestartPriors(FactorSink* sink, Keyframe* kf) const;
+  // Gives the estimate up at t (reason): the window's keyframes go to the history, its prior
+  // and every knot and tag leave the window; the next scans re-localise (Relocalise) from
+  // the newest keyframe, or when the window's states are suspect (a loss) from the newest
+  // marginalised one 2 s before. False when max_restarts is reached (then lost_ is set).
+  bool BeginRestart(int64_t t_ns, const std::string& reason, bool window_suspect);
+  // The restart keyframe's state from the scan's fit at [t, t_end] and its priors' sqrt
+  // information (pose; velocity sigma in *sigma_v).
+  Status Relocalise(const KnotFitResult& fit, int64_t t_ns, int64_t t_end_ns, NavState* x,
+                    Matrix6d* S_pose, double* sigma_v) const;
   void ComputeObservability(ceres::Problem* problem, ScanReport* rep);
   void AddKnotsFromMap();  // the map's knots the store does not hold yet
   void Reactivate(int id);
@@ -501,6 +558,16 @@ class Estimator {
 
   bool initialised_ = false;
   std::string lost_;  // see lost()
+  std::vector<Restart> restarts_;
+  // While a restart waits for its re-localisation: the last keyframe before it (time, state).
+  struct LastGood {
+    int64_t t_ns = 0;
+    NavState x;
+    ImuBias bias;
+  };
+  std::optional<LastGood> restart_from_;
+  bool restarting_ = false;
+  bool restart_link_ = false;  // the restart joins the window (a dropout) or starts anew
   StateStore store_;
   std::deque<std::unique_ptr<Keyframe>> window_;
   std::vector<std::unique_ptr<Keyframe>> history_;  // marginalised keyframes

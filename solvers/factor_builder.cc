@@ -15,6 +15,7 @@
 #include "factors/keyframe_tag_factor.h"
 #include "factors/knot_bend_change_factor.h"
 #include "factors/knot_manifold.h"
+#include "factors/pose_prior_factor.h"
 #include "factors/rest_gravity_factor.h"
 #include "factors/vector_prior_factor.h"
 #include "factors/wall_plane_factor.h"
@@ -266,12 +267,33 @@ int FactorBuilder::AddGaugePrior(FactorSink* sink, KeyframeState* kf, const Pose
   return 1;
 }
 
+int FactorBuilder::AddBiasWalk(FactorSink* sink, KeyframeState* a, KeyframeState* b,
+                               double dt) const {
+  if (!factors_.bias.enabled || !(dt > 0)) return 0;
+  sink->Add(BiasRandomWalkFactor::Create(dt, noise_), factors_.bias.MakeLoss(), {a->bias, b->bias});
+  return 1;
+}
+
+int FactorBuilder::AddPosePrior(FactorSink* sink, KeyframeState* kf, const Pose& T0,
+                                const Matrix6d& S) const {
+  if (!factors_.prior.enabled) return 0;
+  sink->Add(PosePriorFactor::Create(T0, S), factors_.prior.MakeLoss(), {kf->pose});
+  return 1;
+}
+
+int FactorBuilder::AddVelocityPrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,
+                                    double sigma) const {
+  if (!factors_.prior.enabled) return 0;
+  sink->Add(new VectorPriorFactor<3>(v0, Eigen::Vector3d::Constant(sigma)),
+            factors_.prior.MakeLoss(), {kf->velocity});
+  return 1;
+}
+
 int FactorBuilder::AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,
                                  const ImuBias& b0, double sigma_velocity, double sigma_acc_bias,
                                  double sigma_gyro_bias) const {
   if (!factors_.prior.enabled) return 0;
-  sink->Add(new VectorPriorFactor<3>(v0, Eigen::Vector3d::Constant(sigma_velocity)),
-            factors_.prior.MakeLoss(), {kf->velocity});
+  AddVelocityPrior(sink, kf, v0, sigma_velocity);
   Eigen::Matrix<double, 6, 1> b, sb;
   b << b0.acc, b0.gyro;
   sb << Eigen::Vector3d::Constant(sigma_acc_bias), Eigen::Vector3d::Constant(sigma_gyro_bias);

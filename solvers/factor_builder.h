@@ -126,6 +126,16 @@ class FactorBuilder {
   // (GaugePriorFactor; roll and pitch stay with gravity).
   int AddGaugePrior(FactorSink* sink, KeyframeState* kf, const Pose& T0,
                     double sigma_position = 1e-3, double sigma_yaw = 1e-4) const;
+  // factors.bias: the bias random walk alone between keyframes dt apart (across an IMU
+  // dropout, where no IMU factor links them).
+  int AddBiasWalk(FactorSink* sink, KeyframeState* a, KeyframeState* b, double dt) const;
+  // factors.prior: the whole pose of one keyframe held at T0 with the square-root information
+  // S on [rotation, translation] in T0's body frame (PosePriorFactor; a restart's
+  // re-localisation).
+  int AddPosePrior(FactorSink* sink, KeyframeState* kf, const Pose& T0, const Matrix6d& S) const;
+  // factors.prior: the velocity of one keyframe held at v0 with this sigma per component.
+  int AddVelocityPrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,
+                       double sigma) const;
   // factors.prior: velocity and bias of one keyframe held at v0, b0 with these sigmas (the
   // start of a flight; per component).
   int AddStatePrior(FactorSink* sink, KeyframeState* kf, const Eigen::Vector3d& v0,

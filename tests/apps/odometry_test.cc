@@ -290,7 +290,7 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
 // than the bridge: the scans after it are logged skips naming the gap (the preintegration from
 // the last keyframe before it always crosses it), the run ends normally with what came before.
 // So does a spike that throws the estimate out of the tunnel (below).
-TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
+TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";
   RunResult r = Exec("simulate --preset center-hill --duration 17 --cameras 0 --out " + ds);
@@ -359,13 +359,42 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenEndTheOdometry) {
   EXPECT_LE(cb[2], 0.03);
   EXPECT_LE(cb[3], 0.03);
 
+  // 1.0 s, longer than the bridge: without window.restart the odometry ends there; with it
+  // (the default) the first scan after the dropout is re-localised on the map and the window
+  // goes on from it, linked to the keyframe before the dropout by the bias random walk.
   ASSERT_GT(drop(8'000'000'000LL, 9'000'000'000LL), 190u);
-  r = Exec("-v odometry " + ds + " --out " + top + "/est --max-duration 12");
+  {
+    std::ofstream cfg(top + "/no_restart.yaml");
+    cfg << "window:\n  restart: false\n";
+  }
+  r = Exec("--config " + top + "/no_restart.yaml odometry " + ds + " --out " + top +
+           "/ends --max-duration 12");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("exceeds max_gap"), std::string::npos) << r.out;
-  EXPECT_GT(poses_after(top + "/est/trajectory.tum", 6.0), 5);  // until the dropout
-  EXPECT_EQ(poses_after(top + "/est/trajectory.tum", 9.0), 0);
-  EXPECT_EQ(ReadJson(top + "/est/summary.json")["lost"], "");
+  EXPECT_GT(poses_after(top + "/ends/trajectory.tum", 6.0), 5);  // until the dropout
+  EXPECT_EQ(poses_after(top + "/ends/trajectory.tum", 9.0), 0);
+  EXPECT_EQ(ReadJson(top + "/ends/summary.json")["restarts"].size(), 0u);
+
+  r = Exec("odometry " + ds + " --out " + top + "/restart --max-duration 12");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("re-localised"), std::string::npos) << r.out;
+  {
+    const auto sum = ReadJson(top + "/restart/summary.json");
+    ASSERT_EQ(sum["restarts"].size(), 1u) << sum.dump();
+    EXPECT_NEAR(sum["restarts"][0]["relocalised_at_s"].get<double>(), 9.0, 0.15) << sum.dump();
+    EXPECT_EQ(sum["lost"], "");
+  }
+  const int resumed = poses_after(top + "/restart/trajectory.tum", 9.0);
+  EXPECT_GE(resumed, 25);  // 29 scans from 9.1 to 12 s
+  const auto cr = cross_section(top + "/restart");
+  const auto aw = ReadJson(top + "/restart/evaluation/summary.json")["axial_world"];
+  std::printf(
+      "1.0 s dropout, restarted: %d poses after it; cross-section y / z %.2f / %.2f cm RMSE, "
+      "own map %.2f / %.2f; world axial %.1f cm RMSE, %.0f %% within 3 sigma\n",
+      resumed, 100 * cr[0], 100 * cr[1], 100 * cr[2], 100 * cr[3],
+      100 * aw["error_m"]["rmse"].get<double>(), 100 * aw["within_3sigma"].get<double>());
+  EXPECT_LE(cr[2], 0.03);
+  EXPECT_LE(cr[3], 0.03);
 
   // An IMU spike the lidar cannot contradict: +20 m/s^2 along y over 6.0-6.5 s (within
   // imu.max_accel, so no sample is refused) throws the estimate sideways, out of the 1.5 m
