@@ -2,6 +2,7 @@
 // optional map.yaml and timing.csv) against a dataset's ground truth; writes
 // <out>/evaluation/{summary.json, errors.csv, report.md} and PNG plots
 // (scripts/plot_evaluation.py, Debian's python3-matplotlib).
+#include <fmt/ranges.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -353,6 +354,22 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
     std::sort(ms.begin(), ms.end());
     if (!ms.empty()) j["latency_ms"]["p99"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
   }
+  // The run's restarts and loss (`odometry`'s summary.json), for the report and the plots.
+  const std::string run_summary = o.out + "/summary.json";
+  if (std::filesystem::exists(run_summary)) {
+    try {
+      std::ifstream f(run_summary);
+      const nlohmann::json r = nlohmann::json::parse(f);
+      if (r.contains("restarts") && r["restarts"].is_array() && !r["restarts"].empty()) {
+        j["restarts"] = r["restarts"];
+      }
+      if (r.contains("lost") && r["lost"].is_string() && !r["lost"].get<std::string>().empty()) {
+        j["lost"] = r["lost"];
+      }
+    } catch (const std::exception& e) {
+      spdlog::warn("{}: not read ({}); the report leaves out restarts", run_summary, e.what());
+    }
+  }
   // Files: summary, per-pose errors, report; then the plots.
   const std::string dir = o.out + "/evaluation";
   std::error_code ec_fs;
@@ -510,6 +527,22 @@ int RunEvaluate(const EvaluateOptions& o, const Config& cfg) {
             t["multi_view_rotation_error_deg"]["rmse"].get<double>());
       }
     }
+  }
+  if (j.contains("restarts")) {
+    std::vector<std::string> items;
+    for (const auto& r : j["restarts"]) {
+      const auto& at = r.value("relocalised_at_s", nlohmann::json());
+      items.push_back(fmt::format("given up at {:.2f} s ({}), {}", r.value("lost_at_s", 0.0),
+                                  r.value("reason", std::string()),
+                                  at.is_number()
+                                      ? fmt::format("re-localised at {:.2f} s", at.get<double>())
+                                      : std::string("never re-localised")));
+    }
+    report += fmt::format("\nThe window restarted {} time(s) (dashed in the plots): {}.\n",
+                          items.size(), fmt::join(items, "; "));
+  }
+  if (j.contains("lost")) {
+    report += fmt::format("\nThe estimate was given up: {}.\n", j["lost"].get<std::string>());
   }
   if (j.contains("latency_ms")) {
     report +=

@@ -28,6 +28,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
@@ -395,6 +396,13 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
       100 * aw["error_m"]["rmse"].get<double>(), 100 * aw["within_3sigma"].get<double>());
   EXPECT_LE(cr[2], 0.03);
   EXPECT_LE(cr[3], 0.03);
+  {  // evaluate's report names the restart
+    std::ifstream in(top + "/restart/evaluation/report.md");
+    const std::string report((std::istreambuf_iterator<char>(in)),
+                             std::istreambuf_iterator<char>());
+    EXPECT_NE(report.find("The window restarted 1 time(s)"), std::string::npos) << report;
+    EXPECT_NE(report.find("re-localised at 9.0"), std::string::npos) << report;
+  }
 
   // An IMU spike the lidar cannot contradict: +20 m/s^2 along y over 6.0-6.5 s (within
   // imu.max_accel, so no sample is refused) throws the estimate sideways, out of the 1.5 m
