@@ -399,6 +399,8 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
                ds.lidar_scans.size(), ds.imu.size(),
                images ? fmt::format(", {} images for tags", n_images) : std::string(), o.out);
   RunWindow(ds, o, &est, &reports, &stats, images.get());
+  // The keyframes written: a lost estimate's last ones may have been dropped since.
+  stats.keyframes = static_cast<int>(est.Keyframes().size());
   nlohmann::json summary = {{"dataset", o.dataset},
                             {"mode", batch ? "batch" : "window"},
                             {"scans", stats.scans},

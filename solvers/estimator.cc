@@ -61,15 +61,16 @@ bool WindowConfig::IsValid(std::string* why) const {
       !(knot_prior_sigma > 0) || !(zupt_window > 0) || !(zupt_sigma > 0) || !(zupt_max_speed > 0) ||
       !(zupt_max_rate >= 0) || !(zupt_max_accel >= 0) ||
       !(min_knot_inlier_fraction >= 0 && min_knot_inlier_fraction <= 1) || max_restarts < 0 ||
-      !(restart_axial_sigma > 0) || !(restart_cross_sigma > 0) || !(restart_roll_sigma > 0) ||
-      !(restart_axis_sigma > 0) || !(restart_velocity_sigma > 0) || !(restart_max_accel > 0)) {
+      max_blind_keyframes < 0 || !(restart_axial_sigma > 0) || !(restart_cross_sigma > 0) ||
+      !(restart_roll_sigma > 0) || !(restart_axis_sigma > 0) || !(restart_velocity_sigma > 0) ||
+      !(restart_max_accel > 0)) {
     if (why) {
       *why =
           "window: keyframes >= 2, rounds/max_iterations/max_points_per_scan >= 1, "
           "max_solve_time, max_initial_trust_region, sigmas and restart_max_accel > 0, "
           "max_span >= 0, reassociate_tolerance, fit_chord, zupt_max_rate and zupt_max_accel "
           ">= 0, trust_region_strategy levenberg_marquardt or dogleg, max_trust_region >= 0, "
-          "min_knot_inlier_fraction in [0, 1], max_restarts >= 0";
+          "min_knot_inlier_fraction in [0, 1], max_restarts, max_blind_keyframes >= 0";
     }
     return false;
   }
@@ -831,13 +832,35 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   if (!starting) {
     const Eigen::Vector3d p = kf->state.T_W_B().p;
     const SpinePoint sp = map_.ClosestPoint(p);
+    blind_keyframes_ = kf->assoc.empty() ? blind_keyframes_ + 1 : 0;
+    const int max_blind = config_.window.max_blind_keyframes;
+    std::string why;
     if (!sp.beyond_end && sp.radius > 0 && sp.distance > sp.radius) {
-      const std::string why = fmt::format(
+      why = fmt::format(
           "the estimate left the tunnel at {:.3f} s (the body {:.2f} m from its map's spine at "
           "s = {:.1f} m, radius {:.2f} m)",
           t * 1e-9, sp.distance, sp.s, sp.radius);
-      store_.RemoveKeyframe(kf->state.t_ns);
-      window_.pop_back();
+    } else if (max_blind > 0 && blind_keyframes_ >= max_blind) {
+      why = fmt::format(
+          "the estimate left its map at {:.3f} s (no point of the last {} keyframes on it, "
+          "which the IMU alone placed and which are dropped; the body {:.2f} m from its "
+          "spine{})",
+          t * 1e-9, blind_keyframes_, sp.distance, sp.beyond_end ? ", beyond its end" : "");
+    }
+    if (!why.empty()) {
+      // This keyframe goes; after a blind run the whole run (the older ones from the history).
+      const bool blind = max_blind > 0 && blind_keyframes_ >= max_blind;
+      for (int n = blind ? blind_keyframes_ : 1; n > 0 && !(window_.empty() && history_.empty());
+           --n) {
+        if (window_.empty()) {
+          store_.RemoveKeyframe(history_.back()->state.t_ns);
+          history_.pop_back();
+        } else {
+          store_.RemoveKeyframe(window_.back()->state.t_ns);
+          window_.pop_back();
+        }
+      }
+      blind_keyframes_ = 0;
       if (config_.window.restart_after_loss && BeginRestart(t, why, true)) {
         return Status::Error(why + "; restarting");
       }

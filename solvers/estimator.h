@@ -159,6 +159,10 @@ struct WindowConfig {
   // at once and 10 m by the end, and its scans bent the map: an estimate that is wrong
   // without saying so, where ending says it (docs/ESTIMATOR.md, "Restarts").
   bool restart_after_loss = false;
+  // Keyframes in a row none of whose points associates with the map (0: not tested): the
+  // estimate is off its own map (beyond its end, where the map cannot grow), and the IMU alone
+  // carries it. It is given up like one that left the tunnel.
+  int max_blind_keyframes = 20;
   int max_restarts = 5;                 // per run; the next one ends the odometry
   double restart_axial_sigma = 0.5;     // [m], plus restart_velocity_sigma x the time lost
   double restart_cross_sigma = 0.02;    // across the tube [m]
@@ -207,6 +211,8 @@ struct WindowConfig {
       "re-localise on the map after an IMU dropout longer than imu.bridge_max_gap (false: end)");
     v("restart_after_loss", restart_after_loss,
       "also when the estimate left the tunnel (from the keyframe 2 s before)");
+    v("max_blind_keyframes", max_blind_keyframes,
+      "give the estimate up after this many keyframes in a row without a map point (0: never)");
     v("max_restarts", max_restarts, "restarts per run; the next one ends the odometry");
     v("restart_axial_sigma", restart_axial_sigma,
       "restart: arc-length prior [m] (+ restart_velocity_sigma x the time lost)");
@@ -567,6 +573,7 @@ class Estimator {
   };
   std::optional<LastGood> restart_from_;
   bool restarting_ = false;
+  int blind_keyframes_ = 0;    // in a row, see WindowConfig::max_blind_keyframes
   bool restart_link_ = false;  // the restart joins the window (a dropout) or starts anew
   StateStore store_;
   std::deque<std::unique_ptr<Keyframe>> window_;

@@ -1,5 +1,6 @@
 #include "solvers/map_builder.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/map/bezier_segment.h"
@@ -120,7 +121,12 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
         const Eigen::Vector3d d = b.r - end.r;
         const double gap = d.dot(e);
         const double lateral = (d - be * d.dot(be)).norm();
-        if (!(gap > 0 && gap <= c.max_bridge && lateral <= c.max_end_offset)) break;
+        // Along a bend the chain's end tangent misses the map's end by ~ gap x (the turn
+        // across the gap) / 2 (a circular arc); a chain off by more is not this tube.
+        const double turn = std::acos(std::clamp(e.dot(be), -1.0, 1.0));
+        if (!(gap > 0 && gap <= c.max_bridge && lateral <= c.max_end_offset + 0.5 * gap * turn)) {
+          break;
+        }
         if (gap < map->chord()) {  // the new knot is on the scan's chain
           const double s_new = s_near + step * (map->chord() - gap);
           if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
@@ -141,7 +147,9 @@ Status ExtendMap(const KnotFitResult& fit, const Pose& T_W_L, const MapBuilderCo
         if (s_new < scan_chain.s_front() || s_new > scan_chain.s_back()) break;
         k = sample_as_map(s_new);
       }
-      if ((k.r - T_W_L.p).norm() > c.max_range) break;  // a closer scan will add it
+      // A closer scan will add it; a bridged knot is the map's shape, not this scan's fit,
+      // and after a lidar dropout longer than the range no closer scan ever comes.
+      if (!bridging && (k.r - T_W_L.p).norm() > c.max_range) break;
       if (AngleDeg(k.t, end.t) > c.max_tangent_jump_deg ||
           std::abs(k.rho / end.rho - 1) > c.max_radius_jump) {
         break;

@@ -28,7 +28,10 @@ struct MapBuilderConfig {
   int max_new_knots_per_scan = 8;    // per end
   // A scan's chain that begins this far at most beyond the map's end (along the map's end
   // tangent) is joined to it by knots across the gap; 0: only chains that overlap the end.
-  double max_bridge = 2.0;  // [m]
+  // 10 m since session 34 (2 m before): after a lidar dropout at cruise the first scan's
+  // chain begins ~(speed x dropout - range) beyond the map's end, and an unbridged map never
+  // grows again (2.5 s at 4.4 m/s: 3 m; the estimate then flew on the IMU alone for 30 s).
+  double max_bridge = 10.0;  // [m]
 
   bool IsValid(std::string* why) const;
   template <class V>

@@ -60,7 +60,7 @@ struct ImuPreintegrationConfig {
   // from that, of these standard deviations. On the simulated flights the largest such
   // deviation over 0.5 s is 0.87 m/s^2 and 1.05 rad/s (hard braking, 17 s flight; 0.49 and
   // 0.28 on the 60 s flight). Measured (docs/ESTIMATOR.md, Bad input;
-  // bench/imu_dropout_bench.sh): 0.5 s dropouts at five points of the 60 s flight (climb,
+  // bench/dropout_bench.sh): 0.5 s dropouts at five points of the 60 s flight (climb,
   // cruise, braking, the turn at the gate) keep the own-map cross-section within 0.5 cm RMSE,
   // 2.3 cm at the end of hard braking on the 17 s flight; holding the last sample instead
   // turned the body 50 deg where it turned 8 (braking), and the window diverged at the gate's

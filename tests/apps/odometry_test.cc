@@ -61,6 +61,39 @@ int Column(const std::string& header, const std::string& name) {
   return it == f.end() ? -1 : static_cast<int>(it - f.begin());
 }
 
+// A dataset CSV's lines (comments included), and the same written back without the rows
+// stamped (first field [ns]) inside (from, to); returns how many were left out.
+std::vector<std::string> ReadLines(const std::string& path) {
+  std::vector<std::string> lines;
+  std::ifstream in(path);
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  return lines;
+}
+size_t WriteWithout(const std::string& path, const std::vector<std::string>& lines, long long from,
+                    long long to) {
+  size_t removed = 0;
+  std::ofstream out(path);
+  for (const std::string& l : lines) {
+    const long long t = l.empty() || l[0] == '#' ? -1 : std::atoll(l.c_str());
+    if (t > from && t < to) {
+      ++removed;
+      continue;
+    }
+    out << l << "\n";
+  }
+  return removed;
+}
+
+// The poses of a TUM trajectory after t0 [s].
+int PosesAfter(const std::string& tum, double t0) {
+  std::ifstream in(tum);
+  int n = 0;
+  for (std::string l; std::getline(in, l);) {
+    n += !l.empty() && l[0] != '#' && std::atof(l.c_str()) > t0;
+  }
+  return n;
+}
+
 nlohmann::json ReadJson(const std::string& path) {
   std::ifstream f(path);
   return nlohmann::json::parse(f);
@@ -288,41 +321,19 @@ TEST(Odometry, NonCircularTunnelIsAnErrorNotAnEstimate) {
 // map (measured 0.71 / 2.52 cm; in the world frame 2.15 / 3.62, the axial error tilting it).
 // Until 2026-12-25 the last sample was held over the gap: 1.45 / 2.55 cm for the first, and the
 // second turned the body 50 deg and diverged (own map 44.6 / 47.2 cm). One of 1.0 s is longer
-// than the bridge: the scans after it are logged skips naming the gap (the preintegration from
-// the last keyframe before it always crosses it), the run ends normally with what came before.
-// So does a spike that throws the estimate out of the tunnel (below).
+// than the bridge: with window.restart off the scans after it are logged skips naming the gap
+// (the preintegration from the last keyframe before it always crosses it) and the run ends
+// normally with what came before; with it (the default) the next scan is re-localised on the
+// map and the window goes on. A spike that throws the estimate out of the tunnel ends the run
+// (below).
 TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
   const std::string top = tunnelsam::test::TempDir("odometry_dropout");
   const std::string ds = top + "/flight";
   RunResult r = Exec("simulate --preset center-hill --duration 17 --cameras 0 --out " + ds);
   ASSERT_EQ(r.code, 0) << r.out;
   const std::string csv = ds + "/mav0/imu0/data.csv";
-  std::vector<std::string> lines;
-  {
-    std::ifstream in(csv);
-    for (std::string l; std::getline(in, l);) lines.push_back(l);
-  }
-  auto drop = [&](long long from, long long to) {  // [ns], exclusive
-    size_t removed = 0;
-    std::ofstream out(csv);
-    for (const std::string& l : lines) {
-      const long long t = l.empty() || l[0] == '#' ? -1 : std::atoll(l.c_str());
-      if (t > from && t < to) {
-        ++removed;
-        continue;
-      }
-      out << l << "\n";
-    }
-    return removed;
-  };
-  auto poses_after = [](const std::string& tum, double t0) {
-    std::ifstream in(tum);
-    int n = 0;
-    for (std::string l; std::getline(in, l);) {
-      n += !l.empty() && l[0] != '#' && std::atof(l.c_str()) > t0;
-    }
-    return n;
-  };
+  const std::vector<std::string> lines = ReadLines(csv);
+  auto drop = [&](long long from, long long to) { return WriteWithout(csv, lines, from, to); };
   // World-frame and own-map cross-section RMSE (y, z).
   auto cross_section = [&](const std::string& out) {
     RunResult e = Exec("evaluate " + out + " --gt " + ds + " --no-plots");
@@ -339,7 +350,7 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
   r = Exec("odometry " + ds + " --out " + top + "/short --max-duration 12");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("bridges"), std::string::npos) << r.out;
-  EXPECT_GE(poses_after(top + "/short/trajectory.tum", 6.2), 50);  // 58 scans to 12 s
+  EXPECT_GE(PosesAfter(top + "/short/trajectory.tum", 6.2), 50);  // 58 scans to 12 s
   const auto cs = cross_section(top + "/short");
   std::printf("0.2 s dropout bridged: cross-section y / z %.2f / %.2f cm RMSE\n", 100 * cs[0],
               100 * cs[1]);
@@ -350,7 +361,7 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
   r = Exec("odometry " + ds + " --out " + top + "/bridged --max-duration 12");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("bridges"), std::string::npos) << r.out;
-  const int after = poses_after(top + "/bridged/trajectory.tum", 8.5);
+  const int after = PosesAfter(top + "/bridged/trajectory.tum", 8.5);
   EXPECT_GE(after, 30) << r.out;  // 35 scans from 8.5 to 12 s
   const auto cb = cross_section(top + "/bridged");
   std::printf(
@@ -372,8 +383,8 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
            "/ends --max-duration 12");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("exceeds max_gap"), std::string::npos) << r.out;
-  EXPECT_GT(poses_after(top + "/ends/trajectory.tum", 6.0), 5);  // until the dropout
-  EXPECT_EQ(poses_after(top + "/ends/trajectory.tum", 9.0), 0);
+  EXPECT_GT(PosesAfter(top + "/ends/trajectory.tum", 6.0), 5);  // until the dropout
+  EXPECT_EQ(PosesAfter(top + "/ends/trajectory.tum", 9.0), 0);
   EXPECT_EQ(ReadJson(top + "/ends/summary.json")["restarts"].size(), 0u);
 
   r = Exec("odometry " + ds + " --out " + top + "/restart --max-duration 12");
@@ -385,7 +396,7 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
     EXPECT_NEAR(sum["restarts"][0]["relocalised_at_s"].get<double>(), 9.0, 0.15) << sum.dump();
     EXPECT_EQ(sum["lost"], "");
   }
-  const int resumed = poses_after(top + "/restart/trajectory.tum", 9.0);
+  const int resumed = PosesAfter(top + "/restart/trajectory.tum", 9.0);
   EXPECT_GE(resumed, 25);  // 29 scans from 9.1 to 12 s
   const auto cr = cross_section(top + "/restart");
   const auto aw = ReadJson(top + "/restart/evaluation/summary.json")["axial_world"];
@@ -432,8 +443,8 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
   EXPECT_NE(r.out.find("left the tunnel"), std::string::npos) << r.out;
   EXPECT_NE(ReadJson(top + "/spike/summary.json")["lost"].get<std::string>().find("6.400 s"),
             std::string::npos);
-  EXPECT_GT(poses_after(top + "/spike/trajectory.tum", 5.0), 5);
-  EXPECT_EQ(poses_after(top + "/spike/trajectory.tum", 7.0), 0);
+  EXPECT_GT(PosesAfter(top + "/spike/trajectory.tum", 5.0), 5);
+  EXPECT_EQ(PosesAfter(top + "/spike/trajectory.tum", 7.0), 0);
   cross_section(top + "/spike");  // writes own_map_errors.csv
   double before = 0, farthest = 0;
   int n_before = 0, n = 0;
@@ -481,6 +492,48 @@ TEST(Odometry, ImuDropoutsAreBridgedUpTo06SecondsThenRestartTheWindow) {
     EXPECT_LT(quiet, 0.1);
     EXPECT_GT(last, 0.3);
   }
+}
+
+// Lidar dropouts: the scans of 7.0-11.0 s removed from the 25 s flight (the robot flies
+// ~11 m unseen at up to 3.5 m/s). The first scans after it see the tube from beyond the
+// map's end; the map is bridged across the gap (map_builder.max_bridge) and the odometry goes
+// on. Without the bridge the map cannot grow, no point of later scans lies on it, and the
+// estimate is given up 20 keyframes later ("left its map", window.max_blind_keyframes): those
+// keyframes, placed by the IMU alone, are not written (before: the window flew on the IMU
+// alone to the end, 30 s and 3.8 m RMSE on the 60 s flight's 2.5 s dropout).
+TEST(Odometry, LidarDropoutsAreBridgedOrEndTheOdometry) {
+  const std::string top = tunnelsam::test::TempDir("odometry_lidar_dropout");
+  const std::string ds = top + "/flight";
+  RunResult r = Exec("simulate --preset center-hill --duration 25 --cameras 0 --out " + ds);
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string csv = ds + "/mav0/lidar0/data.csv";
+  ASSERT_EQ(WriteWithout(csv, ReadLines(csv), 7'000'000'000LL, 11'000'000'000LL), 39u);  // 10 Hz
+  r = Exec("odometry " + ds + " --out " + top + "/bridged --max-duration 16");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("across a gap"), std::string::npos) << r.out;
+  EXPECT_EQ(ReadJson(top + "/bridged/summary.json")["lost"], "");
+  const int after = PosesAfter(top + "/bridged/trajectory.tum", 11.0);
+  EXPECT_GE(after, 45);  // 50 scans from 11.0 to 16 s
+  r = Exec("evaluate " + top + "/bridged --gt " + ds + " --no-plots");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto own = ReadJson(top + "/bridged/evaluation/summary.json")["own_map"];
+  std::printf("lidar dropout 7.0-11.0 s bridged: %d poses after it, own map y / z %.2f / %.2f cm\n",
+              after, 100 * own["cross_section_y_m"]["rmse"].get<double>(),
+              100 * own["cross_section_z_m"]["rmse"].get<double>());
+  EXPECT_LE(own["cross_section_y_m"]["rmse"].get<double>(), 0.03);
+  EXPECT_LE(own["cross_section_z_m"]["rmse"].get<double>(), 0.03);
+
+  {
+    std::ofstream cfg(top + "/no_bridge.yaml");
+    cfg << "map_builder:\n  max_bridge: 0\n";
+  }
+  r = Exec("--config " + top + "/no_bridge.yaml odometry " + ds + " --out " + top +
+           "/unbridged --max-duration 16");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string lost = ReadJson(top + "/unbridged/summary.json")["lost"].get<std::string>();
+  EXPECT_NE(lost.find("left its map"), std::string::npos) << lost;
+  EXPECT_GT(PosesAfter(top + "/unbridged/trajectory.tum", 5.0), 10);  // before the dropout
+  EXPECT_EQ(PosesAfter(top + "/unbridged/trajectory.tum", 7.0), 0);   // the IMU-only ones dropped
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off

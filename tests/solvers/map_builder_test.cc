@@ -189,7 +189,25 @@ TEST(MapBuilder, BridgesAGapBeforeTheScansChain) {
   };
   const MapBuilderConfig defaults;
   EXPECT_GT(added(3.3, defaults), 0);
-  EXPECT_EQ(added(5.5, defaults), 0);  // 2.5 m > max_bridge
+  // After a lidar dropout: the chain begins 4 m beyond the map's end, the sensor 6.5 m beyond
+  // it (beyond max_range 5 m, where a fitted knot would wait for a closer scan; none comes).
+  // The bridge follows the bend less closely than a short one (measured 6.1 mm, 0.57 deg).
+  {
+    KnotChain map = MapOnBend(0, 3);
+    Pose T_W_L;
+    T_W_L.p = OnBend(9.5).r;
+    MapUpdate up;
+    ASSERT_TRUE(ExtendMap(ScanChainOnBend(7, 12, T_W_L.p, false), T_W_L, defaults, &map, &up).ok());
+    EXPECT_GE(up.bridged, 3) << up.skipped;
+    EXPECT_GT(map.ClosestPoint(OnBend(8).r).s, 7);  // the map reaches the chain
+    auto [dist, tan] = BendErrors(map);
+    EXPECT_LT(dist, 0.01);
+    EXPECT_LT(tan, 1.0);
+  }
+  MapBuilderConfig short_bridge;
+  short_bridge.max_bridge = 2;
+  EXPECT_GT(added(4.9, short_bridge), 0);
+  EXPECT_EQ(added(5.5, short_bridge), 0);  // 2.5 m > max_bridge
   // The chain's end tangent passes 0.3 m beside the map's end.
   EXPECT_EQ(added(3.3, defaults, Eigen::Vector3d(0, 0.3, 0)), 0);
   MapBuilderConfig no_bridge;
