@@ -34,6 +34,22 @@ ceres::Problem::Options ProblemOptions() {
   return po;
 }
 
+// The sums of the accelerometer and gyro samples within [t0, t1] of a time-ordered IMU
+// stream; returns how many there are.
+int SumImu(const std::vector<ImuSample>& imu, int64_t t0_ns, int64_t t1_ns, Eigen::Vector3d* acc,
+           Eigen::Vector3d* gyro) {
+  acc->setZero();
+  gyro->setZero();
+  int n = 0;
+  auto it = std::lower_bound(imu.begin(), imu.end(), t0_ns,
+                             [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
+  for (; it != imu.end() && it->t_ns <= t1_ns; ++it, ++n) {
+    *acc += it->acc;
+    *gyro += it->gyro;
+  }
+  return n;
+}
+
 // The ids of a store map's entries whose block (`block(state)`) the prior holds.
 template <class Map, class Block>
 std::set<int> IdsInPrior(const std::vector<double*>& prior_blocks, const Map& states, Block block) {
@@ -576,14 +592,8 @@ bool Estimator::SpecificForceIsGravity(int64_t t0_ns, int64_t t1_ns, const Pose&
                                        const ImuBias& bias) const {
   const double limit = config_.window.zupt_max_accel;
   if (!(limit > 0)) return true;
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  int n = 0;
-  auto it = std::lower_bound(imu_.begin(), imu_.end(), t0_ns,
-                             [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
-  for (; it != imu_.end() && it->t_ns <= t1_ns; ++it) {
-    sum += it->acc;
-    ++n;
-  }
+  Eigen::Vector3d sum, gyro;
+  const int n = SumImu(imu_, t0_ns, t1_ns, &sum, &gyro);
   if (n == 0) return false;
   const Eigen::Vector3d expected = T_W_B.q.inverse() * Eigen::Vector3d(0, 0, kGravity) + bias.acc;
   return (sum / n - expected).norm() <= limit;
@@ -691,14 +701,10 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   // gyro's mean rotation over the sweep only.
   ScanMotion motion;
   if (restart) {
-    Eigen::Vector3d w = Eigen::Vector3d::Zero();
-    int n = 0;
-    for (auto it = std::lower_bound(imu_.begin(), imu_.end(), t,
-                                    [](const ImuSample&smp, int64_t x) { return smp.t_ns < x; });
-         it != imu_.end() && it->t_ns <= t_end; ++it, ++n) {
-      w += it->gyro - bias.gyro;
+    Eigen::Vector3d acc, gyro;
+    if (const int n = SumImu(imu_, t, t_end, &acc, &gyro); n > 0) {
+      motion.omega_L = T_B_L_.q.conjugate() * (gyro / n - bias.gyro);
     }
-    if (n > 0) motion.omega_L = T_B_L_.q.conjugate() * (w / n);
   } else {
     const Pose T_L0_W = (pred.T_W_B * T_B_L_).Inverse();
     const int n = config_.lidar.deskew_steps;
@@ -875,7 +881,8 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     restarting_ = false;
     restarts_.back().relocalised_t_ns = t;
     spdlog::warn(
-        "scan at {:.3f} s: re-localised on the map ({:.2f} s after {}); the window starts again",
+        "scan at {:.3f} s: re-localised on the map ({:.2f} s after {}); the window goes on "
+        "from it",
         t * 1e-9, (t - restarts_.back().lost_t_ns) * 1e-9, restarts_.back().reason);
   }
   kf->T_realtime = kf->state.T_W_B();
@@ -1031,15 +1038,10 @@ Status Estimator::Relocalise(const KnotFitResult& fit, int64_t t_ns, int64_t t_e
   const LastGood& from = *restart_from_;
   // Tilt: the mean specific force over the sweep is gravity when the robot does not
   // accelerate (a multirotor's acceleration tilts it by atan(a / g) against this).
-  Eigen::Vector3d f = Eigen::Vector3d::Zero();
-  int n = 0;
-  for (auto it = std::lower_bound(imu_.begin(), imu_.end(), t_ns,
-                                  [](const ImuSample&smp, int64_t v) { return smp.t_ns < v; });
-       it != imu_.end() && it->t_ns <= t_end_ns; ++it, ++n) {
-    f += it->acc - from.bias.acc;
-  }
+  Eigen::Vector3d f, gyro;
+  const int n = SumImu(imu_, t_ns, t_end_ns, &f, &gyro);
   if (n < 3) return Status::Error(fmt::format("{} IMU samples over the sweep", n));
-  f /= n;
+  f = f / n - from.bias.acc;
   if (!(std::abs(f.norm() - kGravity) <= config_.window.restart_max_accel)) {
     return Status::Error(
         fmt::format("the mean specific force over the sweep is {:.2f} m/s^2, not gravity within "
