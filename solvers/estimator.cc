@@ -3,7 +3,6 @@
 #include <ceres/ceres.h>
 #include <spdlog/spdlog.h>
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
