@@ -144,8 +144,8 @@ struct WindowConfig {
   // in the rectangular corridor.
   double min_knot_inlier_fraction = 0.7;
   // Restart (VINS-Fusion and LIO-SAM restart too): after an IMU dropout longer than
-  // imu.bridge_max_gap the window's keyframes are kept as they are, its prior is dropped, and
-  // the next scan with IMU over its sweep is re-localised on the map: tilt from the IMU's mean
+  // imu.bridge_max_gap the next scan with IMU over its sweep is re-localised on the map
+  // (docs/ESTIMATOR.md, "Restarts"): tilt from the IMU's mean
   // specific force over the sweep (within restart_max_accel of g) for the roll about the tube
   // axis, the scan's root knot aligned with the map's spine for the rest (its axis on the
   // map's tangent, the body's offset across the tube), the arc length and speed dead-reckoned
@@ -153,7 +153,8 @@ struct WindowConfig {
   // with these sigmas, linked to the keyframe before the dropout by the bias random walk
   // alone. false: the odometry ends at the dropout (an error).
   bool restart = true;
-  // The same when the estimate left the tunnel, from the newest keyframe 2 s before the loss.
+  // The same when the estimate was lost (left the tunnel or its map), from the newest keyframe
+  // 2 s before the loss, the window dropped (its states followed the fault).
   // Off: that keyframe's speed is 2 s old, and on the 17 s flight (a 0.5 s spike of 20 m/s^2
   // while the robot accelerated from 0 to 3.4 m/s) the restart took 0 m/s, fell 1.4 m behind
   // at once and 10 m by the end, and its scans bent the map: an estimate that is wrong
@@ -447,8 +448,9 @@ class Estimator {
   std::vector<ScanReport> TakeReports();
 
   bool initialised() const { return initialised_; }
-  // Why the estimate was given up (the newest pose left the tunnel), empty while it holds.
-  // Every later scan is then a logged skip with this reason; what came before is kept.
+  // Why the estimate was given up (the newest pose left the tunnel or its map, or a dropout
+  // came after window.max_restarts restarts), empty while it holds. Every later scan is then
+  // a logged skip with this reason; what came before is kept.
   const std::string& lost() const { return lost_; }
   // The restarts so far (window.restart): when the estimate was given up and why, and the
   // re-localised keyframe's time (0 while still waiting for a scan to re-localise on).
@@ -522,10 +524,11 @@ class Estimator {
                        KeyframeState* first) const;  // store ids of the knots in the prior
   // A restarted keyframe's pose, velocity and bias priors (window, marginaliser, batch).
   int AddRestartPriors(FactorSink* sink, Keyframe* kf) const;
-  // Gives the estimate up at t (reason): the window's keyframes go to the history, its prior
-  // and every knot and tag leave the window; the next scans re-localise (Relocalise) from
-  // the newest keyframe, or when the window's states are suspect (a loss) from the newest
-  // marginalised one 2 s before. False when max_restarts is reached (then lost_ is set).
+  // Gives the estimate up at t (reason); the next scans re-localise (Relocalise) from the
+  // newest keyframe, joining the window (a dropout), or when the window's states are suspect
+  // (a loss) from the newest marginalised one 2 s before, the window's keyframes to the
+  // history and its prior, knots and tags out. False when max_restarts is reached (then
+  // lost_ is set).
   bool BeginRestart(int64_t t_ns, const std::string& reason, bool window_suspect);
   // The restart keyframe's state from the scan's fit at [t, t_end] and its priors' sqrt
   // information (pose; velocity sigma in *sigma_v).
