@@ -675,7 +675,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
   if (starting) {
     TS_RETURN_IF_ERROR(Initialise(t));
     pred = {window_.back()->state.T_W_B(), window_.back()->state.v_W()};
-  } else if (!restarting_) {
+  } else if (!Restarting()) {
     pim = std::make_unique<ImuPreintegration>(noise_, ImuBias(), config_.imu);
     if (Status st = Predict(*window_.back(), t, &pred, pim.get()); !st.ok()) {
       // An IMU dropout longer than the bridge (or no IMU from the last keyframe on): nothing
@@ -691,7 +691,7 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
           t * 1e-9, pim->bridged(), config_.imu.bridge_max_gap);
     }
   }
-  const bool restart = restarting_;
+  const bool restart = Restarting();
   if (restart) pim.reset();
   const ImuBias bias = restart ? restart_from_->bias : window_.back()->state.Bias();
   // IMU de-skew: the predicted motion of L over the sweep at config_.lidar.deskew_steps
@@ -877,7 +877,6 @@ Status Estimator::ProcessScan(const LidarScan& scan, ScanReport* rep) {
     }
   }
   if (restart) {
-    restarting_ = false;
     restarts_.back().relocalised_t_ns = t;
     spdlog::warn(
         "scan at {:.3f} s: re-localised on the map ({:.2f} s after {}); the window goes on "
@@ -997,7 +996,6 @@ bool Estimator::BeginRestart(int64_t t_ns, const std::string& reason, bool windo
     spdlog::error("{}", lost_);
     return false;
   }
-  restarting_ = true;
   restarts_.push_back({t_ns, 0, reason});
   // After a dropout the window stays: its states are sound, the re-localised keyframe joins
   // it with the bias random walk from the last one (a dropout stops the IMU, not the bias),

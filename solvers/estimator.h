@@ -575,7 +575,8 @@ class Estimator {
     ImuBias bias;
   };
   std::optional<LastGood> restart_from_;
-  bool restarting_ = false;
+  // Between a restart's start and its re-localisation.
+  bool Restarting() const { return !restarts_.empty() && restarts_.back().relocalised_t_ns == 0; }
   int blind_keyframes_ = 0;    // in a row, see WindowConfig::max_blind_keyframes
   bool restart_link_ = false;  // the restart joins the window (a dropout) or starts anew
   StateStore store_;
