@@ -66,6 +66,46 @@ uint64_t CellKey(int64_t x, int64_t y, int64_t z) {
          uint64_t(z + (1 << 20));
 }
 
+// Cell index by integer coordinates for the normals' moment grid. A tube's scan spans ~10^5
+// feature cells in its bounding box: there a dense array is used (one load per neighbour,
+// the x neighbours adjacent; the 27-neighbour probes of CellTable were the hottest loop of
+// the odometry, `perf`); a scan whose box is larger (open space, far returns) hashes.
+// Find accepts coordinates up to kPad cells outside [lo, hi].
+class CellIndex {
+ public:
+  static constexpr int kPad = 2;  // the 5x5x5 reach
+  CellIndex(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi, size_t expected)
+      : table_(expected) {
+    lo_ = lo.array() - kPad;
+    const Eigen::Vector3i n = (hi - lo).array() + 1 + 2 * kPad;
+    const double volume = double(n.x()) * n.y() * n.z();
+    if ((hi.array() >= lo.array()).all() &&
+        volume <= std::min(double(1 << 23), std::max(double(1 << 18), 64.0 * expected))) {
+      nx_ = n.x();
+      nxy_ = int64_t(n.x()) * n.y();
+      dense_.assign(static_cast<size_t>(volume), -1);
+    }
+  }
+  int& FindOrInsert(const Eigen::Vector3i& c) {
+    if (dense_.empty()) return table_.FindOrInsert(CellKey(c.x(), c.y(), c.z()));
+    return dense_[Offset(c)];
+  }
+  int Find(const Eigen::Vector3i& c) const {
+    if (dense_.empty()) return table_.Find(CellKey(c.x(), c.y(), c.z()));
+    return dense_[Offset(c)];
+  }
+
+ private:
+  size_t Offset(const Eigen::Vector3i& c) const {
+    return static_cast<size_t>((c.x() - lo_.x()) + nx_ * (c.y() - lo_.y()) +
+                               nxy_ * (c.z() - lo_.z()));
+  }
+  CellTable table_;
+  std::vector<int> dense_;  // empty: table_
+  Eigen::Vector3i lo_;
+  int64_t nx_ = 0, nxy_ = 0;
+};
+
 // LidarPreprocessConfig::near_min_points: the returns within near_range whose voxel (the
 // cells pcl::VoxelGrid forms, floor(p / leaf)) holds fewer than the limit are removed from
 // cloud. PCL's VoxelGrid has a minimum count per voxel, but one for the whole cloud.
@@ -247,13 +287,24 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
       Eigen::Vector3d s = Eigen::Vector3d::Zero();
       Eigen::Matrix3d ss = Eigen::Matrix3d::Zero();
     };
-    CellTable cell_of(n_fine);
+    std::vector<Eigen::Vector3i> cell_coord(n_fine);
+    Eigen::Vector3i lo = Eigen::Vector3i::Constant(std::numeric_limits<int>::max());
+    Eigen::Vector3i hi = Eigen::Vector3i::Constant(std::numeric_limits<int>::min());
+    for (size_t i = 0; i < n_fine; ++i) {
+      const pcl::PointXYZ& fp = filtered->points[i];
+      const Eigen::Vector3d q(fp.x, fp.y, fp.z);
+      cell_coord[i] = (q / fv).array().floor().cast<int>();
+      lo = lo.cwiseMin(cell_coord[i]);
+      hi = hi.cwiseMax(cell_coord[i]);
+    }
+    CellIndex cell_of(lo, hi, n_fine);
     std::vector<Moments> cells;
     std::vector<Eigen::Vector3i> coords;
-    for (const pcl::PointXYZ& fp : filtered->points) {
+    for (size_t i = 0; i < n_fine; ++i) {
+      const pcl::PointXYZ& fp = filtered->points[i];
       const Eigen::Vector3d q(fp.x, fp.y, fp.z);
-      const Eigen::Vector3i ci((q / fv).array().floor().cast<int>());
-      int& slot = cell_of.FindOrInsert(CellKey(ci.x(), ci.y(), ci.z()));
+      const Eigen::Vector3i& ci = cell_coord[i];
+      int& slot = cell_of.FindOrInsert(ci);
       if (slot < 0) {
         slot = static_cast<int>(cells.size());
         cells.emplace_back();
@@ -293,7 +344,7 @@ Status PreprocessScan(const LidarScan& scan, const LidarCalibration& calib,
         for (int dx = -reach; dx <= reach; ++dx) {
           for (int dy = -reach; dy <= reach; ++dy) {
             for (int dz = -reach; dz <= reach; ++dz) {
-              const int cell = cell_of.Find(CellKey(o.x() + dx, o.y() + dy, o.z() + dz));
+              const int cell = cell_of.Find(Eigen::Vector3i(o.x() + dx, o.y() + dy, o.z() + dz));
               if (cell < 0) continue;
               const Moments& m = cells[cell];
               sum.n += m.n;

@@ -294,6 +294,59 @@ TEST(ScanPreprocessor, GridNormalsOnExactDataAndTheirSigmas) {
   EXPECT_GT(q(sigma_bad, 0.5), 1.5 * q(sigma_good, 0.5));
 }
 
+// The grid normals' cell index is a dense array over a tube scan's bounding box and a hash
+// table where that box is too large. Both must give the same points: a cluster of returns
+// far from the tube (an open shaft side) switches the index; the tube's points, their normals
+// and sigmas stay (to the float rounding of PCL's voxel centroids, whose summation order
+// within a voxel follows an unstable sort).
+TEST(ScanPreprocessor, GridNormalsDoNotDependOnTheCellIndex) {
+  const SimSetup s = Make();
+  const double t = 6.4;
+  const LidarScan scan =
+      SimulateLidarScan(s.scene, *s.traj, s.rig.lidar, LidarSimConfig(), t, 0, 1);
+  LidarScan wide = scan;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-0.5f, 0.5f);
+  for (int i = 0; i < 800; ++i) {  // two 1 m patches of wall 7.5 m away, across the tube
+    LidarPoint lp = scan.points.front();
+    const float side = i % 2 ? 1.0f : -1.0f;
+    lp.p = Eigen::Vector3f(u(rng), side * (5.3f + u(rng)), -side * 5.3f);
+    lp.p.z() += 0.2f * lp.p.x();
+    wide.points.push_back(lp);
+  }
+  LidarPreprocessConfig cfg;
+  cfg.normal_method = "grid";
+  ProcessedScan a, b;
+  ASSERT_TRUE(PreprocessScan(scan, s.rig.lidar, cfg, nullptr, &a).ok());
+  ASSERT_TRUE(PreprocessScan(wide, s.rig.lidar, cfg, nullptr, &b).ok());
+  size_t far = 0;
+  std::vector<const ProcessedPoint*> near;
+  for (const ProcessedPoint& q : b.points)
+    (std::abs(q.p.y()) > 4 ? ++far : (near.push_back(&q), 0));
+  EXPECT_GT(far, 20u);
+  ASSERT_GT(a.points.size(), 2000u);
+  ASSERT_EQ(near.size(), a.points.size());
+  auto key = [](const ProcessedPoint* q) {
+    return std::make_tuple(std::round(q->p.x() * 1e3), std::round(q->p.y() * 1e3),
+                           std::round(q->p.z() * 1e3));
+  };
+  std::vector<const ProcessedPoint*> pa;
+  for (const ProcessedPoint& q : a.points) pa.push_back(&q);
+  auto by_key = [&](const ProcessedPoint* x, const ProcessedPoint* y) { return key(x) < key(y); };
+  std::sort(pa.begin(), pa.end(), by_key);
+  std::sort(near.begin(), near.end(), by_key);
+  double dp = 0, dn = 0, ds = 0;
+  for (size_t i = 0; i < pa.size(); ++i) {
+    dp = std::max(dp, double((pa[i]->p - near[i]->p).norm()));
+    dn = std::max(dn, double((pa[i]->n - near[i]->n).norm()));
+    ds = std::max(
+        ds, double(std::abs(pa[i]->normal_sigma - near[i]->normal_sigma) / pa[i]->normal_sigma));
+  }
+  EXPECT_LT(dp, 1e-5);
+  EXPECT_LT(dn, 1e-4);
+  EXPECT_LT(ds, 1e-3);
+}
+
 }  // namespace
 }  // namespace tunnelsam
 
