@@ -408,6 +408,7 @@ int RunOdometry(const OdometryOptions& o, const Config& cfg, bool batch) {
                             {"skipped_scans", stats.skipped},
                             {"not_circular_scans", stats.not_circular},
                             {"imu_errors", stats.imu_errors},
+                            {"imu_spikes", est.imu_spikes()},
                             {"map_knots", est.map().size()},
                             {"interrupted", stats.interrupted},
                             {"lost", est.lost()},  // why the estimate was given up, if so

@@ -182,9 +182,17 @@ Estimator::Estimator(const EstimatorConfig& config, const ImuCalibration& imu,
 Estimator::~Estimator() = default;
 
 Status Estimator::AddImu(const ImuSample& s) {
-  if (!imu_.empty() && s.t_ns <= imu_.back().t_ns) {
+  // A held sample stamped ahead of its successor, which follows the sample before it: the
+  // held stamp was the outlier (a corrupt line), else every later sample would be refused.
+  if (imu_held_ && s.t_ns <= imu_held_->t_ns && !imu_.empty() && s.t_ns > imu_.back().t_ns) {
+    spdlog::warn("IMU sample at {} ns is stamped ahead of its successor ({} ns); not used",
+                 imu_held_->t_ns, s.t_ns);
+    imu_held_.reset();
+  }
+  const ImuSample* last = imu_held_ ? &*imu_held_ : (imu_.empty() ? nullptr : &imu_.back());
+  if (last && s.t_ns <= last->t_ns) {
     return Status::Error("IMU sample at " + std::to_string(s.t_ns) +
-                         " ns is not after the previous one (" + std::to_string(imu_.back().t_ns) +
+                         " ns is not after the previous one (" + std::to_string(last->t_ns) +
                          " ns); not used");
   }
   if (!s.acc.allFinite() || !s.gyro.allFinite()) {
@@ -197,6 +205,41 @@ Status Estimator::AddImu(const ImuSample& s) {
         "m/s^2); not used",
         s.t_ns, s.gyro.lpNorm<Eigen::Infinity>(), s.acc.lpNorm<Eigen::Infinity>()));
   }
+  if (config_.imu.spike_gyro <= 0 && config_.imu.spike_accel <= 0) {
+    UseImu(s);
+    return Status::Ok();
+  }
+  // The held sample is judged by its neighbours now that the next one is here.
+  if (imu_held_) {
+    const ImuSample h = *imu_held_;
+    if (!imu_.empty() && IsImuSpike(imu_.back(), h, s)) {
+      ++imu_spikes_;
+      spdlog::warn(
+          "IMU sample at {} ns is a spike (gyro {:.3g} rad/s, acc {:.3g} m/s^2 from its "
+          "neighbours' mean; imu.spike_gyro / spike_accel); not used",
+          h.t_ns, (h.gyro - 0.5 * (imu_.back().gyro + s.gyro)).lpNorm<Eigen::Infinity>(),
+          (h.acc - 0.5 * (imu_.back().acc + s.acc)).lpNorm<Eigen::Infinity>());
+    } else {
+      UseImu(h);
+    }
+  }
+  imu_held_ = s;
+  return Status::Ok();
+}
+
+bool Estimator::IsImuSpike(const ImuSample& prev, const ImuSample& h, const ImuSample& next) const {
+  const int64_t max_dt = static_cast<int64_t>(config_.imu.max_gap * 1e9);
+  if (h.t_ns - prev.t_ns > max_dt || next.t_ns - h.t_ns > max_dt) return false;  // a dropout
+  auto spike = [](const Eigen::Vector3d& a, const Eigen::Vector3d& x, const Eigen::Vector3d& b,
+                  double limit) {
+    return limit > 0 && (x - 0.5 * (a + b)).lpNorm<Eigen::Infinity>() > limit &&
+           (b - a).lpNorm<Eigen::Infinity>() < 0.5 * limit;
+  };
+  return spike(prev.gyro, h.gyro, next.gyro, config_.imu.spike_gyro) ||
+         spike(prev.acc, h.acc, next.acc, config_.imu.spike_accel);
+}
+
+void Estimator::UseImu(const ImuSample& s) {
   imu_.push_back(s);
   ProcessPending();
   // Keep the IMU from one second before the window on (the batch keeps its own copies).
@@ -206,7 +249,6 @@ Status Estimator::AddImu(const ImuSample& s) {
                                [](const ImuSample& a, int64_t t) { return a.t_ns < t; });
     if (it - imu_.begin() > 2000) imu_.erase(imu_.begin(), it);
   }
-  return Status::Ok();
 }
 
 void Estimator::ProcessPending() {
@@ -223,14 +265,37 @@ void Estimator::ProcessPending() {
     rep.total_ms = Ms(t0, Clock::now());
     if (!rep.skipped.empty()) spdlog::debug("scan at {} ns skipped: {}", rep.t_ns, rep.skipped);
     reports_.push_back(std::move(rep));
+    processed_scan_t_ = pending_.front().t_ns;
     pending_.pop_front();
   }
 }
 
 Status Estimator::AddLidarScan(const LidarScan& scan) {
   if (scan.t_ns <= last_scan_t_) {
-    return Status::Error("lidar scan at " + std::to_string(scan.t_ns) +
-                         " ns is not after the previous one; not used");
+    // Scans stamped far ahead of the IMU (a corrupt header) would make every later scan out
+    // of order: waiting ones more than kMaxScanLead ahead of the newest IMU sample and after
+    // this scan are dropped, if this scan then follows the rest.
+    constexpr int64_t kMaxScanLead = 1'000'000'000;
+    const int64_t imu_t = imu_held_ ? imu_held_->t_ns : (imu_.empty() ? -1 : imu_.back().t_ns);
+    size_t ahead = 0;
+    while (ahead < pending_.size()) {
+      const LidarScan& p = pending_[pending_.size() - 1 - ahead];
+      if (p.t_ns < scan.t_ns || imu_t < 0 || p.t_ns - imu_t <= kMaxScanLead) break;
+      ++ahead;
+    }
+    const int64_t before =
+        ahead < pending_.size() ? pending_[pending_.size() - 1 - ahead].t_ns : processed_scan_t_;
+    if (ahead == 0 || scan.t_ns <= before) {
+      return Status::Error("lidar scan at " + std::to_string(scan.t_ns) +
+                           " ns is not after the previous one; not used");
+    }
+    for (; ahead > 0; --ahead) {
+      spdlog::warn(
+          "lidar scan at {} ns is stamped {:.3f} s ahead of the IMU and of its successor ({} "
+          "ns); dropped",
+          pending_.back().t_ns, (pending_.back().t_ns - imu_t) * 1e-9, scan.t_ns);
+      pending_.pop_back();
+    }
   }
   last_scan_t_ = scan.t_ns;
   pending_.push_back(scan);
@@ -563,12 +628,18 @@ std::map<int, int> Estimator::TagKeyframeCounts() const {
 }
 
 void Estimator::Flush() {
+  if (imu_held_) {  // the last sample has no successor to be judged by: used
+    const ImuSample h = *imu_held_;
+    imu_held_.reset();
+    UseImu(h);
+  }
   while (!pending_.empty()) {
     ScanReport rep;
     rep.t_ns = pending_.front().t_ns;
     rep.skipped = "the IMU stream ends before the sweep does";
     spdlog::warn("scan at {} ns skipped: {}", rep.t_ns, rep.skipped);
     reports_.push_back(std::move(rep));
+    processed_scan_t_ = pending_.front().t_ns;
     pending_.pop_front();
   }
 }

@@ -428,6 +428,8 @@ class Estimator {
   ~Estimator();
 
   // IMU samples in time order (an out-of-order or duplicate sample is an error, not used).
+  // Each sample is held back until the next one arrives, which tells whether it was a
+  // single-sample spike (imu.spike_gyro / spike_accel; dropped with a warning).
   Status AddImu(const ImuSample& s);
   // A scan (stamp = sweep start); processed once the IMU covers its sweep. Out-of-order
   // scans are an error; empty or tunnel-less scans are logged skips (see TakeReports).
@@ -442,8 +444,10 @@ class Estimator {
   // Detects tags in an image (config tag_detector) and adds them; `detections` (optional)
   // receives how many were found.
   Status AddImage(int cam, int64_t t_ns, const GrayImage& image, int* detections = nullptr);
-  // Processes scans still waiting for IMU (call at the end of a stream).
+  // Uses the held IMU sample and processes the scans still waiting for IMU (call at the end
+  // of a stream).
   void Flush();
+  int imu_spikes() const { return imu_spikes_; }  // IMU samples dropped as spikes so far
   // Reports of the scans processed since the last call.
   std::vector<ScanReport> TakeReports();
 
@@ -504,6 +508,9 @@ class Estimator {
  private:
   struct Keyframe;
   void ProcessPending();
+  void UseImu(const ImuSample& s);  // into the buffer, then the scans it completes
+  // ImuPreintegrationConfig::spike_gyro / spike_accel: h between its neighbours is a spike.
+  bool IsImuSpike(const ImuSample& prev, const ImuSample& h, const ImuSample& next) const;
   bool KeepAssociation(const Keyframe& kf, int front, int back) const;
   Status ProcessScan(const LidarScan& scan, ScanReport* rep);
   Status Initialise(int64_t t_ns);
@@ -561,8 +568,11 @@ class Estimator {
   std::unique_ptr<FactorBuilder> builder_;
 
   std::vector<ImuSample> imu_;
+  std::optional<ImuSample> imu_held_;  // the newest sample, until its successor judges it
+  int imu_spikes_ = 0;
   std::deque<LidarScan> pending_;
   int64_t last_scan_t_ = -1;
+  int64_t processed_scan_t_ = -1;  // the newest scan taken from pending_
   std::vector<ScanReport> reports_;
 
   bool initialised_ = false;

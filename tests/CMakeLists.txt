@@ -50,6 +50,7 @@ tunnelsam_test(factor_builder_test solvers/factor_builder_test.cc LIBS tunnelsam
 tunnelsam_test(marginalizer_test solvers/marginalizer_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(marginal_covariance_test solvers/marginal_covariance_test.cc LIBS tunnelsam::solvers)
 tunnelsam_test(estimator_test solvers/estimator_test.cc LIBS tunnelsam::solvers)
+tunnelsam_test(estimator_fuzz_test solvers/estimator_fuzz_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(estimator_tags_test solvers/estimator_tags_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(map_builder_test solvers/map_builder_test.cc LIBS tunnelsam::solvers tunnelsam::datasets)
 tunnelsam_test(watson_test frontends/watson_test.cc LIBS tunnelsam::frontends)

@@ -52,6 +52,15 @@ struct ImuPreintegrationConfig {
   // the window allocate without bound); MEMS IMUs saturate at ~35 rad/s and ~16-200 g.
   double max_gyro = 100;    // [rad/s]
   double max_accel = 2000;  // [m/s^2]
+  // A single-sample spike (a corrupt sample, a bit flip on the link) is dropped: a sample that
+  // differs from the mean of its two neighbours by more than spike_gyro / spike_accel (any
+  // axis) while the neighbours agree within half that. A body cannot do that within two
+  // sample periods (10 rad/s in 5 ms is 2000 rad/s^2), and a step stays (its next sample
+  // agrees with it). Left in, one gyro spike of 20 rad/s turned the window's attitude by 6 deg
+  // for good and the estimate left its map (tests/solvers/estimator_fuzz_test.cc). The
+  // estimator holds the newest sample back until the next one arrives. 0: off.
+  double spike_gyro = 10;    // [rad/s]
+  double spike_accel = 100;  // [m/s^2]
   // A dropout longer than max_gap but at most bridge_max_gap is bridged instead of being an
   // error (an error ends the odometry: every later interval from a keyframe before the gap
   // crosses it): one step over the gap (or over its share of an interval), the mean of the
@@ -78,6 +87,10 @@ struct ImuPreintegrationConfig {
       if (why) *why = "imu: max_gap, reintegrate_gyro_bias, max_gyro and max_accel must be > 0";
       return false;
     }
+    if (!(spike_gyro >= 0 && spike_accel >= 0)) {
+      if (why) *why = "imu: spike_gyro and spike_accel must be >= 0 (0: off)";
+      return false;
+    }
     if (!(bridge_max_gap >= 0 && bridge_accel_sigma > 0 && bridge_gyro_sigma > 0)) {
       if (why) *why = "imu: bridge_max_gap must be >= 0, the bridge sigmas > 0";
       return false;
@@ -91,6 +104,9 @@ struct ImuPreintegrationConfig {
       "re-integrate raw samples when the gyro bias moves more than this [rad/s]");
     v("max_gyro", max_gyro, "an IMU sample with a larger angular rate is skipped [rad/s]");
     v("max_accel", max_accel, "an IMU sample with a larger acceleration is skipped [m/s^2]");
+    v("spike_gyro", spike_gyro,
+      "a sample this far from its neighbours' mean while they agree is a spike, dropped [rad/s]");
+    v("spike_accel", spike_accel, "the same for the accelerometer [m/s^2]");
     v("bridge_max_gap", bridge_max_gap,
       "IMU dropouts longer than max_gap up to this are bridged with the bridge sigmas [s]");
     v("bridge_accel_sigma", bridge_accel_sigma, "unknown acceleration over a bridged gap [m/s^2]");

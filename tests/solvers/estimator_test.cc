@@ -73,6 +73,58 @@ TEST(Estimator, BadInputIsAnErrorOrALoggedSkip) {
   EXPECT_FALSE(est.SolveBatch(&br).ok());  // nothing to solve: an error, not a crash
 }
 
+// A single-sample spike is dropped (imu.spike_gyro / spike_accel), a step is not; a sample
+// or a scan stamped far ahead of its successor is dropped instead of refusing every later one.
+TEST(Estimator, SpikesAndStampsAheadOfTheirSuccessorsAreDropped) {
+  Estimator est{EstimatorConfig{}, ImuCalibration{}, LidarCalibration{}};
+  int64_t t = 0;
+  auto add = [&](ImuSample s) {
+    s.t_ns = t;
+    t += 5'000'000;
+    return est.AddImu(s).ok();
+  };
+  for (int i = 0; i < 100; ++i) ASSERT_TRUE(add(Still(0)));
+  ImuSample spike = Still(0);
+  spike.gyro.y() = 20;  // 0.1 rad in one sample
+  ASSERT_TRUE(add(spike));
+  ASSERT_TRUE(add(Still(0)));
+  ASSERT_TRUE(add(Still(0)));
+  EXPECT_EQ(est.imu_spikes(), 1);
+  spike.acc.z() = 9.81 * 40;
+  spike.gyro.setZero();
+  ASSERT_TRUE(add(spike));
+  ASSERT_TRUE(add(Still(0)));
+  EXPECT_EQ(est.imu_spikes(), 2);
+  ImuSample step = Still(0);
+  step.gyro.x() = 12;  // a step: the next sample agrees with it
+  ASSERT_TRUE(add(step));
+  ASSERT_TRUE(add(step));
+  ASSERT_TRUE(add(Still(0)));
+  EXPECT_EQ(est.imu_spikes(), 2);
+  // A stamp 5 s ahead, then the stream goes on: only that sample is lost.
+  ImuSample ahead = Still(t + 5'000'000'000);
+  ASSERT_TRUE(est.AddImu(ahead).ok());
+  for (int i = 0; i < 20; ++i) EXPECT_TRUE(add(Still(0))) << i;
+  // Two scans stamped 5 s ahead (beyond the IMU), then scans in order: all of those used.
+  const int64_t t_scan = t - 200'000'000;
+  LidarScan scan;
+  scan.t_ns = t_scan;
+  ASSERT_TRUE(est.AddLidarScan(scan).ok());
+  scan.t_ns = t_scan + 5'000'000'000;
+  ASSERT_TRUE(est.AddLidarScan(scan).ok());
+  scan.t_ns += 100'000'000;
+  ASSERT_TRUE(est.AddLidarScan(scan).ok());
+  scan.t_ns = t_scan + 100'000'000;
+  EXPECT_TRUE(est.AddLidarScan(scan).ok());
+  scan.t_ns = t_scan + 50'000'000;  // behind a scan that is not ahead of the IMU: refused
+  EXPECT_FALSE(est.AddLidarScan(scan).ok());
+  for (int i = 0; i < 60; ++i) ASSERT_TRUE(add(Still(0)));
+  est.Flush();
+  std::vector<int64_t> reported;
+  for (const ScanReport& r : est.TakeReports()) reported.push_back(r.t_ns);
+  EXPECT_EQ(reported, (std::vector<int64_t>{t_scan, t_scan + 100'000'000}));
+}
+
 TEST(Estimator, DoesNotInitialiseWithoutAStillInterval) {
   Estimator est{EstimatorConfig{}, ImuCalibration{}, LidarCalibration{}};
   std::mt19937 rng(1);
