@@ -264,10 +264,14 @@ Status EvaluateIntrinsic(const std::vector<LocalEstimate>& estimate,
   if (rows.size() < 3) return Status::Error("evaluate: fewer than 3 local estimates matched");
   // The estimated map's s may run against the truth's (it starts from the first scan): then
   // its frames are the truth's turned by pi about the vertical: s and y change sign, yaw
-  // shifts by pi, roll and pitch (Euler angles after the yaw) stay.
-  double corr = 0;
-  for (const Row& r : rows) corr += (r.e.s - rows[0].e.s) * (r.lt.s - rows[0].lt.s);
-  ev.reversed = corr < 0;
+  // shifts by pi, roll and pitch (Euler angles after the yaw) stay. Told by the yaw (the
+  // body's heading against the tube, which the lidar measures to a fraction of a degree):
+  // its circular mean difference is near 0 or near pi. The travelled s decided it before and
+  // failed where the robot hardly moves along the tube (a flight cut at 6 s: rest and climb)
+  // or the estimate drifts against the motion (a restart 1.4 m behind).
+  double cos_sum = 0;
+  for (const Row& r : rows) cos_sum += std::cos(r.e.yaw - r.at.z());
+  ev.reversed = cos_sum < 0;
   const double k = ev.reversed ? -1.0 : 1.0;
   std::vector<double> rs, ps, ws;
   double nees = 0;

@@ -6,9 +6,8 @@
 # estimator bench's flight (60 s center-hill, seed 1) every 2 s from 6 to 58 s, runs
 # `tunnelsam batch` on each cut and `evaluate` (own-map errors), and compares, keyframe by
 # keyframe, that "lagged batch" with the window's trajectory_local (written when a keyframe
-# leaves the window: window.keyframes 8 = 0.8 s) and the full batch of the whole flight. The
-# take-off (t < 8.5 s) is left out: on the 6 s cut the map is 10 knots around the resting
-# robot and `evaluate` matches it to the true spine the wrong way round (yaw 180 deg).
+# leaves the window: window.keyframes 8 = 0.8 s) and the full batch of the whole flight,
+# during the take-off (t < 8.5 s: at rest on the floor, the climb, the hover) and after it.
 # Usage: bash bench/fixed_lag_bench.sh [work dir] [lags in s, default "0.8 2 4"].
 # Runs two batches at a time (~6 min on 2 cores). The whole flight's window and batch are run
 # once into DIR/estimate, or taken from ESTIMATE (a `tunnelsam batch` output of the same
@@ -32,7 +31,10 @@ E=${ESTIMATE:-$W/estimate}  # the whole flight: window (E/window) and full batch
 }
 cut_at() {  # t_c [s]: the dataset up to t_c (IMU samples and whole sweeps), batch, evaluate
   local tc=$1 D="$W/cut_$1"
-  [ -f "$D/out/evaluation/own_map_errors.csv" ] && return  # from an earlier run
+  if [ -f "$D/out/trajectory_local.csv" ]; then  # solved by an earlier run
+    "$T" evaluate "$D/out" --gt "$F" > "$D/evaluate.log" 2>&1 || true
+    return
+  fi
   rm -rf "$D"
   mkdir -p "$D/mav0/imu0" "$D/mav0/lidar0"
   cp "$F/dataset.yaml" "$D/"
@@ -69,17 +71,18 @@ for d in glob.glob(f"{w}/cut_*"):
         cuts[float(d.rsplit("_", 1)[1])] = load(p)
 rms = lambda v: 100 * math.sqrt(sum(x * x for x in v) / len(v))
 print(f"{len(cuts)} cuts; own-map cross-section RMS [cm] over the keyframes at t_c - lag - 0.5 s"
-      " ... t_c - lag, t >= 8.5 s, the same keyframes in each column")
-print("| lag [s] | keyframes | lagged batch y / z | window y / z | full batch y / z | "
+      " ... t_c - lag, the same keyframes in each column")
+print("| phase | lag [s] | keyframes | lagged batch y / z | window y / z | full batch y / z | "
       "window / lagged y, z | lagged / full y, z | window / full y, z |")
-print("|---|---|---|---|---|---|---|---|")
-for lag in lags:
-    rows = [(cut[t], win[t], full[t]) for tc, cut in cuts.items() for t in cut
-            if tc - lag - 0.5 <= t < tc - lag and t >= 8.5 and t in win and t in full]
-    if not rows:
-        print(f"| {lag} | 0 |"); continue
-    c = [rms([r[k][i] for r in rows]) for k in range(3) for i in range(2)]
-    print(f"| {lag} | {len(rows)} | {c[0]:.3f} / {c[1]:.3f} | {c[2]:.3f} / {c[3]:.3f} | "
-          f"{c[4]:.3f} / {c[5]:.3f} | {c[2] / c[0]:.2f}, {c[3] / c[1]:.2f} | "
-          f"{c[0] / c[4]:.2f}, {c[1] / c[5]:.2f} | {c[2] / c[4]:.2f}, {c[3] / c[5]:.2f} |")
+print("|---|---|---|---|---|---|---|---|---|")
+for phase, keep in (("take-off (t < 8.5 s)", lambda t: t < 8.5), ("after it", lambda t: t >= 8.5)):
+    for lag in lags:
+        rows = [(cut[t], win[t], full[t]) for tc, cut in cuts.items() for t in cut
+                if tc - lag - 0.5 <= t < tc - lag and keep(t) and t in win and t in full]
+        if not rows:
+            print(f"| {phase} | {lag} | 0 |"); continue
+        c = [rms([r[k][i] for r in rows]) for k in range(3) for i in range(2)]
+        print(f"| {phase} | {lag} | {len(rows)} | {c[0]:.3f} / {c[1]:.3f} | {c[2]:.3f} / {c[3]:.3f} | "
+              f"{c[4]:.3f} / {c[5]:.3f} | {c[2] / c[0]:.2f}, {c[3] / c[1]:.2f} | "
+              f"{c[0] / c[4]:.2f}, {c[1] / c[5]:.2f} | {c[2] / c[4]:.2f}, {c[3] / c[5]:.2f} |")
 PY

@@ -288,6 +288,14 @@ TEST(Evaluation, OwnMapIsAlignmentFreeAndChecksTheAxialSigma) {
   EXPECT_LT(ev.axial_nees, 4.5);
   EXPECT_GT(ev.within_3sigma, 0.99);
   EXPECT_LT(ev.y.max, 1e-3);
+  // An estimate whose arc length runs back while the robot flies on (a restart that falls
+  // behind, a robot hovering in place) is still in the right direction: the yaw tells.
+  for (LocalEstimate& l : local) l.s = s0 - 0.5 * (l.s - s0);
+  ASSERT_TRUE(EvaluateIntrinsic(local, f.truth, truth_map, &ev).ok());
+  EXPECT_TRUE(ev.reversed);  // the map's own direction, as above
+  EXPECT_LT(ev.y.max, 1e-3);
+  EXPECT_LT(ev.yaw_deg.max, 0.05);
+  EXPECT_GT(ev.axial.max, 0.5 * travelled);
 }
 
 // The world axial error against the reported sigma: a yaw + translation of the whole
