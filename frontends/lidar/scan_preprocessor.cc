@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "core/geometry/so3.h"
 
@@ -66,7 +67,7 @@ uint64_t CellKey(int64_t x, int64_t y, int64_t z) {
          uint64_t(z + (1 << 20));
 }
 
-// Cell index by integer coordinates for the normals' moment grid. A tube's scan spans ~10^5
+// Cell index by integer coordinates for the normals' moment grid. A tube's scan spans ~3x10^5
 // feature cells in its bounding box: there a dense array is used (one load per neighbour,
 // the x neighbours adjacent; the 27-neighbour probes of CellTable were the hottest loop of
 // the odometry, `perf`); a scan whose box is larger (open space, far returns) hashes.
@@ -75,8 +76,7 @@ class CellIndex {
  public:
   static constexpr int kPad = 2;  // the 5x5x5 reach
   CellIndex(const Eigen::Vector3i& lo, const Eigen::Vector3i& hi, size_t expected)
-      : table_(expected) {
-    lo_ = lo.array() - kPad;
+      : lo_(lo.array() - kPad) {
     const Eigen::Vector3i n = (hi - lo).array() + 1 + 2 * kPad;
     const double volume = double(n.x()) * n.y() * n.z();
     if ((hi.array() >= lo.array()).all() &&
@@ -84,14 +84,16 @@ class CellIndex {
       nx_ = n.x();
       nxy_ = int64_t(n.x()) * n.y();
       dense_.assign(static_cast<size_t>(volume), -1);
+    } else {
+      table_.emplace(expected);
     }
   }
   int& FindOrInsert(const Eigen::Vector3i& c) {
-    if (dense_.empty()) return table_.FindOrInsert(CellKey(c.x(), c.y(), c.z()));
+    if (table_) return table_->FindOrInsert(CellKey(c.x(), c.y(), c.z()));
     return dense_[Offset(c)];
   }
   int Find(const Eigen::Vector3i& c) const {
-    if (dense_.empty()) return table_.Find(CellKey(c.x(), c.y(), c.z()));
+    if (table_) return table_->Find(CellKey(c.x(), c.y(), c.z()));
     return dense_[Offset(c)];
   }
 
@@ -100,9 +102,9 @@ class CellIndex {
     return static_cast<size_t>((c.x() - lo_.x()) + nx_ * (c.y() - lo_.y()) +
                                nxy_ * (c.z() - lo_.z()));
   }
-  CellTable table_;
-  std::vector<int> dense_;  // empty: table_
   Eigen::Vector3i lo_;
+  std::vector<int> dense_;
+  std::optional<CellTable> table_;  // when the box is too large for dense_
   int64_t nx_ = 0, nxy_ = 0;
 };
 

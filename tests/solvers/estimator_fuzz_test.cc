@@ -1,10 +1,11 @@
 // The estimator on a simulated flight whose sensor streams are corrupted at random while it
-// flies (after initialisation, with a map): IMU samples with NaNs, absurd or duplicated
-// values, stamps out of order or jumping ahead; scans emptied, cut to a few points, filled
-// with noise, collapsed onto one point, scaled, stamped out of order, with non-finite
-// coordinates or point times outside the sweep. Every call must return (an error is
-// fine), and whatever the estimator then holds must be finite: the latest state, every
-// keyframe, the map, the batch (which may refuse with an error). No crash on any input.
+// flies (after initialisation, with a map): IMU samples with NaNs, absurd values, spikes,
+// zeroed accelerometers, stamps out of order or jumping ahead; scans emptied, cut to a few
+// points, filled with noise, collapsed onto one point, scaled, flattened, stamped out of
+// order or ahead, with non-finite coordinates or point times outside the sweep. Every call
+// must return (an error is fine), whatever the estimator then holds must be finite (the
+// latest state, every keyframe, the map, the batch, which may refuse with an error), and the
+// odometry must fly on to the end. No crash on any input.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -21,17 +22,14 @@ struct Streams {
   std::vector<LidarScan> scans;
 };
 
-const Streams& CleanStreams(const test::SimFlight& f) {
-  static const Streams s = [&] {
-    Streams out;
-    out.imu = test::SimulateImuSamples(f);
-    for (int i = 0; i + 1 < static_cast<int>(f.traj->duration() * 10); ++i) {
-      out.scans.push_back(SimulateLidarScan(f.scene, *f.traj, f.rig.lidar, LidarSimConfig(),
-                                            0.1 * i, std::llround(0.1 * i * 1e9), 7 + i));
-    }
-    return out;
-  }();
-  return s;
+Streams CleanStreams(const test::SimFlight& f) {
+  Streams out;
+  out.imu = test::SimulateImuSamples(f);
+  for (int i = 0; i + 1 < static_cast<int>(f.traj->duration() * 10); ++i) {
+    out.scans.push_back(SimulateLidarScan(f.scene, *f.traj, f.rig.lidar, LidarSimConfig(), 0.1 * i,
+                                          std::llround(0.1 * i * 1e9), 7 + i));
+  }
+  return out;
 }
 
 void CorruptImu(std::mt19937_64& rng, ImuSample* s) {
@@ -132,7 +130,7 @@ Errors PositionErrors(const test::SimFlight& f, const std::vector<KeyframeEstima
 // up between 6 and 15 s ("left the tunnel" / "left its map").
 TEST(EstimatorFuzz, CorruptedStreamsInFlightNeverCrashOrLeaveNonFiniteState) {
   const auto f = test::MakeSimFlight("center-hill", 20);
-  const Streams& clean = CleanStreams(*f);
+  const Streams clean = CleanStreams(*f);
   ASSERT_GT(clean.scans.size(), 100u);
   int errors = 0;
   size_t clean_keyframes = 0;
