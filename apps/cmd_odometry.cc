@@ -21,6 +21,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <thread>
 
 #include "apps/app_util.h"
@@ -252,10 +253,19 @@ Status WriteOutputs(const std::string& out, const Config& cfg, const Estimator& 
     f << "t_ns,keyframe,frontend_ms,solve_ms,marginalize_ms,total_ms,iterations,residuals,"
          "knots_fitted,map_knots,associate_ms,ceres_ms,observability_ms,still,tag_observations,"
          "tags_gated,wall_points,wall_id,wall_distance,fit_offset,skipped\n";
+    // A keyframe the estimator dropped later (placed by the IMU alone before the estimate was
+    // given up, "left its map"; a restart after a loss) is no keyframe of the outputs.
+    std::set<int64_t> kept;
+    for (const KeyframeEstimate& k : est.Keyframes()) kept.insert(k.t_ns);
     for (const ScanReport& r : reports) {
+      const bool keyframe = r.keyframe && kept.count(r.t_ns) > 0;
       std::string why = r.skipped;
+      if (r.keyframe && !keyframe) {
+        why = "dropped later" + (est.lost().empty() ? std::string() : ": " + est.lost());
+      }
       std::replace(why.begin(), why.end(), ',', ';');
-      f << r.t_ns << ',' << int(r.keyframe) << ',' << r.frontend_ms << ',' << r.solve_ms << ','
+      std::replace(why.begin(), why.end(), '"', '\'');
+      f << r.t_ns << ',' << int(keyframe) << ',' << r.frontend_ms << ',' << r.solve_ms << ','
         << r.marginalize_ms << ',' << r.total_ms << ',' << r.iterations << ','
         << r.association.added << ',' << r.knots_fitted << ',' << r.map_knots << ','
         << r.associate_ms << ',' << r.ceres_ms << ',' << r.observability_ms << ',' << int(r.still)

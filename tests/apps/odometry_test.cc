@@ -534,6 +534,16 @@ TEST(Odometry, LidarDropoutsAreBridgedOrEndTheOdometry) {
   EXPECT_NE(lost.find("left its map"), std::string::npos) << lost;
   EXPECT_GT(PosesAfter(top + "/unbridged/trajectory.tum", 5.0), 10);  // before the dropout
   EXPECT_EQ(PosesAfter(top + "/unbridged/trajectory.tum", 7.0), 0);   // the IMU-only ones dropped
+  // timing.csv says so too: no keyframe after 7 s, the dropped ones named.
+  int dropped = 0;
+  for (const std::string& line : ReadLines(top + "/unbridged/timing.csv")) {
+    if (line.empty() || !std::isdigit(static_cast<unsigned char>(line[0]))) continue;
+    const size_t comma = line.find(',');
+    if (std::stoll(line.substr(0, comma)) <= 7'000'000'000LL) continue;
+    EXPECT_EQ(line.substr(comma, 3), ",0,") << line;
+    dropped += line.find("dropped later: the estimate left its map") != std::string::npos;
+  }
+  EXPECT_GE(dropped, 10);
 }
 
 // Tags end to end: a short flight rendered with four cameras at 640 x 512, 2 Hz, taking off
